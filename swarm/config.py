@@ -6,6 +6,7 @@ as TOML files in `swarm/scenarios/`; `--scenario` takes such a name or a path.
 from __future__ import annotations
 
 import dataclasses
+import json
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -156,4 +157,18 @@ def load_scenario(name_or_path: str) -> ScenarioCfg:
         raise ConfigError(f"{path}: cannot read ({e.strerror})") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: not valid TOML ({e})") from None
+    return _build(ScenarioCfg, data, "")
+
+
+def scenario_to_json(cfg: ScenarioCfg) -> str:
+    """The whole scenario as JSON (what a world server tells agents on other hosts)."""
+    return json.dumps(dataclasses.asdict(cfg), sort_keys=True)
+
+
+def scenario_from_json(text: str) -> ScenarioCfg:
+    """The scenario `scenario_to_json` wrote, checked as a TOML file is."""
+    try:
+        data = json.loads(text)
+    except ValueError as e:
+        raise ConfigError(f"scenario JSON is not valid ({e})") from None
     return _build(ScenarioCfg, data, "")

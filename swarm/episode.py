@@ -84,7 +84,7 @@ def run_episode(cfg: ScenarioCfg, algo: str, seed: int, steps: int | None = None
             on_problem(step, problem)
         assign = problem.initial
         team = TeamUtility(problem)
-        if step % cfg.coordination.period == 0 or captured:
+        if is_trigger(step, cfg, captured):
             assign = _coordinate(problem, team, algo, k, seed, step, cfg, res)
         tasks_by_id = problem.assignment_to_ids(assign)
         res.utility += team.rho(assign)
@@ -100,10 +100,20 @@ def run_episode(cfg: ScenarioCfg, algo: str, seed: int, steps: int | None = None
     return res
 
 
+def is_trigger(step: int, cfg: ScenarioCfg, captured: bool) -> bool:
+    """Coordination runs every `coordination.period` steps and at the step after a capture."""
+    return step % cfg.coordination.period == 0 or captured
+
+
+def trigger_seed(seed: int, step: int) -> int:
+    """The seed of the coordination at `step` (Random-K's budgets, max-sum's ties)."""
+    return int(np.random.SeedSequence([seed, step]).generate_state(1)[0])
+
+
 def _coordinate(problem: CoalitionProblem, team: TeamUtility, algo: str, k: int | None,
                 seed: int, step: int, cfg: ScenarioCfg, res: EpisodeResult) -> np.ndarray:
-    sub_seed = int(np.random.SeedSequence([seed, step]).generate_state(1)[0])
-    out = solve(problem, algo, k=k, rounds=cfg.coordination.rounds, seed=sub_seed, team=team,
+    out = solve(problem, algo, k=k, rounds=cfg.coordination.rounds, seed=trigger_seed(seed, step),
+                team=team,
                 budget=cfg.coordination.chain_budget)
     res.triggers += 1
     res.messages += out.messages

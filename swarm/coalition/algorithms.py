@@ -21,6 +21,7 @@ from swarm.transport.base import Network
 
 DEFAULT_K = 2
 KS_FIXED = {"ks2": 2, "ks3": 3, "ks4": 4}
+KS_FAMILY = ("ks", "ks2", "ks3", "ks4", "random_k")  # what agent processes run (`swarm up`)
 ALGORITHMS = ("ks", "ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum", "exact")
 # the learned methods of the paper (section V.B); not in ALGORITHMS, so the CLI rejects them
 LEARNED = ("nac", "nack", "nacinit", "hgan", "rl")

@@ -64,16 +64,34 @@ def run_ks_coal(problem: CoalitionProblem, ks: np.ndarray, rounds: int = 200,
                    time.perf_counter() - start, history)
 
 
+def ks_robot(problem: CoalitionProblem, index: int, algo: str, k: int | None, seed: int,
+             budget: int = 0, team: TeamUtility | None = None) -> KsCoalRobot:
+    """Robot `index` of a KS-family run, built exactly as `solve` builds it in-process
+    (same k_i, same start, same budget): what one agent process runs at a trigger."""
+    from swarm.coalition.algorithms import chain_budgets  # algorithms imports this module
+
+    team = team or TeamUtility(problem)
+    ks = chain_budgets(problem, algo, k, seed)
+    return KsCoalRobot(index, problem, team, int(ks[index]), problem.initial, 0,
+                       BaseCache(team), budget)
+
+
+def agree(problem: CoalitionProblem, keys: dict[int, int]) -> bool:
+    """Robots (problem index -> key of its best) agree within each radio component."""
+    seen: dict[int, int] = {}
+    comps = problem.components
+    for i, key in keys.items():
+        if seen.setdefault(int(comps[i]), key) != key:
+            return False
+    return True
+
+
 def _agree(problem: CoalitionProblem, robots: list[KsCoalRobot]) -> bool:
     """Every robot holds the same best as the rest of its communication component.
 
     Robots that no radio path connects cannot agree; each component reaches its own
     consensus (the paper assumes a connected graph; docs/ks_coal.md)."""
-    keys: dict[int, int] = {}
-    for comp, rb in zip(problem.components.tolist(), robots):
-        if keys.setdefault(comp, rb.key) != rb.key:
-            return False
-    return True
+    return agree(problem, {i: rb.key for i, rb in enumerate(robots)})
 
 
 def exchange_round(robots: Sequence[Any], net: Network, count: Callable[[Any], int]) -> bool:

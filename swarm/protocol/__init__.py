@@ -11,12 +11,15 @@ from swarm.protocol.messages import (
     Detections,
     Message,
     RobotObservation,
-    StepDone,
+    EpisodeEnd,
+    RoundDone,
+    RoundGo,
+    TeamView,
     VelocityCommand,
     WorldInfo,
     WorldState,
 )
 
 __all__ = ["DROPS", "MAX_SIZE", "SCHEMA", "CoalitionPacket", "Detections", "DropCounter",
-           "Message", "RobotObservation", "StepDone", "VelocityCommand", "WorldInfo",
+           "EpisodeEnd", "Message", "RobotObservation", "RoundDone", "RoundGo", "TeamView", "VelocityCommand", "WorldInfo",
            "WorldState", "decode", "encode"]

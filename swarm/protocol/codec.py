@@ -24,7 +24,7 @@ import msgpack
 
 from swarm.protocol.messages import MESSAGE_TYPES, Message
 
-SCHEMA = 1
+SCHEMA = 2
 MAX_SIZE = 1 << 20  # bytes; a coalition packet of 100 robots is a few kB
 
 REASONS = ("not_bytes", "oversized", "malformed", "envelope", "version", "unknown_tag",

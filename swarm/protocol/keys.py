@@ -4,7 +4,10 @@
     swarm/<run>/world/state                 WorldState, each step (for the viewer bridge)
     swarm/<run>/obs/<team>/<id>             RobotObservation for robot <id>
     swarm/<run>/cmd/<team>/<id>             VelocityCommand from robot <id>
-    swarm/<run>/done/<team>/<id>            StepDone from robot <id> (lockstep clock)
+    swarm/<run>/view/<team>                 TeamView, each step (the team's shared knowledge)
+    swarm/<run>/go/<team>                   RoundGo, the lockstep clock's coalition rounds
+    swarm/<run>/done/<team>/<id>            RoundDone from robot <id> (lockstep clock)
+    swarm/<run>/end                         EpisodeEnd (agents exit)
     swarm/<run>/coal/<team>/<cx>/<cy>       CoalitionPacket, keyed by the sender's cell
     swarm/<run>/det/<id>                    Detections from SCOUT <id>
     swarm/<run>/alive/<team>/<id>           liveliness token of robot <id>
@@ -81,12 +84,36 @@ def commands(run: str) -> str:
     return f"{_base(run, 'cmd')}/**"
 
 
-def step_done(run: str, team: str, robot: int) -> str:
+def team_view(run: str, team: str) -> str:
+    return f"{_base(run, 'view')}/{check_name(team, 'team')}"
+
+
+def round_go(run: str, team: str) -> str:
+    return f"{_base(run, 'go')}/{check_name(team, 'team')}"
+
+
+def round_done(run: str, team: str, robot: int) -> str:
     return _per_robot(run, "done", team, robot)
 
 
-def steps_done(run: str) -> str:
+def rounds_done(run: str) -> str:
     return f"{_base(run, 'done')}/**"
+
+
+def episode_end(run: str) -> str:
+    return f"{_base(run, 'end')}"
+
+
+def alive_team(run: str, team: str) -> str:
+    return f"{_base(run, 'alive')}/{check_name(team, 'team')}/*"
+
+
+def alive_robot(key: str) -> tuple[str, int] | None:
+    """(team, robot id) of a liveliness key `swarm/<run>/alive/<team>/<id>`, else None."""
+    parts = str(key).split("/")
+    if len(parts) != 5 or parts[0] != ROOT or parts[2] != "alive" or not parts[4].isdigit():
+        return None
+    return parts[3], int(parts[4])
 
 
 def detections(run: str, scout: int) -> str:

@@ -64,6 +64,9 @@ class WorldInfo:
     swat_ids: tuple[int, ...]  # world ids per team
     scout_ids: tuple[int, ...]
     target_ids: tuple[int, ...]
+    algo: str  # the coalition algorithm every agent runs (the KS family)
+    k: int  # chain budget for algo "ks" (0: the default)
+    config: str  # the whole scenario (scaled) as JSON: `swarm.config.scenario_from_json`
 
     def __post_init__(self) -> None:
         if self.clock not in CLOCKS:
@@ -122,8 +125,12 @@ class WorldState:
     target_pose: tuple[Pose, ...]
     resource_ids: tuple[int, ...]
     resource_pos: tuple[Point, ...]
+    utility: float  # team utility rho accumulated so far (as `swarm sim` reports it)
+    defender_ids: tuple[int, ...]  # live defenders, and the task id each executes (-1 idle)
+    defender_task: tuple[int, ...]
 
     def __post_init__(self) -> None:
+        _same_length(self.defender_ids, self.defender_task, "defender tasks")
         _same_length(self.swat_ids, self.swat_pose, "swat")
         _same_length(self.scout_ids, self.scout_pose, "scout")
         _same_length(self.target_ids, self.target_pose, "target")
@@ -165,6 +172,7 @@ class CoalitionPacket:
     round: int  # communication round within the trigger
     sender: int  # world id of the sending robot
     seq: int  # per-sender sequence number, stamped by the radio
+    sent_at: float  # sender's wall clock (Unix seconds) when sent, for latency figures
     cell: Cell  # the sender's cell, the last two chunks of the key it was published on
     position: Point  # the sender's position when it sent, metres
     key: int  # KsPacket fields: fingerprint of the sender's best
@@ -175,7 +183,7 @@ class CoalitionPacket:
     @classmethod
     def from_ks(cls, ks: KsPacket, *, step: int, trigger: int, round: int) -> CoalitionPacket:
         """Wrap a KsPacket; the header is left blank for the radio to stamp."""
-        return cls("", "", step, trigger, round, -1, -1, (0, 0), (0.0, 0.0),
+        return cls("", "", step, trigger, round, -1, -1, 0.0, (0, 0), (0.0, 0.0),
                    ks.key, ks.utility, ks.best, ks.chains)
 
     def ks(self) -> KsPacket:
@@ -189,15 +197,107 @@ class CoalitionPacket:
 
 
 @dataclass(frozen=True, slots=True)
-class StepDone:
-    """A robot's acknowledgement that it has sent its command for `step` (lockstep clock)."""
+class TeamView:
+    """What the defenders know at one step (a `DefenderView`), as the world server
+    publishes it to every agent, plus what each agent needs to take its turn in lockstep.
+
+    In simulation the world server keeps the team's shared knowledge (coverage, detections,
+    the online GMM; `swarm.world.knowledge`) from the live defenders' own sensing, the
+    stand-in for a shared map (docs/runtime.md). Arrays are flattened: `cell_age` row-major
+    over `grid` x `grid` cells with None for a cell never seen. `tasks` is the task id every
+    listed defender executed at the step before (-1 idle), the `previous` of
+    `swarm.tasks.build.problem_from_view`. Built and read by `swarm.protocol.views`.
+    """
+
+    TAG: ClassVar[str] = "view"
+    step: int
+    time: float
+    trigger: int  # index of this step's coordination trigger, -1 when none
+    size: float
+    ids: tuple[int, ...]  # live defenders, world-id order
+    is_scout: tuple[bool, ...]
+    pose: tuple[Pose, ...]
+    speed: tuple[float, ...]
+    tasks: tuple[int, ...]  # per listed defender: its task id at the step before
+    target_ids: tuple[int, ...]
+    target_pos: tuple[Point, ...]
+    target_speed: float
+    region_centers: tuple[Point, ...]
+    region_half: float
+    region_uncertainty: tuple[float, ...]
+    grid: int
+    cell_age: tuple[float | None, ...]
+    cell: float
+    resources: tuple[Point, ...]
+    cluster_means: tuple[Point, ...]
+    cluster_std: tuple[float, ...]
+    cluster_weight: tuple[float, ...]
+    cluster_count: tuple[int, ...]
+
+    def __post_init__(self) -> None:
+        n = len(self.ids)
+        if not (len(self.is_scout) == len(self.pose) == len(self.speed) == len(self.tasks) == n):
+            raise ValueError("defender columns differ in length")
+        _same_length(self.target_ids, self.target_pos, "targets")
+        if len(self.region_centers) != len(self.region_uncertainty):
+            raise ValueError("regions: centres and uncertainties differ in length")
+        if self.grid < 0 or len(self.cell_age) != self.grid * self.grid:
+            raise ValueError(f"cell_age must hold grid^2 = {self.grid ** 2} cells")
+        k = len(self.cluster_means)
+        if not (len(self.cluster_std) == len(self.cluster_weight) == len(self.cluster_count) == k):
+            raise ValueError("cluster columns differ in length")
+
+
+@dataclass(frozen=True, slots=True)
+class RoundGo:
+    """The lockstep clock's call for coalition round `round` of the trigger at `step`.
+
+    Round 0 asks every agent to take its position on the radio (and answer when it is
+    listening); rounds 1.. are KS-COAL rounds; `stop` ends the trigger, and then `tasks`
+    holds what every defender of the view executes (its own task after the last round,
+    -1 idle), the assignment the agents' motion goals are computed from."""
+
+    TAG: ClassVar[str] = "go"
+    step: int
+    trigger: int
+    round: int
+    stop: bool
+    tasks: tuple[int, ...]  # empty unless stop
+
+
+@dataclass(frozen=True, slots=True)
+class RoundDone:
+    """An agent's answer to `RoundGo` (lockstep clock): it has stepped and broadcast.
+
+    key / idle / task are the KS-COAL robot's state after the round, from which the clock
+    tells convergence exactly as the in-process driver does; packets and messages are what
+    it sent, counted per receiving neighbour (as `MemoryNetwork` counts), and `heard` the
+    packets it accepted this round."""
 
     TAG: ClassVar[str] = "done"
     step: int
+    trigger: int
+    round: int
     robot: int
+    key: int
+    idle: bool
+    task: int  # the robot's own task id after the round (-1 idle)
+    packets: int
+    messages: int
+    heard: int
+
+
+@dataclass(frozen=True, slots=True)
+class EpisodeEnd:
+    """The world server's last word: the episode is over (or aborted); agents exit."""
+
+    TAG: ClassVar[str] = "end"
+    step: int
+    reason: str
 
 
 Message = (WorldInfo | RobotObservation | VelocityCommand | WorldState | Detections
-           | CoalitionPacket | StepDone)
+           | CoalitionPacket | TeamView | RoundGo | RoundDone | EpisodeEnd)
 MESSAGE_TYPES: tuple[type[Any], ...] = (WorldInfo, RobotObservation, VelocityCommand,
-                                        WorldState, Detections, CoalitionPacket, StepDone)
+                                        WorldState, Detections, CoalitionPacket, TeamView,
+                                        RoundGo, RoundDone, EpisodeEnd)

@@ -152,3 +152,21 @@ def motion_goals(view: DefenderView, problem: CoalitionProblem, assignment: np.n
         if g is not None:
             goals[idx] = g
     return goals
+
+
+def motion_goal(view: DefenderView, problem: CoalitionProblem, assignment: np.ndarray,
+                cfg: ScenarioCfg, robot: int) -> np.ndarray:
+    """The (2,) goal of one defender (world id `robot`), NaN = hold: what one agent computes.
+
+    Only the robot's own coalition is evaluated, with the same members in the same order
+    as `motion_goals`, so the goal equals that row of `motion_goals` bit for bit."""
+    hit = np.flatnonzero(view.ids == robot)
+    if len(hit) == 0:
+        return np.full(2, np.nan)
+    d = int(hit[0])
+    for task_id, members in _groups(view, problem, np.asarray(assignment)).items():
+        if d in members:
+            idx = np.asarray(members, dtype=np.int64)
+            g = _task_goals(view, problem, task_id, idx, cfg)
+            return np.full(2, np.nan) if g is None else g[members.index(d)]
+    return np.full(2, np.nan)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from collections.abc import Callable, Iterable
 from typing import Protocol
 
@@ -26,7 +27,7 @@ from swarm.transport.base import Counters
 from swarm.transport.memory import MemoryNetwork
 
 # drop reasons a radio adds to the codec's
-RADIO_REASONS = ("not_coalition", "foreign_run", "foreign_team", "out_of_range")
+RADIO_REASONS = ("not_coalition", "foreign_run", "foreign_team", "out_of_range", "overflow")
 
 
 class TransportError(SwarmError):
@@ -80,12 +81,17 @@ class PacketFilter:
         self.echoes = 0  # own packets heard back (Zenoh delivers them); not drops
 
     def accept(self, payloads: Iterable[object], here: Point) -> list[CoalitionPacket]:
-        out = [p for p in (self._one(data, here) for data in payloads) if p is not None]
-        out.sort(key=lambda p: (p.sender, p.seq))
-        self.counters.delivered += len(out)
-        return out
+        out = [p for p in (self.one(data, here) for data in payloads) if p is not None]
+        return self.order(out)
 
-    def _one(self, data: object, here: Point) -> CoalitionPacket | None:
+    def order(self, packets: list[CoalitionPacket]) -> list[CoalitionPacket]:
+        """Accepted packets, counted as delivered, in (sender, seq) order."""
+        packets.sort(key=lambda p: (p.sender, p.seq))
+        self.counters.delivered += len(packets)
+        return packets
+
+    def one(self, data: object, here: Point) -> CoalitionPacket | None:
+        """The packet in `data` if it is accepted, else None (counted)."""
         msg = decode(data, self.drops)
         if msg is None:
             self.counters.dropped += 1
@@ -128,7 +134,8 @@ class Header:
 
     def stamp(self, packet: CoalitionPacket, position: Point) -> tuple[CoalitionPacket, bytes]:
         pkt = dataclasses.replace(packet, run=self.run, team=self.team, sender=self.robot,
-                                  seq=self.seq, cell=self.cell(position), position=position)
+                                  seq=self.seq, sent_at=time.time(), cell=self.cell(position),
+                                  position=position)
         self.seq += 1
         return pkt, encode(pkt)
 

@@ -9,16 +9,20 @@
   current cell and subscribes to the cells around it (simulated radio), re-subscribing
   when it moves; or, with `radio="real"`, to the whole team's key without a range check.
 
-Received samples wait in one zenoh ring channel per subscription (no Python thread, no
-lock on zenoh's network threads); `receive()` drains them, decodes and filters them
-(`PacketFilter`) and orders them by (sender, seq). A ring that overflows loses its oldest
-samples uncounted, as a radio does; size it with `buffer`.
+Received samples are appended, with their arrival time, to one bounded deque by a
+callback on zenoh's network thread (an append is atomic; nothing is decoded there);
+`receive()` drains it, decodes and filters the samples (`PacketFilter`), records each
+accepted packet's latency (arrival minus the sender's `sent_at`: one clock on one host, an
+NTP-disciplined one across hosts) and orders them by (sender, seq). A full deque loses its
+oldest samples, counted as `overflow` drops; size it with `buffer`.
 """
 from __future__ import annotations
 
 import json
 import threading
-from collections.abc import Iterable, Sequence
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any, Self
 
 import zenoh
@@ -112,6 +116,44 @@ def sync(session: zenoh.Session, timeout: float = 2.0) -> bool:
     return False
 
 
+def fetch(session: zenoh.Session, key: str, timeout: float = 2.0) -> bytes | None:
+    """The payload of the first answer to a query on `key`, or None (none, or an error)."""
+    for reply in session.get(key, timeout=timeout):
+        if reply.ok is not None:
+            return bytes(reply.ok.payload.to_bytes())
+    return None
+
+
+def serve(session: zenoh.Session, key: str, payload: bytes) -> Any:
+    """Answer every query on `key` with `payload` (the handle: undeclare it to stop)."""
+    def answer(query: zenoh.Query) -> None:
+        query.reply(key, payload)
+
+    return session.declare_queryable(key, answer)
+
+
+def watch_liveliness(session: zenoh.Session, key: str,
+                     on_change: Callable[[str, bool], None]) -> Any:
+    """Call on_change(token key, alive) for every liveliness token matching `key`: first
+    for those already declared (history), then as tokens appear and disappear (a process
+    that dies loses its token when its link closes)."""
+    def changed(sample: zenoh.Sample) -> None:
+        on_change(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+    return session.liveliness().declare_subscriber(key, changed, history=True)
+
+
+def declare_token(session: zenoh.Session, key: str) -> Any:
+    return session.liveliness().declare_token(key)
+
+
+def publisher(session: zenoh.Session, key: str, reliable: bool = True) -> Any:
+    """A publisher whose puts block rather than drop when a link is congested (`reliable`):
+    the lockstep clock and its agents must not lose a message, or a round stalls."""
+    cc = zenoh.CongestionControl.BLOCK if reliable else zenoh.CongestionControl.DROP
+    return session.declare_publisher(key, congestion_control=cc)
+
+
 class ZenohRadio:
     """One robot's Radio over Zenoh (see the module docstring).
 
@@ -134,7 +176,8 @@ class ZenohRadio:
         self._filter = PacketFilter(run, team, robot, exact, self.counters, self.drops)
         self._lock = threading.Lock()
         self._subs: dict[str, Any] = {}
-        self._spill: list[bytes] = []  # drained from subscriptions dropped on a move
+        self._inq: deque[tuple[float, bytes]] = deque()
+        self.latencies: deque[float] = deque(maxlen=100_000)  # seconds, newest kept
         self._pub: Any = None
         self._pub_key = ""
         self._closed = False
@@ -179,10 +222,22 @@ class ZenohRadio:
     def receive(self) -> list[CoalitionPacket]:
         with self._lock:
             self._check_open()
-            raw, self._spill = self._spill, []
-            for sub in self._subs.values():
-                raw.extend(_drain(sub))
-            return self._filter.accept(raw, self._position)
+            out = []
+            while self._inq:
+                arrived, data = self._inq.popleft()
+                pkt = self._filter.one(data, self._position)
+                if pkt is not None:
+                    out.append(pkt)
+                    self.latencies.append(arrived - pkt.sent_at)
+            return self._filter.order(out)
+
+    def _arrive(self, sample: Any) -> None:
+        """zenoh's network thread: keep the bytes and the arrival time, nothing more."""
+        if len(self._inq) >= self.buffer:
+            self._inq.popleft()
+            self.drops.add("overflow")
+            self.counters.dropped += 1
+        self._inq.append((time.time(), sample.payload.to_bytes()))
 
     def move(self, position: Iterable[float]) -> None:
         with self._lock:
@@ -227,27 +282,17 @@ class ZenohRadio:
 
     def _retune(self) -> None:
         """Publish on the current cell; subscribe to the new cells before dropping the old
-        ones, keeping what the old ones had received, so a move loses nothing queued."""
+        ones (what they delivered is already queued), so a move loses nothing queued."""
         h = self._header
         key = keys.coal(h.run, h.team, h.cell(self._position))
         if key != self._pub_key:
-            old, self._pub = self._pub, self.session.declare_publisher(key)
+            old, self._pub = self._pub, publisher(self.session, key)
             self._pub_key = key
             if old is not None:
                 old.undeclare()
         wanted = self._wanted()
         for k in wanted:
             if k not in self._subs:
-                self._subs[k] = self.session.declare_subscriber(
-                    k, zenoh.handlers.RingChannel(self.buffer))
+                self._subs[k] = self.session.declare_subscriber(k, self._arrive)
         for k in set(self._subs) - set(wanted):
-            sub = self._subs.pop(k)
-            self._spill.extend(_drain(sub))
-            sub.undeclare()
-
-
-def _drain(sub: Any) -> list[bytes]:
-    out = []
-    while (sample := sub.try_recv()) is not None:
-        out.append(sample.payload.to_bytes())
-    return out
+            self._subs.pop(k).undeclare()

@@ -28,12 +28,12 @@ CHAINS = ((((0, 1), (3, 2)), 2, 0.5), ((), 1, 0.0))
 
 
 def packet(rnd: int = 0, best: tuple[int, ...] | None = (1, -1, 2)) -> CoalitionPacket:
-    return CoalitionPacket("", "", 7, 1, rnd, -1, -1, (0, 0), (0.0, 0.0), 12345, 0.75,
+    return CoalitionPacket("", "", 7, 1, rnd, -1, -1, 0.0, (0, 0), (0.0, 0.0), 12345, 0.75,
                            best, CHAINS)
 
 
 def foreign(run: str, team: str, position: Point) -> bytes:
-    pkt = CoalitionPacket(run, team, 7, 1, 0, 99, 0, keys.cell_of(position, RANGE), position,
+    pkt = CoalitionPacket(run, team, 7, 1, 0, 99, 0, 0.0, keys.cell_of(position, RANGE), position,
                           1, 0.1, None, ())
     return encode(pkt)
 
@@ -183,7 +183,7 @@ def test_malformed_bytes_on_a_coal_key_are_dropped_and_counted(fabric):
     tx = fabric.radio(1, (12.0, 10.0))
     fabric.settle()
     info = WorldInfo(RUN, "default", 1, "lockstep", "sim", 100.0, 1.0, 200, 20.0, (0,), (1,),
-                     (2,))
+                     (2,), "ks2", 0, "{}")
     for junk in (b"\xc1", b"not msgpack at all", os.urandom(64), encode(info), b""):
         fabric.inject(junk, (11.0, 11.0))
     fabric.deliver()

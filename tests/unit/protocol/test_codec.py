@@ -19,7 +19,10 @@ from swarm.protocol.messages import (
     CoalitionPacket,
     Detections,
     RobotObservation,
-    StepDone,
+    EpisodeEnd,
+    RoundDone,
+    RoundGo,
+    TeamView,
     VelocityCommand,
     WorldInfo,
     WorldState,
@@ -43,40 +46,61 @@ def placed(item: st.SearchStrategy) -> st.SearchStrategy:
         lambda rows: (tuple(r[0] for r in rows), tuple(r[1] for r in rows)))
 
 
-infos = st.builds(lambda run, sc, seed, clock, radio, size, dt, steps, rr, a, b, c: WorldInfo(
-    run, sc, seed, clock, radio, size, dt, steps, rr, a, b, c), names, st.text(max_size=20),
-    ints, st.sampled_from(["lockstep", "realtime"]), st.sampled_from(["sim", "real"]), reals,
-    reals, ids, reals, *[st.lists(ids, max_size=5).map(tuple)] * 3)
+infos = st.builds(WorldInfo, names, st.text(max_size=20),
+                  ints, st.sampled_from(["lockstep", "realtime"]), st.sampled_from(["sim", "real"]),
+                  reals, reals, ids, reals, *[st.lists(ids, max_size=5).map(tuple)] * 3, names,
+                  ids, st.text(max_size=40))
 observations = st.builds(lambda s, t, r, p, tg, rs: RobotObservation(s, t, r, p, *tg, *rs),
                          ids, reals, ids, poses, placed(points), placed(points))
 commands = st.builds(VelocityCommand, ids, ids, reals, reals, st.integers(-1, 100))
-states = st.builds(lambda s, t, c, k, p, sc, a, b, c2, r: WorldState(s, t, c, k, p, sc, *a, *b,
-                                                                     *c2, *r),
-                   ids, reals, ids, ids, ids, ints, placed(poses), placed(poses),
-                   placed(poses), placed(points))
+states = st.builds(lambda s, t, c, k, p, sc, a, b, c2, r, u, dt: WorldState(
+    s, t, c, k, p, sc, *a, *b, *c2, *r, u, *dt), ids, reals, ids, ids, ids, ints, placed(poses),
+    placed(poses), placed(poses), placed(points), reals, placed(st.integers(-1, 2000)))
 detections = st.builds(lambda s, r, tg, rs: Detections(s, r, *tg, *rs), ids, ids,
                        placed(points), placed(points))
 deltas = st.lists(st.tuples(ids, st.integers(-1, 50)), max_size=4).map(tuple)
 chains = st.lists(st.tuples(deltas, st.integers(0, 4), reals), max_size=5).map(tuple)
-packets = st.builds(CoalitionPacket, names, names, ids, ids, ids, ids, ids,
+packets = st.builds(CoalitionPacket, names, names, ids, ids, ids, ids, ids, reals,
                     st.tuples(ints, ints), points, st.integers(0, 2**63 - 1), reals,
                     st.none() | st.lists(st.integers(-1, 50), max_size=8).map(tuple), chains)
-dones = st.builds(StepDone, ids, ids)
-ANY_MESSAGE = st.one_of(infos, observations, commands, states, detections, packets, dones)
+dones = st.builds(RoundDone, ids, ids, ids, ids, st.integers(0, 2**63 - 1), st.booleans(),
+                  st.integers(-1, 2000), ids, ids, ids)
+gos = st.builds(RoundGo, ids, ids, ids, st.booleans(),
+                st.lists(st.integers(-1, 2000), max_size=6).map(tuple))
+ends = st.builds(EpisodeEnd, ids, st.text(max_size=20))
+
+
+def _view(n: int, t: int, g: int, k: int) -> TeamView:
+    return TeamView(4, 4.0, -1 if n % 2 else 1, 100.0, tuple(range(n)),
+                    tuple(i % 3 == 0 for i in range(n)), ((1.0, 2.0, 0.5),) * n, (1.0,) * n,
+                    tuple(range(-1, n - 1)), tuple(range(t)), ((3.0, 4.0),) * t, 0.9,
+                    ((16.5, 16.5),), 16.5, (0.25,), g, tuple(None if i % 2 else 1.5
+                                                             for i in range(g * g)),
+                    5.0, ((7.0, 8.0),), ((9.0, 9.5),) * k, (0.75,) * k, (1.0 / max(k, 1),) * k,
+                    (2,) * k)
+
+
+views = st.builds(_view, st.integers(0, 6), st.integers(0, 4), st.integers(0, 3),
+                  st.integers(0, 3))
+ANY_MESSAGE = st.one_of(infos, observations, commands, states, detections, packets, dones, gos,
+                        ends, views)
 
 
 def sample(tag: str):
     return {
         "info": WorldInfo("r1", "default", 7, "lockstep", "sim", 100.0, 1.0, 200, 20.0,
-                          (0, 1), (2,), (3, 4)),
+                          (0, 1), (2,), (3, 4), "ks2", 0, '{"name": "default"}'),
         "obs": RobotObservation(3, 3.0, 1, (1.0, 2.0, 0.5), (3,), ((4.0, 5.0),), (), ()),
         "cmd": VelocityCommand(3, 1, 0.8, -0.2, 2),
         "state": WorldState(3, 3.0, 1, 0, 5, 1, (0,), ((1.0, 1.0, 0.0),), (), (), (), (),
-                            (9,), ((5.0, 5.0),)),
+                            (9,), ((5.0, 5.0),), 2.5, (0,), (1002,)),
         "det": Detections(3, 2, (3,), ((4.0, 5.0),), (9, 10), ((1.0, 1.0), (2.0, 2.0))),
-        "coal": CoalitionPacket("r1", "swat", 5, 1, 2, 0, 4, (2, 3), (45.0, 61.0), 2**62, 0.4,
+        "coal": CoalitionPacket("r1", "swat", 5, 1, 2, 0, 4, 1.7e9, (2, 3), (45.0, 61.0), 2**62, 0.4,
                                 (1, -1), ((((0, 1),), 2, 0.25),)),
-        "done": StepDone(3, 1),
+        "view": _view(3, 2, 2, 1),
+        "go": RoundGo(3, 0, 2, True, (1002, -1, 4)),
+        "done": RoundDone(3, 0, 1, 4, 2**40, True, 1002, 3, 6, 2),
+        "end": EpisodeEnd(200, "finished"),
     }[tag]
 
 
@@ -98,12 +122,12 @@ def test_round_trip_of_generated_messages(msg):
 
 def test_tags_are_unique_and_stable():
     assert [c.TAG for c in MESSAGE_TYPES] == ["info", "obs", "cmd", "state", "det", "coal",
-                                              "done"]
+                                              "view", "go", "done", "end"]
 
 
 def test_payload_carries_the_schema_version_and_the_tag():
-    version, tag, fields = msgpack.unpackb(encode(sample("done")))
-    assert (version, tag, fields) == (SCHEMA, "done", [3, 1])
+    version, tag, fields = msgpack.unpackb(encode(sample("end")))
+    assert (version, tag, fields) == (SCHEMA, "end", [200, "finished"])
 
 
 def test_coalition_packet_wraps_a_ks_packet():
@@ -192,13 +216,14 @@ def test_wrong_field_count():
     (5, "zero"),  # sender: str for int
     (5, 1.0),  # sender: float for int
     (5, True),  # sender: bool for int
-    (7, [1]),  # cell: one int for a pair
-    (7, [1, 2, 3]),
-    (8, [1.0, "x"]),  # position
-    (10, "0.5"),  # utility: str for float
-    (11, [1, 2.5]),  # best: float task
-    (11, 3),  # best: int for a tuple
-    (12, [[[[0, 1]], 2]]),  # chain without its gain
+    (7, "now"),  # sent_at: str for float
+    (8, [1]),  # cell: one int for a pair
+    (8, [1, 2, 3]),
+    (9, [1.0, "x"]),  # position
+    (11, "0.5"),  # utility: str for float
+    (12, [1, 2.5]),  # best: float task
+    (12, 3),  # best: int for a tuple
+    (13, [[[[0, 1]], 2]]),  # chain without its gain
     (0, b"r1"),  # run: bin for str
 ])
 def test_wrong_field_types(index, value):
@@ -230,7 +255,7 @@ def test_oversized_payloads_are_dropped_before_unpacking():
     big = sample("done")
     with pytest.raises(ValueError, match="limit"):
         encode(WorldState(0, 0.0, 0, 0, 0, 0, (), (), (), (), (), (), tuple(range(200_000)),
-                          ((0.0, 0.0),) * 200_000))
+                          ((0.0, 0.0),) * 200_000, 0.0, (), ()))
     assert decode(encode(big)) == big
 
 
@@ -251,8 +276,8 @@ def test_decode_counts_in_the_module_counter_by_default():
 
 
 def test_encode_refuses_what_would_not_decode():
-    with pytest.raises(ValueError, match="robot"):
-        encode(StepDone(1, np.int64(3)))
+    with pytest.raises(ValueError, match="step"):
+        encode(EpisodeEnd(np.int64(3), "x"))
     with pytest.raises(ValueError, match="not a wire message"):
         encode(KsPacket(1, 0.0, None, ()))  # type: ignore[arg-type]
 
@@ -264,8 +289,15 @@ def test_builders_produce_the_documented_keys():
     assert keys.observation("r1", "swat", 3) == "swarm/r1/obs/swat/3"
     assert keys.command("r1", "scout", 12) == "swarm/r1/cmd/scout/12"
     assert keys.commands("r1") == "swarm/r1/cmd/**"
-    assert keys.step_done("r1", "swat", 3) == "swarm/r1/done/swat/3"
-    assert keys.steps_done("r1") == "swarm/r1/done/**"
+    assert keys.round_done("r1", "swat", 3) == "swarm/r1/done/swat/3"
+    assert keys.rounds_done("r1") == "swarm/r1/done/**"
+    assert keys.team_view("r1", "scout") == "swarm/r1/view/scout"
+    assert keys.round_go("r1", "swat") == "swarm/r1/go/swat"
+    assert keys.episode_end("r1") == "swarm/r1/end"
+    assert keys.alive_team("r1", "swat") == "swarm/r1/alive/swat/*"
+    assert keys.alive_robot("swarm/r1/alive/swat/3") == ("swat", 3)
+    assert keys.alive_robot("swarm/r1/alive/swat/x") is None
+    assert keys.alive_robot("swarm/r1/cmd/swat/3") is None
     assert keys.coal("r1", "swat", (2, -1)) == "swarm/r1/coal/swat/2/-1"
     assert keys.coal_team("r1", "swat") == "swarm/r1/coal/swat/**"
     assert keys.detections("r1", 101) == "swarm/r1/det/101"

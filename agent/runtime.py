@@ -1,0 +1,377 @@
+"""One robot as a process: perception -> task list -> coalition rounds over Zenoh -> motion.
+
+An `Agent` is a Zenoh client of its host's router. It learns the run from the world
+server's `WorldInfo` (scenario, algorithm, clock), declares its liveliness token, and then
+follows the team's shared view (`TeamView`) step by step:
+
+1. perception: the view of the step (the world server's stand-in for a shared map);
+2. task list: `problem_from_view`, the very problem `swarm sim` builds;
+3. coalition: at a trigger, its own `KsCoalRobot` (built as `solve` builds it), stepped one
+   round at a time over its `ZenohRadio`. With `--clock lockstep` the world server calls
+   the rounds (`RoundGo`) and the agent answers each (`RoundDone`), so the inbox of round r
+   is exactly what its radio neighbours sent in round r - 1, as in-process. With
+   `--clock realtime` the agent paces the rounds on its own wall clock;
+4. motion: its own goal (`motion_goal`) and unicycle command, sent to the world server.
+
+No torch here (DESIGN section 6: memory); numpy runs single-threaded (`swarm up` sets the
+thread variables; set them yourself when you start agents by hand). Malformed or foreign
+packets are dropped and counted by the codec and the radio, never raised.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import queue
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from swarm.coalition.ks_coal import KsCoalRobot, message_count
+from swarm.coalition.runner import ks_robot
+from swarm.config import ScenarioCfg, scenario_from_json
+from swarm.episode import trigger_seed
+from swarm.errors import SwarmError
+from swarm.model.problem import IDLE, CoalitionProblem
+from swarm.model.team import TeamUtility
+from swarm.protocol import keys
+from swarm.protocol.codec import DropCounter, decode, encode
+from swarm.protocol.messages import (
+    CoalitionPacket,
+    EpisodeEnd,
+    RoundDone,
+    RoundGo,
+    TeamView,
+    VelocityCommand,
+    WorldInfo,
+)
+from swarm.protocol.views import from_wire, tasks_of
+from swarm.tasks.build import problem_from_view
+from swarm.tasks.motion import motion_goal
+from swarm.transport.base import Envelope
+from swarm.transport.zenoh import ZenohRadio, client_session, declare_token, fetch, publisher
+from swarm.world.kinematics import goto
+from swarm.world.view import DefenderView
+
+log = logging.getLogger("agent")
+
+
+@dataclass
+class AgentStats:
+    """What one agent counted over its run (written as JSON with `--stats-dir`)."""
+
+    robot: int
+    team: str = ""
+    steps: int = 0
+    triggers: int = 0
+    rounds: int = 0
+    packets_sent: int = 0
+    packets_heard: int = 0
+    stale_packets: int = 0  # of a finished round or trigger: arrived too late to be read
+    not_neighbour: int = 0  # heard from a robot the problem's radio graph does not link
+    control_drops: int = 0  # control messages that failed to decode
+    radio_drops: dict[str, int] = field(default_factory=dict)
+    latency_s: list[float] = field(default_factory=list)
+    step_wall_s: float = 0.0  # busy time: view to command, summed
+
+
+@dataclass
+class _Trigger:
+    """One coordination in progress."""
+
+    view: TeamView
+    problem: CoalitionProblem
+    index: int  # this robot's problem index
+    robot: KsCoalRobot
+    neighbours: frozenset[int]
+    early: list[CoalitionPacket] = field(default_factory=list)  # of a later round
+
+
+class Agent:
+    """One defender robot (world id `robot`) of run `run`, a client of `connect`."""
+
+    def __init__(self, robot: int, connect: list[str], run: str, *,
+                 timeout: float = 60.0) -> None:
+        self.robot, self.run, self.timeout = robot, keys.check_name(run, "run id"), timeout
+        self.session = client_session(connect)
+        self._q: queue.Queue[bytes] = queue.Queue()
+        self.drops = DropCounter()
+        self.info = self._world_info()
+        self.cfg: ScenarioCfg = scenario_from_json(self.info.config)
+        if robot in self.info.swat_ids:
+            self.team, comm = "swat", self.cfg.swat
+        elif robot in self.info.scout_ids:
+            self.team, comm = "scout", self.cfg.scout
+        else:
+            self.session.close()
+            raise SwarmError(f"robot {robot} is not a defender of run {run!r} (SWAT "
+                             f"{_span(self.info.swat_ids)}, SCOUT {_span(self.info.scout_ids)})")
+        self.turn = comm.turn_rate
+        self.stats = AgentStats(robot, self.team)
+        self.radio = ZenohRadio(self.session, run=run, team=self.team, robot=robot,
+                                position=(0.0, 0.0), radio_range=comm.comm_range,
+                                radio=self.info.radio)
+        self._subs = [self.session.declare_subscriber(k, self._arrive)
+                      for k in (keys.team_view(run, self.team), keys.round_go(run, self.team),
+                                keys.episode_end(run))]
+        self._cmd = publisher(self.session, keys.command(run, self.team, robot))
+        self._done = publisher(self.session, keys.round_done(run, self.team, robot))
+        self.radio.sync()  # the router has our subscriptions before anyone sees us alive
+        self._token = declare_token(self.session, keys.alive(run, self.team, robot))
+        self.view: DefenderView | None = None
+        self.msg: TeamView | None = None
+        self.problem: CoalitionProblem | None = None
+        self.trigger: _Trigger | None = None
+        self._goes: list[RoundGo] = []  # a RoundGo that overtook its view
+
+    # ------------------------------------------------------------------ set-up
+    def _world_info(self) -> WorldInfo:
+        deadline = time.monotonic() + self.timeout
+        while True:
+            msg = fetch(self.session, keys.world_info(self.run), timeout=1.0)
+            info = None if msg is None else decode(msg, self.drops)
+            if isinstance(info, WorldInfo):
+                return info
+            if time.monotonic() > deadline:
+                self.session.close()
+                raise SwarmError(f"no world server answered for run {self.run!r} within "
+                                 f"{self.timeout:.0f} s (is `python -m world_server` running?)")
+            time.sleep(0.2)
+
+    def _arrive(self, sample: Any) -> None:
+        self._q.put(sample.payload.to_bytes())
+
+    # ------------------------------------------------------------------ main loop
+    def run_forever(self) -> str:
+        """Follow the episode until the world server ends it; the reason it ended."""
+        while True:
+            try:
+                data = self._q.get(timeout=self.timeout)
+            except queue.Empty:
+                log.warning("robot %d: nothing from the world server for %.0f s; leaving",
+                            self.robot, self.timeout)
+                return "timeout"
+            msg = decode(data, self.drops)
+            if msg is None:
+                self.stats.control_drops += 1
+            elif isinstance(msg, EpisodeEnd):
+                return msg.reason
+            elif isinstance(msg, TeamView):
+                self._on_view(msg)
+            elif isinstance(msg, RoundGo):
+                self._goes.append(msg)
+            self._run_goes()
+
+    def _on_view(self, msg: TeamView) -> None:
+        t0 = time.perf_counter()
+        if msg.step < (self.msg.step if self.msg is not None else -1):
+            return  # an old view overtaken by a newer one
+        self.msg, self.view = msg, from_wire(msg)
+        self.trigger = None
+        self._goes = [g for g in self._goes if g.step >= msg.step]
+        self.stats.steps += 1
+        if self.robot not in msg.ids:
+            self.problem = None  # not (or no longer) a member of the team's problem
+            return
+        self.problem = problem_from_view(self.view, self.cfg, previous=tasks_of(msg))
+        index = msg.ids.index(self.robot)
+        self.radio.move(msg.pose[index][:2])
+        if msg.trigger < 0:
+            self._command(self.problem.initial)
+        elif self.info.clock == "lockstep":
+            self._start_trigger()
+        else:
+            self._realtime_trigger()
+        self.stats.step_wall_s += time.perf_counter() - t0
+
+    def _start_trigger(self) -> None:
+        assert self.msg is not None and self.problem is not None
+        p = self.problem
+        index = [r.id for r in p.robots].index(self.robot)
+        team = TeamUtility(p)
+        rb = ks_robot(p, index, self.info.algo, self.info.k or None,
+                      trigger_seed(self.info.seed, self.msg.step), self.cfg.coordination.chain_budget,
+                      team)
+        self.trigger = _Trigger(self.msg, p, index, rb, frozenset(p.neighbors[index]))
+        self.stats.triggers += 1
+
+    # ------------------------------------------------------------------ lockstep rounds
+    def _run_goes(self) -> None:
+        while self._goes and self.msg is not None:
+            go = self._goes[0]
+            if go.step > self.msg.step:
+                return  # wait for its view
+            self._goes.pop(0)
+            if go.step < self.msg.step or self.trigger is None \
+                    or go.trigger != self.msg.trigger:
+                continue
+            t0 = time.perf_counter()
+            if go.stop:
+                self._finish(go)
+            elif go.round == 0:
+                self.radio.sync()  # listening on the cells of our new position
+                self._answer(go, 0, 0)
+            else:
+                self._round(go)
+            self.stats.step_wall_s += time.perf_counter() - t0
+
+    def _round(self, go: RoundGo) -> None:
+        tr = self.trigger
+        assert tr is not None
+        inbox = self._inbox(tr, go.round)
+        pkt = tr.robot.step(inbox)
+        packets = messages = 0
+        if pkt is not None:
+            self.radio.broadcast(CoalitionPacket.from_ks(pkt, step=go.step, trigger=go.trigger,
+                                                         round=go.round))
+            packets = len(tr.neighbours)
+            messages = message_count(pkt) * packets
+        self.stats.rounds += 1
+        self.stats.packets_sent += packets
+        self._answer(go, packets, messages, heard=len(inbox))
+
+    def _inbox(self, tr: _Trigger, rnd: int) -> list[Envelope]:
+        """The packets of round rnd - 1 of this trigger, in (sender, seq) order; those of
+        later rounds wait; older ones are stale."""
+        got = tr.early + self.radio.receive()
+        tr.early = []
+        now: list[CoalitionPacket] = []
+        for p in got:
+            if p.trigger != tr.view.trigger or p.step != tr.view.step or p.round < rnd - 1:
+                self.stats.stale_packets += 1
+            elif p.round >= rnd:
+                tr.early.append(p)
+            else:
+                now.append(p)
+        return self._envelopes(tr, now)
+
+    def _envelopes(self, tr: _Trigger, packets: list[CoalitionPacket]) -> list[Envelope]:
+        index = {r.id: i for i, r in enumerate(tr.problem.robots)}
+        out = []
+        for p in sorted(packets, key=lambda q: (q.sender, q.seq)):
+            i = index.get(p.sender)
+            if i is None or (self.info.radio == "sim" and i not in tr.neighbours):
+                self.stats.not_neighbour += 1
+                continue
+            out.append(Envelope(i, p.ks(), p.messages))
+        self.stats.packets_heard += len(out)
+        return out
+
+    def _answer(self, go: RoundGo, packets: int, messages: int, heard: int = 0) -> None:
+        tr = self.trigger
+        assert tr is not None
+        rb = tr.robot
+        task = IDLE if rb.own_task == IDLE else tr.problem.tasks[rb.own_task].id
+        self._done.put(encode(RoundDone(go.step, go.trigger, go.round, self.robot, rb.key,
+                                        rb.idle, task, packets, messages, heard)))
+
+    def _finish(self, go: RoundGo) -> None:
+        tr = self.trigger
+        assert tr is not None and self.msg is not None
+        by_id = {t.id: j for j, t in enumerate(tr.problem.tasks)}
+        own = dict(zip(self.msg.ids, go.tasks))
+        assign = np.array([by_id.get(own.get(r.id, IDLE), IDLE) for r in tr.problem.robots],
+                          dtype=np.int64)
+        self.trigger = None
+        self._command(assign)
+
+    # ------------------------------------------------------------------ realtime rounds
+    def _realtime_trigger(self) -> None:
+        """Rounds paced by this robot's wall clock; motion from its own best (there is no
+        clock to tell it what the others executed)."""
+        self._start_trigger()
+        tr = self.trigger
+        assert tr is not None and self.msg is not None
+        rounds = self.cfg.coordination.rounds
+        period = min(0.05, 0.5 * self.cfg.world.dt / max(rounds, 1))
+        start = time.monotonic()
+        for r in range(1, rounds + 1):
+            time.sleep(max(0.0, start + r * period - time.monotonic()))
+            got = tr.early + self.radio.receive()
+            tr.early = [p for p in got if p.step == tr.view.step and p.round >= r]
+            now = [p for p in got if p.step == tr.view.step and p.trigger == tr.view.trigger
+                   and p.round < r]
+            self.stats.stale_packets += len(got) - len(now) - len(tr.early)
+            pkt = tr.robot.step(self._envelopes(tr, now))
+            if pkt is not None:
+                self.radio.broadcast(CoalitionPacket.from_ks(
+                    pkt, step=tr.view.step, trigger=tr.view.trigger, round=r))
+                self.stats.packets_sent += len(tr.neighbours)
+            self.stats.rounds += 1
+        self.trigger = None
+        self._command(tr.robot.best)
+
+    # ------------------------------------------------------------------ motion
+    def _command(self, assign: np.ndarray) -> None:
+        view, p, msg = self.view, self.problem, self.msg
+        assert view is not None and p is not None and msg is not None
+        d = msg.ids.index(self.robot)
+        goal = motion_goal(view, p, assign, self.cfg, self.robot)
+        cmd = goto(view.pose[d:d + 1], goal[None], view.speed[d:d + 1],
+                   np.array([self.turn]), dt=self.cfg.world.dt)[0]
+        i = [r.id for r in p.robots].index(self.robot)
+        task = IDLE if assign[i] == IDLE else p.tasks[int(assign[i])].id
+        self._cmd.put(encode(VelocityCommand(msg.step, self.robot, float(cmd[0]),
+                                             float(cmd[1]), int(task))))
+
+    # ------------------------------------------------------------------ end
+    def close(self) -> None:
+        if self.session.is_closed():
+            return
+        self.stats.radio_drops = self.radio.drops.as_dict()
+        self.stats.latency_s = list(self.radio.latencies)
+        try:
+            self._token.undeclare()
+            for s in self._subs:
+                s.undeclare()
+            self.radio.close()
+        finally:
+            self.session.close()
+
+
+def _span(ids: tuple[int, ...]) -> str:
+    return f"{min(ids)}..{max(ids)}" if ids else "none"
+
+
+def single_threaded() -> None:
+    """numpy's BLAS starts a thread pool per process unless told not to (DESIGN section 6);
+    effective only before numpy is first imported, so `swarm up` sets it for its children."""
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
+def main_process(robot: int, connect: list[str], run: str, timeout: float = 60.0,
+                 stats_dir: str | None = None, log_file: str | None = None) -> int:
+    """The body of one agent process (`python -m agent` and `swarm up` both call it)."""
+    if log_file is not None:
+        fd = os.open(log_file, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+        os.dup2(fd, 2)
+        os.close(fd)
+    logging.basicConfig(level=logging.INFO, format=f"agent {robot}: %(message)s", force=True)
+    try:
+        agent = Agent(robot, connect, run, timeout=timeout)
+    except SwarmError as e:
+        log.error("%s", e)
+        return 2
+    try:
+        reason = agent.run_forever()
+        log.info("episode ended (%s) after %d steps", reason, agent.stats.steps)
+    except KeyboardInterrupt:
+        reason = "interrupted"
+    finally:
+        agent.close()
+        if stats_dir is not None:
+            _write_stats(agent.stats, stats_dir)
+    return 0 if reason in ("finished", "interrupted") else 1
+
+
+def _write_stats(stats: AgentStats, stats_dir: str) -> None:
+    path = os.path.join(stats_dir, f"agent-{stats.robot}.json")
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump({k: (v if not isinstance(v, float) or math.isfinite(v) else None)
+                   for k, v in stats.__dict__.items()}, f)
+    os.replace(tmp, path)

@@ -1,0 +1,66 @@
+"""`python -m world_server`: the world server on its own (`swarm up` starts one too)."""
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from swarm.config import load_scenario
+from swarm.errors import SwarmError
+from swarm.protocol.messages import CLOCKS, RADIOS
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m world_server",
+                                description="serve one simulated episode to the agents of a run")
+    p.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the Zenoh router")
+    p.add_argument("--run", default="swarm", help="run id: the keys are swarm/<run>/...")
+    p.add_argument("--scenario", default="default", help="a shipped scenario name or a path")
+    p.add_argument("--robots", type=int, default=None,
+                   help="scale the scenario's team mix to this many robots in all")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int, default=None, help="default: the scenario's")
+    p.add_argument("--clock", choices=CLOCKS, default="lockstep")
+    p.add_argument("--radio", choices=RADIOS, default="sim")
+    p.add_argument("--algo", default="ks2", help="coalition algorithm of the agents (KS family)")
+    p.add_argument("--k", type=int, default=None, help="chain budget for --algo ks")
+    p.add_argument("--deadline", type=float, default=10.0,
+                   help="seconds to wait for an agent's answer before going on without it")
+    p.add_argument("--join-timeout", type=float, default=60.0,
+                   help="seconds to wait for every agent before the first step")
+    p.add_argument("--summary", default=None, help="write the episode summary (JSON) here")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="world server: %(message)s")
+    from world_server.server import WorldServer, write_summary
+
+    try:
+        cfg = load_scenario(args.scenario)
+        if args.robots is not None:
+            cfg = cfg.scaled(args.robots)
+        server = WorldServer(cfg, args.seed, run=args.run, connect=[args.connect],
+                             steps=args.steps, clock=args.clock, radio=args.radio,
+                             algo=args.algo, k=args.k, deadline=args.deadline,
+                             join_timeout=args.join_timeout)
+    except SwarmError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    try:
+        res = server.run_episode()
+        if args.summary:
+            write_summary(server, args.summary)
+        logging.getLogger("world_server").info(
+            "episode finished: captures %d, taken %d, score %d, utility %.2f",
+            res.captures, res.taken, res.score, res.utility)
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        server.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
