@@ -57,6 +57,7 @@ from swarm.world.kinematics import goto
 from swarm.world.view import DefenderView
 
 log = logging.getLogger("agent")
+PACKET_WAIT = 2.0  # seconds a round waits for an announced neighbour's packet
 
 
 @dataclass
@@ -71,6 +72,7 @@ class AgentStats:
     packets_sent: int = 0
     packets_heard: int = 0
     stale_packets: int = 0  # of a finished round or trigger: arrived too late to be read
+    missing_packets: int = 0  # announced by the clock, not heard within PACKET_WAIT
     not_neighbour: int = 0  # heard from a robot the problem's radio graph does not link
     control_drops: int = 0  # control messages that failed to decode
     radio_drops: dict[str, int] = field(default_factory=dict)
@@ -221,7 +223,7 @@ class Agent:
     def _round(self, go: RoundGo) -> None:
         tr = self.trigger
         assert tr is not None
-        inbox = self._inbox(tr, go.round)
+        inbox = self._inbox(tr, go.round, set(go.senders))
         pkt = tr.robot.step(inbox)
         packets = messages = 0
         if pkt is not None:
@@ -231,21 +233,42 @@ class Agent:
             messages = message_count(pkt) * packets
         self.stats.rounds += 1
         self.stats.packets_sent += packets
-        self._answer(go, packets, messages, heard=len(inbox))
+        self._answer(go, packets, messages, heard=len(inbox), sent=pkt is not None)
 
-    def _inbox(self, tr: _Trigger, rnd: int) -> list[Envelope]:
+    def _inbox(self, tr: _Trigger, rnd: int, senders: set[int]) -> list[Envelope]:
         """The packets of round rnd - 1 of this trigger, in (sender, seq) order; those of
-        later rounds wait; older ones are stale."""
+        later rounds wait; older ones are stale.
+
+        `senders` (from the clock) broadcast in round rnd - 1: the packets of those that
+        are our radio neighbours are awaited, up to `PACKET_WAIT` seconds. Zenoh keeps
+        each link in order, but a packet and the clock's call travel different routes
+        (sender -> router -> us, and sender -> router -> world server -> router -> us), so
+        the call can overtake the packet."""
+        index = {r.id: i for i, r in enumerate(tr.problem.robots)}
+        expect = {s for s in senders if s != self.robot and index.get(s) in tr.neighbours} \
+            if self.info.radio == "sim" else set()
+        now: list[CoalitionPacket] = []
         got = tr.early + self.radio.receive()
         tr.early = []
-        now: list[CoalitionPacket] = []
-        for p in got:
-            if p.trigger != tr.view.trigger or p.step != tr.view.step or p.round < rnd - 1:
-                self.stats.stale_packets += 1
-            elif p.round >= rnd:
-                tr.early.append(p)
-            else:
-                now.append(p)
+        end = time.monotonic() + PACKET_WAIT
+        while True:
+            for p in got:
+                if p.trigger != tr.view.trigger or p.step != tr.view.step or p.round < rnd - 1:
+                    self.stats.stale_packets += 1
+                elif p.round >= rnd:
+                    tr.early.append(p)
+                else:
+                    now.append(p)
+                    expect.discard(p.sender)
+            left = end - time.monotonic()
+            if not expect or left <= 0:
+                break
+            self.radio.wait(min(left, 0.05))
+            got = self.radio.receive()
+        if expect:
+            self.stats.missing_packets += len(expect)
+            log.warning("step %d round %d: no packet from neighbours %s within %.1f s",
+                        tr.view.step, rnd, sorted(expect), PACKET_WAIT)
         return self._envelopes(tr, now)
 
     def _envelopes(self, tr: _Trigger, packets: list[CoalitionPacket]) -> list[Envelope]:
@@ -260,13 +283,15 @@ class Agent:
         self.stats.packets_heard += len(out)
         return out
 
-    def _answer(self, go: RoundGo, packets: int, messages: int, heard: int = 0) -> None:
+    def _answer(self, go: RoundGo, packets: int, messages: int, heard: int = 0,
+                sent: bool = False) -> None:
         tr = self.trigger
         assert tr is not None
         rb = tr.robot
         task = IDLE if rb.own_task == IDLE else tr.problem.tasks[rb.own_task].id
         self._done.put(encode(RoundDone(go.step, go.trigger, go.round, self.robot, rb.key,
-                                        rb.idle, task, packets, messages, heard)))
+                                        rb.idle, task, sent, packets, messages,
+                                        heard)))
 
     def _finish(self, go: RoundGo) -> None:
         tr = self.trigger

@@ -280,13 +280,15 @@ class WorldServer:
             return lambda m: m.robot if isinstance(m, RoundDone) and m.step == step \
                 and m.trigger == trigger and m.round == rnd else None
 
-        self._go(RoundGo(step, trigger, 0, False, ()))
+        self._go(RoundGo(step, trigger, 0, False, (), ()))
         self._wait(members, done(0), "radio ready")
         rounds, converged = 0, False
+        senders: tuple[int, ...] = ()
         for rnd in range(1, self.cfg.coordination.rounds + 1):
-            self._go(RoundGo(step, trigger, rnd, False, ()))
+            self._go(RoundGo(step, trigger, rnd, False, (), senders))
             got = self._wait(members, done(rnd), f"round {rnd}")
             rounds = rnd
+            senders = tuple(sorted(r for r, m in got.items() if m.sent))
             sent = 0
             for robot, m in got.items():
                 res.messages += m.messages
@@ -301,7 +303,7 @@ class WorldServer:
         assign = np.array([own[r.id] for r in problem.robots], dtype=np.int64)
         self._go(RoundGo(step, trigger, rounds, True,
                          tuple(IDLE if a == IDLE else problem.tasks[a].id
-                               for a in assign.tolist())))
+                               for a in assign.tolist()), ()))
         res.rounds += rounds
         res.converged += int(converged)
         wall = time.perf_counter() - t0

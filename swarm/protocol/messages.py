@@ -255,7 +255,9 @@ class RoundGo:
     Round 0 asks every agent to take its position on the radio (and answer when it is
     listening); rounds 1.. are KS-COAL rounds; `stop` ends the trigger, and then `tasks`
     holds what every defender of the view executes (its own task after the last round,
-    -1 idle), the assignment the agents' motion goals are computed from."""
+    -1 idle), the assignment the agents' motion goals are computed from. `senders` are the
+    robots that broadcast in the round before: a robot waits for those of its neighbours
+    before it steps, so its inbox is exactly the in-process one whatever the routes."""
 
     TAG: ClassVar[str] = "go"
     step: int
@@ -263,6 +265,7 @@ class RoundGo:
     round: int
     stop: bool
     tasks: tuple[int, ...]  # empty unless stop
+    senders: tuple[int, ...]
 
 
 @dataclass(frozen=True, slots=True)
@@ -282,6 +285,7 @@ class RoundDone:
     key: int
     idle: bool
     task: int  # the robot's own task id after the round (-1 idle)
+    sent: bool  # it broadcast a packet this round
     packets: int
     messages: int
     heard: int

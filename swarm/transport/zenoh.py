@@ -177,6 +177,7 @@ class ZenohRadio:
         self._lock = threading.Lock()
         self._subs: dict[str, Any] = {}
         self._inq: deque[tuple[float, bytes]] = deque()
+        self._data = threading.Event()  # set when a sample arrives
         self.latencies: deque[float] = deque(maxlen=100_000)  # seconds, newest kept
         self._pub: Any = None
         self._pub_key = ""
@@ -222,6 +223,7 @@ class ZenohRadio:
     def receive(self) -> list[CoalitionPacket]:
         with self._lock:
             self._check_open()
+            self._data.clear()
             out = []
             while self._inq:
                 arrived, data = self._inq.popleft()
@@ -238,6 +240,11 @@ class ZenohRadio:
             self.drops.add("overflow")
             self.counters.dropped += 1
         self._inq.append((time.time(), sample.payload.to_bytes()))
+        self._data.set()
+
+    def wait(self, timeout: float) -> bool:
+        """Block until a sample may have arrived since the last `receive` (or timeout)."""
+        return self._data.wait(timeout)
 
     def move(self, position: Iterable[float]) -> None:
         with self._lock:

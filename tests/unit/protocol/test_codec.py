@@ -64,9 +64,10 @@ packets = st.builds(CoalitionPacket, names, names, ids, ids, ids, ids, ids, real
                     st.tuples(ints, ints), points, st.integers(0, 2**63 - 1), reals,
                     st.none() | st.lists(st.integers(-1, 50), max_size=8).map(tuple), chains)
 dones = st.builds(RoundDone, ids, ids, ids, ids, st.integers(0, 2**63 - 1), st.booleans(),
-                  st.integers(-1, 2000), ids, ids, ids)
+                  st.integers(-1, 2000), st.booleans(), ids, ids, ids)
 gos = st.builds(RoundGo, ids, ids, ids, st.booleans(),
-                st.lists(st.integers(-1, 2000), max_size=6).map(tuple))
+                st.lists(st.integers(-1, 2000), max_size=6).map(tuple),
+                st.lists(ids, max_size=6).map(tuple))
 ends = st.builds(EpisodeEnd, ids, st.text(max_size=20))
 
 
@@ -98,8 +99,8 @@ def sample(tag: str):
         "coal": CoalitionPacket("r1", "swat", 5, 1, 2, 0, 4, 1.7e9, (2, 3), (45.0, 61.0), 2**62, 0.4,
                                 (1, -1), ((((0, 1),), 2, 0.25),)),
         "view": _view(3, 2, 2, 1),
-        "go": RoundGo(3, 0, 2, True, (1002, -1, 4)),
-        "done": RoundDone(3, 0, 1, 4, 2**40, True, 1002, 3, 6, 2),
+        "go": RoundGo(3, 0, 2, False, (), (4, 7)),
+        "done": RoundDone(3, 0, 1, 4, 2**40, True, 1002, True, 3, 6, 2),
         "end": EpisodeEnd(200, "finished"),
     }[tag]
 
