@@ -28,6 +28,8 @@ def parser() -> argparse.ArgumentParser:
                    help="seconds to wait for an agent's answer before going on without it")
     p.add_argument("--join-timeout", type=float, default=60.0,
                    help="seconds to wait for every agent before the first step")
+    p.add_argument("--viewers", type=int, default=0,
+                   help="viewer bridges to wait for (with the agents) before the first step")
     p.add_argument("--summary", default=None, help="write the episode summary (JSON) here")
     return p
 
@@ -44,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
         server = WorldServer(cfg, args.seed, run=args.run, connect=[args.connect],
                              steps=args.steps, clock=args.clock, radio=args.radio,
                              algo=args.algo, k=args.k, deadline=args.deadline,
-                             join_timeout=args.join_timeout)
+                             join_timeout=args.join_timeout, viewers=args.viewers)
     except SwarmError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -85,7 +85,7 @@ class WorldServer:
     def __init__(self, cfg: ScenarioCfg, seed: int, *, run: str, connect: list[str],
                  steps: int | None = None, clock: str = "lockstep", radio: str = "sim",
                  algo: str = "ks2", k: int | None = None, deadline: float = 10.0,
-                 join_timeout: float = 60.0) -> None:
+                 join_timeout: float = 60.0, viewers: int = 0) -> None:
         if clock not in CLOCKS:
             raise SwarmError(f"--clock must be one of {', '.join(CLOCKS)}, got {clock!r}")
         if radio not in RADIOS:
@@ -97,6 +97,8 @@ class WorldServer:
         self.steps = cfg.world.steps if steps is None else steps
         self.clock, self.radio, self.algo, self.k = clock, radio, algo, k
         self.deadline, self.join_timeout = deadline, join_timeout
+        self.viewers = viewers  # viewer bridges to wait for before the first step
+        self.viewers_live: set[int] = set()
         self.world = World(cfg, seed)
         self.knowledge = Knowledge(cfg)
         d = self.world.n_defenders
@@ -126,7 +128,7 @@ class WorldServer:
         self._info = serve(s, keys.world_info(run), encode(self.info()))
         self._pub_view = {t: publisher(s, keys.team_view(run, t)) for t in TEAMS}
         self._pub_go = {t: publisher(s, keys.round_go(run, t)) for t in TEAMS}
-        self._pub_state = publisher(s, keys.world_state(run), reliable=False)
+        self._pub_state = publisher(s, keys.world_state(run))
         self._pub_end = publisher(s, keys.episode_end(run))
         self._obs = {int(i): publisher(s, keys.observation(run, self.team_of[int(i)], int(i)),
                                        reliable=False) for i in self.ids}
@@ -160,6 +162,9 @@ class WorldServer:
 
     def _alive(self, key: str, alive: bool) -> None:
         who = keys.alive_robot(key)
+        if who is not None and who[0] == keys.VIEWER:
+            (self.viewers_live.add if alive else self.viewers_live.discard)(who[1])
+            return
         if who is None or who[1] not in self.team_of or self.team_of[who[1]] != who[0]:
             self.drops.add("foreign_token")
             return
@@ -199,8 +204,11 @@ class WorldServer:
         """Wait until every defender's agent is live (or the join timeout)."""
         t0 = time.monotonic()
         want = set(self.team_of)
-        while want - self.live and time.monotonic() - t0 < self.join_timeout:
+        while (want - self.live or len(self.viewers_live) < self.viewers) \
+                and time.monotonic() - t0 < self.join_timeout:
             self._pump(0.2)
+        if len(self.viewers_live) < self.viewers:
+            log.warning("no viewer bridge after %.0f s; starting without", self.join_timeout)
         self.stats.joined_s = time.monotonic() - t0
         self.stats.live_at_start = len(self.live)
         if want - self.live:

@@ -29,6 +29,7 @@ from fractions import Fraction
 from swarm.protocol.messages import Cell, Point
 
 ROOT = "swarm"
+VIEWER = "viewer"  # the liveliness "team" of viewer bridges: swarm/<run>/alive/viewer/<n>
 ROUTER_SYNC = f"{ROOT}/@router/sync"  # '@' chunks are verbatim: no wildcard matches them
 _NAME = re.compile(r"[A-Za-z0-9_.\-]+")
 

@@ -1,0 +1,285 @@
+"""`swarm up` (the whole swarm on this host), `swarm router` and `swarm viz`.
+
+`swarm up` starts, in this order: a Zenoh router in this process (listening on loopback),
+the world server (`python -m world_server`), the Rerun bridge (`python -m swarm.viz`),
+and one OS process per defender robot. Agent processes are forked from a fork server that
+has imported the agent code once (`multiprocessing`'s "forkserver" start method): each
+agent still is its own process with its own Zenoh session, but it starts in milliseconds
+and shares the pages of the imported libraries with the others (DESIGN section 6's
+memory budget). TARGET robots are the intruders; the world server simulates them.
+
+Every process it started is stopped at the end, on Ctrl-C and when one fails: first
+politely (SIGTERM), then SIGKILL. Logs go to the run directory it prints.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from swarm.coalition.algorithms import KS_FAMILY
+from swarm.commands.problem_cmds import _nonneg, _positive
+from swarm.commands.sim_cmd import _print_episode
+from swarm.config import load_scenario
+from swarm.episode import EpisodeResult
+from swarm.errors import SwarmError
+from swarm.protocol.messages import CLOCKS, RADIOS
+
+VIEWERS = ("spawn", "web", "none")
+DEFAULT_ROBOTS = 170
+
+
+def register(sub: Any) -> dict[str, Any]:
+    p = sub.add_parser("up", help="run the swarm on this host: router, world server, one "
+                                  "process per robot, Rerun bridge")
+    p.add_argument("--robots", type=_positive, default=None,
+                   help=f"robots in all, the scenario's team mix scaled (default "
+                        f"{DEFAULT_ROBOTS}, or the scenario's own count with --scenario)")
+    p.add_argument("--scenario", default=None, help="a shipped scenario name or a path")
+    p.add_argument("--steps", type=_positive, default=None, help="default: the scenario's")
+    p.add_argument("--seed", type=_nonneg, default=0)
+    p.add_argument("--clock", choices=CLOCKS, default="lockstep")
+    p.add_argument("--radio", choices=RADIOS, default="sim")
+    p.add_argument("--algo", choices=KS_FAMILY, default="ks2")
+    p.add_argument("--k", type=_positive, default=None, help="chain budget for --algo ks")
+    p.add_argument("--viewer", choices=VIEWERS, default=None,
+                   help="spawn a native viewer, serve the web viewer on localhost, or none "
+                        "(default: spawn where there is a display, else none)")
+    p.add_argument("--rrd", default=None, help="the recording (default: RUN_DIR/swarm.rrd)")
+    p.add_argument("--port", type=_positive, default=7447, help="the router's TCP port")
+    p.add_argument("--run", default=None, help="run id (default: up-<pid>)")
+    p.add_argument("--run-dir", default=None, help="logs, stats, summary (default: a temp dir)")
+    p.add_argument("--deadline", type=float, default=10.0,
+                   help="seconds the world server waits for an agent before going on")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    r = sub.add_parser("router", help="run a Zenoh router (one per host)")
+    r.add_argument("--listen", action="append", default=None,
+                   help="endpoint, e.g. tcp/192.168.1.10:7447 (repeatable; default loopback)")
+    r.add_argument("--connect", action="append", default=[],
+                   help="another host's router (repeatable)")
+    v = sub.add_parser("viz", help="the Rerun bridge: log a running swarm")
+    v.add_argument("--connect", default="tcp/127.0.0.1:7447")
+    v.add_argument("--run", default="swarm")
+    v.add_argument("--viewer", choices=VIEWERS, default="spawn")
+    v.add_argument("--rrd", default=None, help="also write the recording here")
+    v.add_argument("--web-port", type=_positive, default=9090)
+    return {"up": cmd_up, "router": cmd_router, "viz": cmd_viz}
+
+
+# ---------------------------------------------------------------------- swarm up
+class Swarm:
+    """The processes of one `swarm up`, stopped together (`close`)."""
+
+    def __init__(self, run_dir: Path) -> None:
+        self.run_dir = run_dir
+        self.procs: list[subprocess.Popen[bytes]] = []
+        self.agents: list[Any] = []
+        self._logs: list[Any] = []
+
+    def spawn(self, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
+        log = open(self.run_dir / f"{name}.log", "wb")
+        self._logs.append(log)
+        proc = subprocess.Popen([sys.executable, *argv], stdout=log, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL)
+        self.procs.append(proc)
+        return proc
+
+    def start_agents(self, robots: list[int], endpoint: str, run: str) -> None:
+        from agent.runtime import main_process
+
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["agent.runtime"])
+        stats = self.run_dir / "stats"
+        stats.mkdir(exist_ok=True)
+        for r in robots:
+            p = ctx.Process(target=main_process, name=f"agent-{r}", daemon=False,
+                            args=(r, [endpoint], run, 120.0, str(stats),
+                                  str(self.run_dir / "agents.log")))
+            p.start()
+            self.agents.append(p)
+
+    def pids(self) -> list[int]:
+        return [p.pid for p in self.procs] + [a.pid for a in self.agents if a.pid]
+
+    def close(self, grace: float = 5.0) -> None:
+        """Stop every process started here: SIGTERM, then SIGKILL after `grace` seconds."""
+        alive = [p for p in self.procs if p.poll() is None]
+        for p in alive:
+            p.terminate()
+        for a in self.agents:
+            if a.is_alive():
+                a.terminate()
+        end = time.monotonic() + grace
+        for p in alive:
+            try:
+                p.wait(timeout=max(0.0, end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        for a in self.agents:
+            a.join(timeout=max(0.0, end - time.monotonic()))
+            if a.is_alive():
+                a.kill()
+                a.join()
+        for log in self._logs:
+            log.close()
+
+
+def _display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def cmd_up(args: argparse.Namespace) -> int:
+    from swarm.transport.zenoh import Router
+
+    cfg = load_scenario(args.scenario or "default")
+    robots = args.robots if args.robots is not None else (None if args.scenario else DEFAULT_ROBOTS)
+    if robots is not None:
+        cfg = cfg.scaled(robots)
+    run = args.run or f"up-{os.getpid()}"
+    run_dir = Path(args.run_dir or tempfile.mkdtemp(prefix=f"swarm-{run}-"))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    rrd = Path(args.rrd) if args.rrd else run_dir / "swarm.rrd"
+    viewer = args.viewer or ("spawn" if _display() else "none")
+    endpoint = f"tcp/127.0.0.1:{args.port}"
+    steps = args.steps or cfg.world.steps
+    defenders = list(range(cfg.swat.count + cfg.scout.count))
+    summary = run_dir / "summary.json"
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"  # for the fork server and the children (DESIGN section 6)
+    print(f"swarm up: {cfg.name}, {cfg.swat.count} SWAT + {cfg.scout.count} SCOUT agents "
+          f"(one process each) + {cfg.target.count} TARGET simulated, {steps} steps, "
+          f"{args.clock} clock, {args.algo}; run {run}, logs in {run_dir}", file=sys.stderr)
+    swarm = Swarm(run_dir)
+    router = Router(endpoint)
+    t0 = time.monotonic()
+    try:
+        scen = ["--scenario", args.scenario or "default"]
+        if robots is not None:
+            scen += ["--robots", str(robots)]
+        world = swarm.spawn("world_server", [
+            "-m", "world_server", "--connect", endpoint, "--run", run, *scen, "--seed",
+            str(args.seed), "--steps", str(steps), "--clock", args.clock, "--radio", args.radio,
+            "--algo", args.algo, "--deadline", str(args.deadline), "--summary", str(summary),
+            "--viewers", "1",
+            *(["--k", str(args.k)] if args.k else [])])
+        bridge = swarm.spawn("viz", ["-m", "swarm.viz", "--connect", endpoint, "--run", run,
+                                     "--viewer", viewer, "--rrd", str(rrd)])
+        swarm.start_agents(defenders, endpoint, run)
+        _follow(router, run, len(defenders), steps, world, t0)
+        if world.returncode != 0:
+            raise SwarmError(f"the world server failed (exit {world.returncode}); see "
+                             f"{run_dir / 'world_server.log'}")
+        try:
+            bridge.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            print("swarm up: the Rerun bridge did not finish within 60 s; stopping it",
+                  file=sys.stderr)
+    except KeyboardInterrupt:
+        print("\nswarm up: interrupted; stopping every process", file=sys.stderr)
+        return 130
+    finally:
+        swarm.close()
+        router.close()
+    data = json.loads(summary.read_text())
+    if args.json:
+        print(json.dumps({**data, "recording": str(rrd), "run_dir": str(run_dir)}))
+        return 0
+    ep = data["episode"]
+    res = EpisodeResult(**{k: ep[k] for k in EpisodeResult.__dataclass_fields__ if k in ep})
+    _print_episode(res)
+    srv = data["server"]
+    print(f"episode finished: {cfg.name}, {cfg.swat.count} SWAT, {cfg.scout.count} SCOUT, "
+          f"{cfg.target.count} TARGET, {steps} steps, coordination by {args.algo} over Zenoh "
+          f"({len(defenders)} agent processes, {args.clock} clock, "
+          f"{srv['steps_per_s']:.2f} steps/s, {len(srv['lost'])} agents lost)")
+    print(f"recording: {rrd}" + ("" if rrd.exists() else " (not written: see the viz log)"))
+    return 0
+
+
+def _follow(router: Any, run: str, agents: int, steps: int, world: subprocess.Popen[bytes],
+            t0: float) -> None:
+    """Show progress (agents live, then steps) until the world server exits."""
+    from swarm.protocol import keys
+    from swarm.protocol.codec import decode
+    from swarm.protocol.messages import WorldState
+    from swarm.transport.zenoh import watch_liveliness
+
+    live: set[str] = set()
+    state = {"step": -1}
+
+    def alive(key: str, up: bool) -> None:  # noqa: FBT001
+        (live.add if up else live.discard)(key)
+
+    def on_state(sample: Any) -> None:
+        msg = decode(sample.payload.to_bytes())
+        if isinstance(msg, WorldState):
+            state["step"] = max(state["step"], msg.step)
+
+    session = router.session
+    watch = watch_liveliness(session, keys.alive_all(run), alive)
+    sub = session.declare_subscriber(keys.world_state(run), on_state)
+    bar = _Progress()
+    try:
+        announced = False
+        while world.poll() is None:
+            time.sleep(0.2)
+            if not announced:
+                bar.show(f"agents live {len(live)}/{agents}")
+                if len(live) >= agents or state["step"] >= 0:
+                    announced = True
+                    bar.done(f"swarm up: {len(live)}/{agents} agents live after "
+                             f"{time.monotonic() - t0:.1f} s")
+            else:
+                bar.show(f"step {state['step'] + 1}/{steps}, agents live {len(live)}")
+        bar.done(None)
+    finally:
+        sub.undeclare()
+        watch.undeclare()
+
+
+class _Progress:
+    """One status line on a terminal (rewritten in place); plain lines otherwise."""
+
+    def __init__(self) -> None:
+        self.tty = sys.stderr.isatty()
+
+    def show(self, text: str) -> None:
+        if self.tty:
+            sys.stderr.write("\r\033[K" + text)
+            sys.stderr.flush()
+
+    def done(self, text: str | None) -> None:
+        if self.tty:
+            sys.stderr.write("\r\033[K")
+        if text:
+            print(text, file=sys.stderr)
+
+
+# ---------------------------------------------------------------------- router, viz
+def cmd_router(args: argparse.Namespace) -> int:
+    from swarm.transport.zenoh import Router
+
+    listen = args.listen or ["tcp/127.0.0.1:7447"]
+    with Router(listen, connect=args.connect):
+        print(f"zenoh router listening on {', '.join(listen)}; Ctrl-C stops it",
+              file=sys.stderr)
+        try:
+            signal.pause()
+        except KeyboardInterrupt:
+            pass
+    return 0
+
+
+def cmd_viz(args: argparse.Namespace) -> int:
+    from swarm.viz.bridge import run_bridge
+
+    return run_bridge(args.connect, args.run, args.viewer, args.rrd, args.web_port)

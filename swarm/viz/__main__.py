@@ -1,0 +1,9 @@
+"""`python -m swarm.viz`: the Rerun bridge (what `swarm viz` and `swarm up` run)."""
+from __future__ import annotations
+
+import sys
+
+from swarm.cli import main
+
+if __name__ == "__main__":
+    sys.exit(main(["viz", *sys.argv[1:]]))

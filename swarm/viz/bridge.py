@@ -1,0 +1,139 @@
+"""The Rerun bridge: one process subscribes to a run and logs it to one recording.
+
+One process owns the logging (logging from 170 processes races; docs/runtime.md): it
+listens to `world/state` (true state, for the operator only) and `view/swat` (the team's
+estimate) and logs, on the timeline "step", one entity per team (batched: the viewer slows
+with hundreds of entities), headings, sensing discs, the robot-task links coloured by task,
+targets, resources, the GMM estimate and the score. Sinks: a native viewer (`spawn`), the
+web viewer served from the wheel on localhost (`web`), and/or an .rrd file (`rerun FILE`
+replays it). It exits when the world server ends the episode.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import sys
+import time
+from typing import Any
+
+import numpy as np
+import rerun as rr
+
+from swarm.config import scenario_from_json
+from swarm.errors import SwarmError
+from swarm.protocol import keys
+from swarm.protocol.codec import DropCounter, decode
+from swarm.protocol.messages import EpisodeEnd, TeamView, WorldInfo, WorldState
+from swarm.transport.zenoh import client_session, declare_token, fetch, sync
+from swarm.viz.scene import Scene, headings, scene, task_colour
+
+log = logging.getLogger("viz")
+TEAM_COLOURS = {"swat": (40, 110, 240), "scout": (40, 200, 120), "target": (230, 50, 50)}
+GRPC_PORT = 9876
+
+
+def open_sinks(viewer: str, rrd: str | None, web_port: int) -> None:
+    rr.init("swarm", spawn=False)
+    sinks: list[Any] = []
+    if viewer == "spawn":
+        rr.spawn(connect=False, port=GRPC_PORT)
+        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{GRPC_PORT}/proxy"))
+    elif viewer == "web":
+        sinks.append(rr.GrpcServerSink())
+    if rrd:
+        sinks.append(rr.FileSink(rrd))
+    if sinks:
+        rr.set_sinks(*sinks)
+    if viewer == "web":
+        rr.serve_web_viewer(web_port=web_port, open_browser=False,
+                            connect_to=f"rerun+http://127.0.0.1:{GRPC_PORT}/proxy")
+        print(f"web viewer: http://127.0.0.1:{web_port}", file=sys.stderr)
+
+
+def log_scene(sc: Scene, sensing: dict[str, float], size: float) -> None:
+    rr.set_time("step", sequence=sc.step)
+    for name, (xy, th, ids) in sc.teams.items():
+        if name == "target":
+            colours = np.tile(TEAM_COLOURS[name], (len(ids), 1))
+        else:
+            colours = np.array([task_colour(sc.tasks.get(int(i), -1)) for i in ids]).reshape(-1, 3)
+        rr.log(f"world/{name}/robots", rr.Points2D(xy, radii=0.8, colors=colours,
+                                                   labels=[str(i) for i in ids.tolist()],
+                                                   show_labels=False))
+        rr.log(f"world/{name}/heading", rr.LineStrips2D(headings(xy, th),
+                                                        colors=TEAM_COLOURS[name]))
+        r = sensing.get(name, 0.0)
+        rr.log(f"world/{name}/sensing", rr.Points2D(xy, radii=r,
+                                                    colors=(*TEAM_COLOURS[name], 25)))
+    rr.log("world/coalitions", rr.LineStrips2D(
+        sc.links, colors=[task_colour(t) for t in sc.link_tasks]))
+    rr.log("world/resources", rr.Points2D(sc.resources, radii=0.5, colors=(250, 200, 40)))
+    rr.log("world/gmm", rr.LineStrips2D(sc.rings, colors=(250, 160, 0)))
+    rr.log("world/bounds", rr.Boxes2D(centers=[(size / 2, size / 2)],
+                                      half_sizes=[(size / 2, size / 2)], colors=(90, 90, 90)))
+    for name, value in sc.scalars.items():
+        rr.log(f"score/{name}", rr.Scalars(value))
+
+
+def run_bridge(connect: str, run: str, viewer: str, rrd: str | None, web_port: int = 9090,
+               idle_timeout: float = 120.0) -> int:
+    logging.basicConfig(level=logging.INFO, format="viz: %(message)s")
+    try:
+        session = client_session(connect)
+    except SwarmError as e:
+        log.error("%s", e)
+        return 2
+    q: queue.Queue[bytes] = queue.Queue()
+    subs = [session.declare_subscriber(k, lambda s: q.put(s.payload.to_bytes()))
+            for k in (keys.world_state(run), keys.team_view(run, "swat"), keys.episode_end(run))]
+    sync(session)
+    token = declare_token(session, keys.alive(run, keys.VIEWER, os.getpid()))
+    drops = DropCounter()
+    info = _info(session, run, drops)
+    sensing = {"swat": 0.0, "scout": 0.0, "target": 0.0}
+    size = 100.0
+    if info is not None:
+        cfg = scenario_from_json(info.config)
+        sensing = {"swat": cfg.swat.sensing, "scout": cfg.scout.sensing,
+                   "target": cfg.target.sensing}
+        size = cfg.world.size
+    open_sinks(viewer, rrd, web_port)
+    view: TeamView | None = None
+    logged = 0
+    try:
+        while True:
+            try:
+                msg = decode(q.get(timeout=idle_timeout), drops)
+            except queue.Empty:
+                log.warning("nothing from run %r for %.0f s; stopping", run, idle_timeout)
+                break
+            if isinstance(msg, TeamView):
+                view = msg
+            elif isinstance(msg, WorldState):
+                log_scene(scene(msg, view), sensing, size)
+                logged += 1
+            elif isinstance(msg, EpisodeEnd):
+                break
+    except KeyboardInterrupt:
+        pass
+    finally:
+        token.undeclare()
+        for s in subs:
+            s.undeclare()
+        session.close()
+        rr.disconnect()  # flushes and closes the sinks (the .rrd is complete)
+    log.info("logged %d steps%s", logged, f" to {rrd}" if rrd else "")
+    return 0
+
+
+def _info(session: Any, run: str, drops: DropCounter, timeout: float = 30.0) -> WorldInfo | None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        data = fetch(session, keys.world_info(run), timeout=1.0)
+        msg = None if data is None else decode(data, drops)
+        if isinstance(msg, WorldInfo):
+            return msg
+        time.sleep(0.2)
+    log.warning("no world info for run %r; drawing without sensing ranges", run)
+    return None
