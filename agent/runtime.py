@@ -66,6 +66,7 @@ class AgentStats:
 
     robot: int
     team: str = ""
+    pid: int = 0
     steps: int = 0
     triggers: int = 0
     rounds: int = 0
@@ -112,7 +113,7 @@ class Agent:
             raise SwarmError(f"robot {robot} is not a defender of run {run!r} (SWAT "
                              f"{_span(self.info.swat_ids)}, SCOUT {_span(self.info.scout_ids)})")
         self.turn = comm.turn_rate
-        self.stats = AgentStats(robot, self.team)
+        self.stats = AgentStats(robot, self.team, os.getpid())
         self.radio = ZenohRadio(self.session, run=run, team=self.team, robot=robot,
                                 position=(0.0, 0.0), radio_range=comm.comm_range,
                                 radio=self.info.radio)
@@ -381,6 +382,9 @@ def main_process(robot: int, connect: list[str], run: str, timeout: float = 60.0
     except SwarmError as e:
         log.error("%s", e)
         return 2
+    if stats_dir is not None:  # who is who, for operators (and tests) that signal one robot
+        with open(os.path.join(stats_dir, f"agent-{robot}.pid"), "w") as f:
+            f.write(f"{os.getpid()}\n")
     try:
         reason = agent.run_forever()
         log.info("episode ended (%s) after %d steps", reason, agent.stats.steps)

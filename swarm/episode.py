@@ -67,8 +67,10 @@ def snapshot_problem(cfg: ScenarioCfg, seed: int, step: int, algo: str = "greedy
 def run_episode(cfg: ScenarioCfg, algo: str, seed: int, steps: int | None = None,
                 k: int | None = None,
                 on_problem: Callable[[int, CoalitionProblem], None] | None = None,
-                on_step: Callable[[int], None] | None = None) -> EpisodeResult:
-    """Run one episode; same (cfg, algo, seed, steps, k), same result."""
+                on_step: Callable[[int], None] | None = None,
+                on_assign: Callable[[int, dict[int, int]], None] | None = None) -> EpisodeResult:
+    """Run one episode; same (cfg, algo, seed, steps, k), same result. `on_assign(step,
+    tasks)` sees what every defender executes (robot id -> task id, -1 idle)."""
     steps = cfg.world.steps if steps is None else steps
     world = World(cfg, seed)
     knowledge = Knowledge(cfg)
@@ -87,6 +89,8 @@ def run_episode(cfg: ScenarioCfg, algo: str, seed: int, steps: int | None = None
         if is_trigger(step, cfg, captured):
             assign = _coordinate(problem, team, algo, k, seed, step, cfg, res)
         tasks_by_id = problem.assignment_to_ids(assign)
+        if on_assign is not None:
+            on_assign(step, tasks_by_id)
         res.utility += team.rho(assign)
         events = world.step(_commands(view, problem, assign, cfg))
         captured = events.captures > 0

@@ -109,6 +109,7 @@ class WorldServer:
         self.stats = ServerStats()
         self.drops = DropCounter()
         self.live: set[int] = set()
+        self.assignments: list[list[int]] = []  # per step: task id of each defender (-1)
         self._q: queue.Queue[tuple[str, Any]] = queue.Queue()
         self.session = client_session(connect)
         self._open()
@@ -244,10 +245,11 @@ class WorldServer:
                 assign = self._coordinate(step, trigger, problem)
             if trigger >= 0:
                 res.triggers += 1
-            cmds = self._commands(step, set(int(i) for i in view.ids), tick)
+            cmds = self._commands(step, {int(i) for i in view.ids}, tick)
             if self.clock == "realtime":
                 assign = _reported(problem, cmds, assign)
             tasks_by_id = problem.assignment_to_ids(assign)
+            self.assignments.append([tasks_by_id.get(int(i), IDLE) for i in self.ids])
             res.utility += TeamUtility(problem).rho(assign)
             cmd = np.zeros((len(self.ids), 2))
             for r, c in cmds.items():
@@ -352,6 +354,7 @@ class WorldServer:
 
     def summary(self) -> dict[str, Any]:
         return {"episode": self.result.as_dict(trace=True), "server": self.stats.__dict__,
+                "assignments": self.assignments,
                 "scenario": self.cfg.name, "swat": self.cfg.swat.count,
                 "scout": self.cfg.scout.count, "target": self.cfg.target.count,
                 "algo": self.algo, "clock": self.clock, "steps": self.steps}

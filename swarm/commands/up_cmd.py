@@ -85,7 +85,7 @@ class Swarm:
         self._logs: list[Any] = []
 
     def spawn(self, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
-        log = open(self.run_dir / f"{name}.log", "wb")
+        log = open(self.run_dir / f"{name}.log", "wb")  # noqa: SIM115 (closed in close())
         self._logs.append(log)
         proc = subprocess.Popen([sys.executable, *argv], stdout=log, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL)
@@ -216,7 +216,7 @@ def _follow(router: Any, run: str, agents: int, steps: int, world: subprocess.Po
     live: set[str] = set()
     state = {"step": -1}
 
-    def alive(key: str, up: bool) -> None:  # noqa: FBT001
+    def alive(key: str, up: bool) -> None:
         (live.add if up else live.discard)(key)
 
     def on_state(sample: Any) -> None:

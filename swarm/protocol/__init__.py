@@ -9,9 +9,9 @@ from swarm.protocol.codec import DROPS, MAX_SIZE, SCHEMA, DropCounter, decode, e
 from swarm.protocol.messages import (
     CoalitionPacket,
     Detections,
+    EpisodeEnd,
     Message,
     RobotObservation,
-    EpisodeEnd,
     RoundDone,
     RoundGo,
     TeamView,

@@ -8,6 +8,7 @@ targets, resources and the estimated mixture as 2-sigma rings. Metres.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,7 +78,7 @@ def scene(state: WorldState, view: TeamView | None) -> Scene:
                   "resources": float(state.preserved)})
 
 
-def _place(task: int, targets: dict[int, tuple[float, ...]],
+def _place(task: int, targets: Mapping[int, tuple[float, ...]],
            view: TeamView | None) -> tuple[float, float] | None:
     if task < 0:
         return None

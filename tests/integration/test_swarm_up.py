@@ -1,0 +1,149 @@
+"""`swarm up` end to end: real processes, a real Zenoh router on a free loopback port
+(multicast scouting off, as everywhere in the project), a real Rerun recording.
+
+Each run is its own session (process group); the group is killed at the end whatever
+happens, and the test checks that nothing of it is left running.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from swarm.config import load_scenario
+from swarm.episode import run_episode
+
+SWARM = [sys.executable, "-m", "swarm.cli"]
+RERUN = Path(sys.executable).parent / "rerun"
+ROBOTS = 12  # default scenario scaled: 7 SWAT + 1 SCOUT agents, 4 TARGET simulated
+AGENTS = 8
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+class Up:
+    """One `swarm up` in its own process group."""
+
+    def __init__(self, tmp: Path, *args: str) -> None:
+        self.dir = tmp / "run"
+        self.rrd = tmp / "swarm.rrd"
+        self.argv = [*SWARM, "up", "--robots", str(ROBOTS), "--viewer", "none",
+                     "--rrd", str(self.rrd), "--port", str(free_port()), "--run-dir",
+                     str(self.dir), "--json", *args]
+        self.proc = subprocess.Popen(self.argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     start_new_session=True, text=True)
+
+    def finish(self, timeout: float = 240.0) -> dict:
+        out, err = self.proc.communicate(timeout=timeout)
+        assert self.proc.returncode == 0, f"swarm up failed ({self.proc.returncode}):\n{err}"
+        return json.loads(out.strip().splitlines()[-1])
+
+    def kill(self) -> None:
+        if _group_alive(self.proc.pid):
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        if self.proc.poll() is None:
+            self.proc.wait(timeout=10)
+
+
+@pytest.fixture
+def up(tmp_path: Path) -> Iterator[list[Up]]:
+    runs: list[Up] = []
+    yield runs
+    for r in runs:
+        r.kill()
+
+
+def _assert_nothing_left(run: Up) -> None:
+    end = time.monotonic() + 10
+    while _group_alive(run.proc.pid) and time.monotonic() < end:
+        time.sleep(0.1)
+    assert not _group_alive(run.proc.pid), "swarm up left processes behind"
+
+
+@pytest.mark.timeout(300)
+def test_lockstep_run_equals_swarm_sim_with_one_process_per_robot(up, tmp_path):
+    run = Up(tmp_path, "--steps", "20", "--clock", "lockstep", "--seed", "3", "--algo", "ks2")
+    up.append(run)
+    got = run.finish()
+    _assert_nothing_left(run)
+
+    cfg = load_scenario("default").scaled(ROBOTS)
+    sim_tasks: list[list[int]] = []
+    ids = list(range(cfg.swat.count + cfg.scout.count))
+    want = run_episode(cfg, "ks2", 3, steps=20,
+                       on_assign=lambda s, t: sim_tasks.append([t.get(i, -1) for i in ids]))
+    ep = got["episode"]
+    for key in ("captures", "taken", "preserved", "score", "utility", "triggers", "messages",
+                "packets", "rounds", "converged", "score_trace"):
+        assert ep[key] == getattr(want, key), key
+    assert got["assignments"] == sim_tasks
+    assert any(t != -1 for step in sim_tasks for t in step)  # somebody did something
+
+    pids = {json.loads(p.read_text())["pid"] for p in (run.dir / "stats").glob("agent-*.json")}
+    assert len(pids) == AGENTS and run.proc.pid not in pids
+    assert got["server"]["lost"] == [] and got["server"]["late"] == {}
+    for stats in (run.dir / "stats").glob("agent-*.json"):
+        s = json.loads(stats.read_text())
+        assert s["steps"] == 20 and s["missing_packets"] == 0 and s["control_drops"] == 0
+
+    assert run.rrd.stat().st_size > 0
+    verify = subprocess.run([str(RERUN), "rrd", "verify", str(run.rrd)], capture_output=True,
+                            text=True, timeout=60)
+    assert verify.returncode == 0, verify.stderr
+    stats = subprocess.run([str(RERUN), "rrd", "stats", str(run.rrd)], capture_output=True,
+                           text=True, timeout=60)
+    assert stats.returncode == 0 and "chunk" in (stats.stdout + stats.stderr).lower()
+
+
+@pytest.mark.timeout(300)
+def test_a_killed_agent_is_noticed_and_the_episode_goes_on(up, tmp_path):
+    run = Up(tmp_path, "--steps", "150", "--clock", "lockstep", "--seed", "1")
+    up.append(run)
+    log = run.dir / "world_server.log"
+    end = time.monotonic() + 120
+    while time.monotonic() < end and "agents live" not in (log.read_text() if log.exists()
+                                                           else ""):
+        time.sleep(0.1)
+    victim = run.dir / "stats" / "agent-2.pid"
+    assert victim.exists(), "agent 2 never started"
+    time.sleep(0.5)
+    os.kill(int(victim.read_text()), signal.SIGKILL)
+    got = run.finish()
+    _assert_nothing_left(run)
+    assert got["server"]["lost"] == [2]
+    assert len(got["episode"]["score_trace"]) == 150
+    tasks = got["assignments"]
+    assert tasks[-1][2] == -1  # the lost robot is no longer in the team's problem
+    assert "robot 2 lost" in log.read_text()
+
+
+@pytest.mark.timeout(300)
+def test_realtime_clock_runs_on_the_wall_clock(up, tmp_path):
+    run = Up(tmp_path, "--steps", "4", "--clock", "realtime")
+    up.append(run)
+    t0 = time.monotonic()
+    got = run.finish()
+    _assert_nothing_left(run)
+    assert got["clock"] == "realtime" and len(got["episode"]["score_trace"]) == 4
+    assert got["episode"]["wall_s"] >= 4 * 0.9  # dt = 1 s per step
+    assert time.monotonic() - t0 >= 4
