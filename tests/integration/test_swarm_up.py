@@ -107,10 +107,10 @@ def test_lockstep_run_equals_swarm_sim_with_one_process_per_robot(up, tmp_path):
         assert s["steps"] == 20 and s["missing_packets"] == 0 and s["control_drops"] == 0
 
     assert run.rrd.stat().st_size > 0
-    verify = subprocess.run([str(RERUN), "rrd", "verify", str(run.rrd)], capture_output=True,
+    verify = subprocess.run([str(RERUN), "rrd", "verify", str(run.rrd)], capture_output=True, check=False,
                             text=True, timeout=60)
     assert verify.returncode == 0, verify.stderr
-    stats = subprocess.run([str(RERUN), "rrd", "stats", str(run.rrd)], capture_output=True,
+    stats = subprocess.run([str(RERUN), "rrd", "stats", str(run.rrd)], capture_output=True, check=False,
                            text=True, timeout=60)
     assert stats.returncode == 0 and "chunk" in (stats.stdout + stats.stderr).lower()
 

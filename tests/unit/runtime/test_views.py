@@ -86,7 +86,7 @@ def test_keep_defenders_drops_the_lost_robots_only():
     assert np.array_equal(sub.cell_age, view.cell_age)
 
 
-@pytest.mark.parametrize("bad", [dict(grid=3), dict(tasks=(1,))])
+@pytest.mark.parametrize("bad", [{"grid": 3}, {"tasks": (1,)}])
 def test_an_inconsistent_view_is_refused_by_the_codec(bad):
     import dataclasses
 
