@@ -78,7 +78,8 @@ class AgentStats:
     control_drops: int = 0  # control messages that failed to decode
     radio_drops: dict[str, int] = field(default_factory=dict)
     latency_s: list[float] = field(default_factory=list)
-    step_wall_s: float = 0.0  # busy time: view to command, summed
+    step_wall_s: float = 0.0  # view to command, summed (waiting for neighbours included)
+    cpu_s: float = 0.0  # process CPU time, user + system
 
 
 @dataclass
@@ -348,6 +349,8 @@ class Agent:
         if self.session.is_closed():
             return
         self.stats.radio_drops = self.radio.drops.as_dict()
+        t = os.times()
+        self.stats.cpu_s = t.user + t.system
         self.stats.latency_s = list(self.radio.latencies)
         try:
             self._token.undeclare()

@@ -75,7 +75,6 @@ class ServerStats:
     joined_s: float = 0.0  # start until every expected agent was live
     live_at_start: int = 0
     steps_per_s: float = 0.0
-    coord_wall_s: float = 0.0
     control_drops: dict[str, int] = field(default_factory=dict)
 
 

@@ -179,6 +179,28 @@ def decode(data: Any, drops: DropCounter | None = None) -> Message | None:
     return reason_or_msg
 
 
+def coal_header(data: Any) -> tuple[str, str, int, float, float] | None:
+    """(run, team, sender, x, y) of a coalition packet, read without checking the rest (its
+    chains are the costly part), or None if `data` is not plainly one. For a receiver's
+    cheap range test before `decode`; `decode` still checks everything it accepts."""
+    if not isinstance(data, (bytes, bytearray, memoryview)) or len(data) > MAX_SIZE:
+        return None
+    try:
+        obj = _unpack(bytes(data))
+        version, tag, values = obj
+        if version != SCHEMA or tag != "coal":
+            return None
+        run, team, sender, (x, y) = values[0], values[1], values[5], values[9]
+    except (ValueError, TypeError, IndexError, msgpack.UnpackException):
+        return None
+    if not (isinstance(run, str) and isinstance(team, str) and type(sender) is int):
+        return None
+    try:
+        return run, team, sender, float(x), float(y)
+    except (TypeError, ValueError):
+        return None
+
+
 def _decode(data: Any) -> Message | str:
     if not isinstance(data, (bytes, bytearray, memoryview)):
         return "not_bytes"

@@ -21,7 +21,7 @@ from scipy.spatial import cKDTree
 
 from swarm.errors import SwarmError
 from swarm.protocol import keys
-from swarm.protocol.codec import DropCounter, decode, encode
+from swarm.protocol.codec import DropCounter, coal_header, decode, encode
 from swarm.protocol.messages import Cell, CoalitionPacket, Point
 from swarm.transport.base import Counters
 from swarm.transport.memory import MemoryNetwork
@@ -91,7 +91,18 @@ class PacketFilter:
         return packets
 
     def one(self, data: object, here: Point) -> CoalitionPacket | None:
-        """The packet in `data` if it is accepted, else None (counted)."""
+        """The packet in `data` if it is accepted, else None (counted).
+
+        With a range, the sender's position is read first (`coal_header`): most of what
+        the cell keys deliver is out of range, and its chains need not be checked."""
+        if self.radio_range is not None:
+            head = coal_header(data)
+            if head is not None and head[0] == self.run and head[1] == self.team \
+                    and head[2] != self.robot \
+                    and not math.dist(head[3:], here) <= self.radio_range:
+                self.drops.add("out_of_range")
+                self.counters.dropped += 1
+                return None
         msg = decode(data, self.drops)
         if msg is None:
             self.counters.dropped += 1

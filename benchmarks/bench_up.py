@@ -1,0 +1,142 @@
+"""`swarm up --robots 170 --steps 50 --clock lockstep` on this machine, measured.
+
+Prints and writes (docs/results/bench_up.json): time until every agent is live, total
+proportional (PSS) and resident (RSS) memory of every process of the run, sampled once a
+second (peak), packet latency p50/p99 (radio arrival minus the sender's send time, from the
+agents' own records), simulated steps per wall second, dropped and late packets, and the
+agents' CPU time. The run is its own process group, killed at the end.
+
+    python benchmarks/bench_up.py [--robots 170] [--steps 50] [-o docs/results/bench_up.json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _group(pgid: int) -> list[int]:
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                stat = Path(f"/proc/{d}/stat").read_text()
+            except OSError:
+                continue
+            fields = stat.rsplit(")", 1)[1].split()
+            if int(fields[2]) == pgid:  # field 5 of stat: the process group
+                out.append(int(d))
+    return out
+
+
+def _memory(pids: list[int]) -> tuple[int, int]:
+    """(PSS, RSS) in bytes summed over `pids` (from /proc/<pid>/smaps_rollup)."""
+    pss = rss = 0
+    for pid in pids:
+        try:
+            text = Path(f"/proc/{pid}/smaps_rollup").read_text()
+        except OSError:
+            continue
+        for key, value in re.findall(r"^(Pss|Rss):\s+(\d+) kB", text, re.M):
+            if key == "Pss":
+                pss += int(value) * 1024
+            else:
+                rss += int(value) * 1024
+    return pss, rss
+
+
+def _pct(xs: list[float], q: float) -> float:
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, int(q * len(xs)))] if xs else float("nan")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", type=int, default=170)
+    ap.add_argument("--steps", type=int, default=50)
+    ap.add_argument("--algo", default="ks2")
+    ap.add_argument("-o", "--output", default="docs/results/bench_up.json")
+    args = ap.parse_args()
+    run_dir = Path(tempfile.mkdtemp(prefix="bench-up-"))
+    argv = [sys.executable, "-m", "swarm.cli", "up", "--robots", str(args.robots), "--steps",
+            str(args.steps), "--clock", "lockstep", "--viewer", "none", "--algo", args.algo,
+            "--port", str(_free_port()), "--run-dir", str(run_dir), "--json"]
+    t0 = time.monotonic()
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    peak = (0, 0, 0)  # pss, rss, processes
+    try:
+        while proc.poll() is None:
+            pids = _group(proc.pid)
+            pss, rss = _memory(pids)
+            if pss > peak[0]:
+                peak = (pss, rss, len(pids))
+            time.sleep(1.0)
+        out, err = proc.communicate()
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    wall = time.monotonic() - t0
+    if proc.returncode != 0:
+        print(err, file=sys.stderr)
+        return 1
+    data = json.loads(out.strip().splitlines()[-1])
+    live = re.search(r"(\d+)/(\d+) agents live after ([\d.]+) s", err)
+    agents = [json.loads(p.read_text()) for p in (run_dir / "stats").glob("agent-*.json")]
+    lat = [x for a in agents for x in a["latency_s"]]
+    ep, srv = data["episode"], data["server"]
+    drops: dict[str, int] = {}
+    for a in agents:
+        for k, v in a["radio_drops"].items():
+            drops[k] = drops.get(k, 0) + v
+    result = {
+        "machine": f"{platform.node()} {os.cpu_count()} cores, {platform.processor() or ''}",
+        "python": platform.python_version(), "robots": args.robots, "steps": args.steps,
+        "algo": args.algo, "agents": len(agents),
+        "live_after_s": float(live.group(3)) if live else None,
+        "world_server_join_s": srv["joined_s"],
+        "peak_pss_bytes": peak[0], "rss_at_peak_pss_bytes": peak[1],
+        "processes_at_peak": peak[2],
+        "latency_p50_s": _pct(lat, 0.5), "latency_p99_s": _pct(lat, 0.99),
+        "latency_samples": len(lat),
+        "steps_per_s": srv["steps_per_s"], "episode_wall_s": ep["wall_s"],
+        "coordination_rounds": ep["rounds"], "triggers": ep["triggers"],
+        "messages": ep["messages"], "packets": ep["packets"],
+        "radio_drops": drops, "missing_packets": sum(a["missing_packets"] for a in agents),
+        "stale_packets": sum(a["stale_packets"] for a in agents),
+        "late_answers": sum(srv["late"].values()), "lost_agents": srv["lost"],
+        "agent_cpu_s": sum(a["cpu_s"] for a in agents), "total_wall_s": wall,
+        "score": ep["score"], "utility": ep["utility"], "run_dir": str(run_dir),
+    }
+    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.output).write_text(json.dumps(result, indent=1) + "\n")
+    gib = 1024 ** 3
+    print(f"{result['agents']} agents live after {result['live_after_s']} s; peak PSS "
+          f"{peak[0] / gib:.2f} GiB (RSS {peak[1] / gib:.2f} GiB, {peak[2]} processes); "
+          f"latency p50 {result['latency_p50_s'] * 1e3:.1f} ms p99 "
+          f"{result['latency_p99_s'] * 1e3:.1f} ms; {result['steps_per_s']:.2f} steps/s; "
+          f"drops {drops}; missing {result['missing_packets']}, stale "
+          f"{result['stale_packets']}, late {result['late_answers']}; agent CPU "
+          f"{result['agent_cpu_s']:.0f} s; wrote {args.output}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
