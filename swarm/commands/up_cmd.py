@@ -217,7 +217,9 @@ def _follow(router: Any, run: str, agents: int, steps: int, world: subprocess.Po
     state = {"step": -1}
 
     def alive(key: str, up: bool) -> None:
-        (live.add if up else live.discard)(key)
+        who = keys.alive_robot(key)
+        if who is not None and who[0] != keys.VIEWER:  # agents only, not the bridge
+            (live.add if up else live.discard)(key)
 
     def on_state(sample: Any) -> None:
         msg = decode(sample.payload.to_bytes())
