@@ -388,6 +388,7 @@ def main_process(robot: int, connect: list[str], run: str, timeout: float = 60.0
     if stats_dir is not None:  # who is who, for operators (and tests) that signal one robot
         with open(os.path.join(stats_dir, f"agent-{robot}.pid"), "w") as f:
             f.write(f"{os.getpid()}\n")
+    profile = _profiler()
     try:
         reason = agent.run_forever()
         log.info("episode ended (%s) after %d steps", reason, agent.stats.steps)
@@ -395,9 +396,25 @@ def main_process(robot: int, connect: list[str], run: str, timeout: float = 60.0
         reason = "interrupted"
     finally:
         agent.close()
+        if profile is not None:
+            profile.disable()
+            profile.dump_stats(os.path.join(os.environ["SWARM_PROFILE_DIR"],
+                                            f"agent-{robot}.prof"))
         if stats_dir is not None:
             _write_stats(agent.stats, stats_dir)
     return 0 if reason in ("finished", "interrupted") else 1
+
+
+def _profiler() -> Any:
+    """A running cProfile.Profile when SWARM_PROFILE_DIR names a directory (for finding
+    where an agent's time goes; benchmarks/README), else None."""
+    if not os.environ.get("SWARM_PROFILE_DIR"):
+        return None
+    import cProfile
+
+    prof = cProfile.Profile(time.process_time)  # CPU time: waiting is not work
+    prof.enable()
+    return prof
 
 
 def _write_stats(stats: AgentStats, stats_dir: str) -> None:

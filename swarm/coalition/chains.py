@@ -62,13 +62,18 @@ class GainEvaluator:
         self.sorted_c = list(parent.sorted_c)
         self.coalitions = list(parent.coalitions)
         self._values = list(parent._values)
-        changed = np.flatnonzero(self.base != parent.base)
-        touched = {int(t) for t in parent.base[changed]} | {int(t) for t in self.base[changed]}
-        touched.discard(IDLE)
-        for m in touched:
+        old, new = parent.base_list, self.base_list
+        leave: dict[int, list[int]] = {}
+        join: dict[int, list[int]] = {}
+        for r in np.flatnonzero(self.base != parent.base).tolist():
+            if old[r] != IDLE:
+                leave.setdefault(old[r], []).append(r)
+            if new[r] != IDLE:
+                join.setdefault(new[r], []).append(r)
+        for m in sorted(leave.keys() | join.keys()):
             c = set(self.coalitions[m])
-            c.difference_update(int(r) for r in changed if parent.base[r] == m)
-            c.update(int(r) for r in changed if self.base[r] == m)
+            c.difference_update(leave.get(m, ()))
+            c.update(join.get(m, ()))
             self.coalitions[m] = frozenset(c)
             self.sorted_c[m] = tuple(sorted(c))
             self._values[m] = self.team.f(m, self.sorted_c[m])
@@ -154,6 +159,21 @@ class BaseCache:
         if not problem.is_valid(cand) or assignment_key(cand) != key:
             return None
         return self.get(key, cand, parent)
+
+    def checked(self, key: int, best: tuple[int, ...],
+                problem: CoalitionProblem) -> np.ndarray | None:
+        """A received best as an array if it is a valid assignment with that key, else None
+        (the cheap half of `validated`: no evaluator is built)."""
+        ev = self._by_key.get(key)
+        if ev is not None:
+            return ev.base if ev.base_tuple == best else None
+        try:
+            cand = np.asarray(best, dtype=np.int64)
+        except (TypeError, ValueError, OverflowError):
+            return None
+        if not problem.is_valid(cand) or assignment_key(cand) != key:
+            return None
+        return cand
 
     def get(self, key: int, assign: np.ndarray,
             parent: GainEvaluator | None = None) -> GainEvaluator:

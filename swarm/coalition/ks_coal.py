@@ -228,16 +228,24 @@ class KsCoalRobot:
             if not isinstance(pkt, KsPacket) or pkt.best is None or pkt.key in seen:
                 continue
             seen.add(pkt.key)
-            ev = self.bases.validated(pkt.key, pkt.best, self.problem, self.evaluator)
-            if ev is None:
+            base = self.bases.checked(pkt.key, pkt.best, self.problem)
+            if base is None or not isinstance(pkt.utility, float):
                 self.rejected += 1
                 continue
-            cands.append((ev.rho, pkt.key, ev.base))
-        if not cands:
-            return
+            cands.append((pkt.utility, pkt.key, base))
+        # Claims order the work; the exact rho decides. rho is a function of the assignment
+        # alone (the sum of each task's f over the task order), so an honest sender's claim
+        # equals it bit for bit, and only the candidate that would win is evaluated.
         cands.sort(key=lambda c: (c[0], c[1]), reverse=True)
-        top_u, top_key, top = cands[0]
-        if (top_u, top_key) <= (self.best_u, self.key):
+        while cands:
+            top_u, top_key, top = cands[0]
+            if (top_u, top_key) <= (self.best_u, self.key):
+                return
+            if self.bases.get(top_key, top, self.evaluator).rho == top_u:
+                break
+            self.rejected += 1  # its claimed utility is not its rho
+            cands.pop(0)
+        if not cands:
             return
         merged = self._merge(top, [c[2] for c in cands[1:]])
         self.changes += 1

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Union, get_args, get_origin, get_type_hints
 
 import msgpack
+import numpy as np
 
 from swarm.protocol.messages import MESSAGE_TYPES, Message
 
@@ -64,7 +65,11 @@ Check = Callable[[Any], Any]
 
 
 def _checker(tp: Any) -> Check:
-    """A function that returns the value as type `tp` (tuples for arrays) or raises _Bad."""
+    """A function that returns the value as type `tp` (tuples for arrays) or raises _Bad.
+
+    Loops, not nested generator calls: decoding a coalition packet is a hot path of every
+    agent (docs/runtime.md). Tuples of ints, and of int pairs (a chain's delta), have their
+    own checkers."""
     origin, args = get_origin(tp), get_args(tp)
     if tp is bool:
         return _check_bool
@@ -78,8 +83,17 @@ def _checker(tp: Any) -> Check:
         inner = _checker(next(a for a in args if a is not type(None)))
         return lambda v: None if v is None else inner(v)
     if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+        if args[0] is int:
+            return _check_ints
+        if args[0] is float:
+            return _float_rows(None)
+        row = get_args(args[0])
+        if get_origin(args[0]) is tuple and row and all(a is float for a in row):
+            return _float_rows(len(row))
+        if get_origin(args[0]) is tuple and get_args(args[0]) == (int, int):
+            return _check_int_pairs
         item = _checker(args[0])
-        return lambda v: tuple(item(x) for x in _seq(v))
+        return lambda v: tuple([item(x) for x in _seq(v)])
     if origin is tuple:
         items = tuple(_checker(a) for a in args)
         return lambda v: _fixed(v, items)
@@ -118,11 +132,54 @@ def _seq(v: Any) -> tuple[Any, ...] | list[Any]:
     raise _Bad
 
 
+def _check_ints(v: Any) -> tuple[int, ...]:
+    v = _seq(v)
+    for x in v:
+        if type(x) is not int:
+            raise _Bad
+    return v if type(v) is tuple else tuple(v)
+
+
+def _check_int_pairs(v: Any) -> tuple[tuple[int, int], ...]:
+    v = _seq(v)
+    out = []
+    for pair in v:
+        if not isinstance(pair, (tuple, list)) or len(pair) != 2:
+            raise _Bad
+        a, b = pair
+        if type(a) is not int or type(b) is not int:
+            raise _Bad
+        out.append(pair if type(pair) is tuple else (a, b))
+    return tuple(out)
+
+
+def _float_rows(width: int | None) -> Check:
+    """Checker of a tuple of floats (width None) or of fixed-width float rows (points,
+    poses), vectorised: numbers only (ints become floats; no bools, no strings), finite."""
+    def check(v: Any) -> tuple[Any, ...]:
+        v = _seq(v)
+        if len(v) == 0:
+            return ()
+        try:
+            a = np.array(v)
+        except (ValueError, TypeError):
+            raise _Bad from None
+        if a.dtype.kind not in "if" or a.ndim != (1 if width is None else 2) \
+                or (width is not None and a.shape[1] != width):
+            raise _Bad
+        a = a.astype(float)
+        if not np.isfinite(a).all():
+            raise _Bad
+        return tuple(a.tolist()) if width is None else tuple(map(tuple, a.tolist()))
+
+    return check
+
+
 def _fixed(v: Any, items: tuple[Check, ...]) -> tuple[Any, ...]:
     v = _seq(v)
     if len(v) != len(items):
         raise _Bad
-    return tuple(check(x) for check, x in zip(items, v))
+    return tuple([check(x) for check, x in zip(items, v)])
 
 
 @dataclass(frozen=True)

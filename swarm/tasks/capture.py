@@ -67,8 +67,10 @@ def disc_exit(e: np.ndarray, v_e: float, pos: np.ndarray, speed: np.ndarray,
     Apollonius disc; inf for a pursuer that is not faster or has no known state."""
     lam = pursuer_ratio(speed, v_e)[:, None]
     w = pos - e  # (P, 2)
-    d2 = np.sum(w * w, axis=1)[:, None]
-    c = w @ dirs.T  # (P, n)
+    # element by element (not a matrix product), so a pursuer's row does not depend on the
+    # other rows: a utility may compute its rows lazily and get the same numbers
+    d2 = (w[:, 0] * w[:, 0] + w[:, 1] * w[:, 1])[:, None]
+    c = w[:, :1] * dirs[None, :, 0] + w[:, 1:] * dirs[None, :, 1]  # (P, n)
     l2 = lam * lam
     root = np.sqrt(l2 * l2 * c * c + (1.0 - l2) * l2 * d2)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -169,22 +171,39 @@ class Capture:
     rays: int  # sampled escape directions
     pos: np.ndarray = field(repr=False)  # (N, 2) robot positions (the RobotTable's)
     speed: np.ndarray = field(repr=False)  # (N,) robot speeds
-    cover: np.ndarray = field(init=False, repr=False)  # (N, n) per-robot ray coverage
+    # (N, n) per-robot ray coverage, row r computed when robot r is first evaluated (a
+    # utility is built for every robot of the table, but only a few can capture)
+    _cover: np.ndarray = field(init=False, repr=False)
+    _known: np.ndarray = field(init=False, repr=False)
+    _dirs: np.ndarray = field(init=False, repr=False)
+    _t_ws: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         e = np.asarray(self.evader, dtype=float)
         dirs = escape_directions(self.rays)
         t_ws = workspace_exit(e, dirs, self.size)
         live = t_ws > _EPS  # rays that point straight out of the workspace do not count
-        t_ws = t_ws[live]
-        t = disc_exit(e, self.evader_speed, self.pos, self.speed, dirs[live])
-        cover = 1.0 - np.minimum(t, t_ws) / t_ws if len(t_ws) else np.zeros((len(t), 0))
-        object.__setattr__(self, "cover", cover)
+        object.__setattr__(self, "_dirs", dirs[live])
+        object.__setattr__(self, "_t_ws", t_ws[live])
+        object.__setattr__(self, "_cover", np.zeros((len(self.pos), int(live.sum()))))
+        object.__setattr__(self, "_known", np.zeros(len(self.pos), dtype=bool))
+
+    def cover(self, members: np.ndarray) -> np.ndarray:
+        """(len(members), n) coverage rows: 1 - t_safe / t_ws per live escape ray."""
+        m = np.asarray(members, dtype=np.int64)
+        todo = m[~self._known[m]]
+        if len(todo):
+            todo = np.unique(todo)
+            t = disc_exit(np.asarray(self.evader, dtype=float), self.evader_speed,
+                          self.pos[todo], self.speed[todo], self._dirs)
+            self._cover[todo] = 1.0 - np.minimum(t, self._t_ws) / self._t_ws
+            self._known[todo] = True
+        return self._cover[m]
 
     def value(self, members: np.ndarray) -> float:
-        if len(members) == 0 or self.cover.shape[1] == 0:
+        if len(members) == 0 or self._cover.shape[1] == 0:
             return 0.0
-        return self.v * float(np.mean(np.max(self.cover[members], axis=0)))
+        return self.v * float(np.mean(np.max(self.cover(members), axis=0)))
 
     def time_estimate(self, members: np.ndarray) -> float:
         """capture_time_estimate for this coalition, seconds (reporting and motion)."""
