@@ -80,6 +80,7 @@ class AgentStats:
     latency_s: list[float] = field(default_factory=list)
     step_wall_s: float = 0.0  # view to command, summed (waiting for neighbours included)
     cpu_s: float = 0.0  # process CPU time, user + system
+    cpu_main_s: float = 0.0  # of which the main thread (the rest: zenoh's I/O threads)
 
 
 @dataclass
@@ -351,6 +352,7 @@ class Agent:
         self.stats.radio_drops = self.radio.drops.as_dict()
         t = os.times()
         self.stats.cpu_s = t.user + t.system
+        self.stats.cpu_main_s = time.thread_time()
         self.stats.latency_s = list(self.radio.latencies)
         try:
             self._token.undeclare()
