@@ -81,6 +81,12 @@ class AgentStats:
     step_wall_s: float = 0.0  # view to command, summed (waiting for neighbours included)
     cpu_s: float = 0.0  # process CPU time, user + system
     cpu_main_s: float = 0.0  # of which the main thread (the rest: zenoh's I/O threads)
+    # main-thread CPU by phase: the view and the problem built from it, reading the radio
+    # (decode and filter), the KS-COAL step, sending (encode and put)
+    cpu_view_s: float = 0.0
+    cpu_receive_s: float = 0.0
+    cpu_coalition_s: float = 0.0
+    cpu_send_s: float = 0.0
 
 
 @dataclass
@@ -171,7 +177,7 @@ class Agent:
             self._run_goes()
 
     def _on_view(self, msg: TeamView) -> None:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         if msg.step < (self.msg.step if self.msg is not None else -1):
             return  # an old view overtaken by a newer one
         self.msg, self.view = msg, from_wire(msg)
@@ -182,6 +188,7 @@ class Agent:
             self.problem = None  # not (or no longer) a member of the team's problem
             return
         self.problem = problem_from_view(self.view, self.cfg, previous=tasks_of(msg))
+        self.stats.cpu_view_s += time.thread_time() - c0
         index = msg.ids.index(self.robot)
         self.radio.move(msg.pose[index][:2])
         if msg.trigger < 0:
@@ -226,8 +233,13 @@ class Agent:
     def _round(self, go: RoundGo) -> None:
         tr = self.trigger
         assert tr is not None
+        c0 = time.thread_time()
         inbox = self._inbox(tr, go.round, set(go.senders))
+        c1 = time.thread_time()
         pkt = tr.robot.step(inbox)
+        c2 = time.thread_time()
+        self.stats.cpu_receive_s += c1 - c0
+        self.stats.cpu_coalition_s += c2 - c1
         packets = messages = 0
         if pkt is not None:
             self.radio.broadcast(CoalitionPacket.from_ks(pkt, step=go.step, trigger=go.trigger,
@@ -237,6 +249,7 @@ class Agent:
         self.stats.rounds += 1
         self.stats.packets_sent += packets
         self._answer(go, packets, messages, heard=len(inbox), sent=pkt is not None)
+        self.stats.cpu_send_s += time.thread_time() - c2
 
     def _inbox(self, tr: _Trigger, rnd: int, senders: set[int]) -> list[Envelope]:
         """The packets of round rnd - 1 of this trigger, in (sender, seq) order; those of

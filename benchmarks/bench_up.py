@@ -122,7 +122,10 @@ def main() -> int:
         "radio_drops": drops, "missing_packets": sum(a["missing_packets"] for a in agents),
         "stale_packets": sum(a["stale_packets"] for a in agents),
         "late_answers": sum(srv["late"].values()), "lost_agents": srv["lost"],
-        "agent_cpu_s": sum(a["cpu_s"] for a in agents), "total_wall_s": wall,
+        "agent_cpu_s": sum(a["cpu_s"] for a in agents),
+        "agent_cpu_by_phase_s": {k: sum(a[f"cpu_{k}_s"] for a in agents)
+                                 for k in ("main", "view", "receive", "coalition", "send")},
+        "total_wall_s": wall,
         "score": ep["score"], "utility": ep["utility"], "run_dir": str(run_dir),
     }
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
@@ -134,7 +137,9 @@ def main() -> int:
           f"{result['latency_p99_s'] * 1e3:.1f} ms; {result['steps_per_s']:.2f} steps/s; "
           f"drops {drops}; missing {result['missing_packets']}, stale "
           f"{result['stale_packets']}, late {result['late_answers']}; agent CPU "
-          f"{result['agent_cpu_s']:.0f} s; wrote {args.output}")
+          f"{result['agent_cpu_s']:.0f} s, main thread by phase "
+          f"{ {k: round(v, 1) for k, v in result['agent_cpu_by_phase_s'].items()} }; "
+          f"wrote {args.output}")
     return 0
 
 
