@@ -328,9 +328,12 @@ class Agent:
         assert tr is not None and self.msg is not None
         rounds = self.cfg.coordination.rounds
         period = min(0.05, 0.5 * self.cfg.world.dt / max(rounds, 1))
+        # robots' ticks are phase-offset within the period, so that 170 radios do not all
+        # send at once (DESIGN section 6: p99 latency 23 ms offset, 76 ms together)
+        phase = (self.robot * 0.6180339887498949) % 1.0
         start = time.monotonic()
         for r in range(1, rounds + 1):
-            time.sleep(max(0.0, start + r * period - time.monotonic()))
+            time.sleep(max(0.0, start + (r - 1 + phase) * period - time.monotonic()))
             got = tr.early + self.radio.receive()
             tr.early = [p for p in got if p.step == tr.view.step and p.round >= r]
             now = [p for p in got if p.step == tr.view.step and p.trigger == tr.view.trigger

@@ -54,6 +54,8 @@ def register(sub: Any) -> dict[str, Any]:
                    help="spawn a native viewer, serve the web viewer on localhost, or none "
                         "(default: spawn where there is a display, else none)")
     p.add_argument("--rrd", default=None, help="the recording (default: RUN_DIR/swarm.rrd)")
+    p.add_argument("--web-port", type=_positive, default=9090,
+                   help="the web viewer's port with --viewer web (on 127.0.0.1)")
     p.add_argument("--port", type=_positive, default=7447, help="the router's TCP port")
     p.add_argument("--run", default=None, help="run id (default: up-<pid>)")
     p.add_argument("--run-dir", default=None, help="logs, stats, summary (default: a temp dir)")
@@ -172,7 +174,8 @@ def cmd_up(args: argparse.Namespace) -> int:
             "--viewers", "1",
             *(["--k", str(args.k)] if args.k else [])])
         bridge = swarm.spawn("viz", ["-m", "swarm.viz", "--connect", endpoint, "--run", run,
-                                     "--viewer", viewer, "--rrd", str(rrd)])
+                                     "--viewer", viewer, "--rrd", str(rrd),
+                                     "--web-port", str(args.web_port)])
         swarm.start_agents(defenders, endpoint, run)
         _follow(router, run, len(defenders), steps, world, t0)
         if world.returncode != 0:

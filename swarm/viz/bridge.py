@@ -13,8 +13,11 @@ from __future__ import annotations
 import logging
 import os
 import queue
+import signal
+import subprocess
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -33,22 +36,32 @@ TEAM_COLOURS = {"swat": (40, 110, 240), "scout": (40, 200, 120), "target": (230,
 GRPC_PORT = 9876
 
 
-def open_sinks(viewer: str, rrd: str | None, web_port: int) -> None:
+def open_sinks(viewer: str, rrd: str | None, web_port: int) -> subprocess.Popen[bytes] | None:
+    """Point the recording at its sinks; the web viewer's server process, if one started.
+
+    `web` starts `rerun --serve-web --bind 127.0.0.1` (the Python serve calls bind every
+    interface; the CLI binds loopback only) and streams to it over gRPC."""
     rr.init("swarm", spawn=False)
     sinks: list[Any] = []
+    server = None
     if viewer == "spawn":
         rr.spawn(connect=False, port=GRPC_PORT)
         sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{GRPC_PORT}/proxy"))
     elif viewer == "web":
-        sinks.append(rr.GrpcServerSink())
+        exe = Path(sys.executable).parent / "rerun"
+        server = subprocess.Popen([str(exe if exe.exists() else "rerun"), "--serve-web",
+                                   "--bind", "127.0.0.1", "--port", str(GRPC_PORT),
+                                   "--web-viewer-port", str(web_port)],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                  start_new_session=True)  # the wrapper forks the binary
+        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{GRPC_PORT}/proxy"))
+        print(f"web viewer: http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A"
+              f"{GRPC_PORT}%2Fproxy", file=sys.stderr)
     if rrd:
         sinks.append(rr.FileSink(rrd))
     if sinks:
         rr.set_sinks(*sinks)
-    if viewer == "web":
-        rr.serve_web_viewer(web_port=web_port, open_browser=False,
-                            connect_to=f"rerun+http://127.0.0.1:{GRPC_PORT}/proxy")
-        print(f"web viewer: http://127.0.0.1:{web_port}", file=sys.stderr)
+    return server
 
 
 def log_scene(sc: Scene, sensing: dict[str, float], size: float) -> None:
@@ -98,7 +111,8 @@ def run_bridge(connect: str, run: str, viewer: str, rrd: str | None, web_port: i
         sensing = {"swat": cfg.swat.sensing, "scout": cfg.scout.sensing,
                    "target": cfg.target.sensing}
         size = cfg.world.size
-    open_sinks(viewer, rrd, web_port)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))  # stop cleanly: flush the .rrd
+    server = open_sinks(viewer, rrd, web_port)
     view: TeamView | None = None
     logged = 0
     try:
@@ -123,8 +137,24 @@ def run_bridge(connect: str, run: str, viewer: str, rrd: str | None, web_port: i
             s.undeclare()
         session.close()
         rr.disconnect()  # flushes and closes the sinks (the .rrd is complete)
+        if server is not None:
+            _stop_group(server)
     log.info("logged %d steps%s", logged, f" to {rrd}" if rrd else "")
     return 0
+
+
+def _stop_group(proc: subprocess.Popen[bytes]) -> None:
+    """Stop a process and whatever it forked (its own session): TERM, then KILL."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(timeout=5)
+            return
+        except subprocess.TimeoutExpired:
+            continue
 
 
 def _info(session: Any, run: str, drops: DropCounter, timeout: float = 30.0) -> WorldInfo | None:
