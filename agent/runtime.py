@@ -187,7 +187,8 @@ class Agent:
         if self.robot not in msg.ids:
             self.problem = None  # not (or no longer) a member of the team's problem
             return
-        self.problem = problem_from_view(self.view, self.cfg, previous=tasks_of(msg))
+        self.problem = problem_from_view(self.view, self.cfg, previous=tasks_of(msg),
+                                         skeleton=msg.trigger < 0)
         self.stats.cpu_view_s += time.thread_time() - c0
         index = msg.ids.index(self.robot)
         self.radio.move(msg.pose[index][:2])

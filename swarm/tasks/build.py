@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -140,10 +142,36 @@ def _initial(robots: list[Robot], tasks: list[Task], previous: dict[int, int] | 
     return init
 
 
+@dataclass(frozen=True)
+class Unvalued:
+    """The utility of a task in a skeleton problem: there is none to evaluate."""
+
+    kind: ClassVar[str] = "unvalued"
+
+    def value(self, members: np.ndarray) -> float:
+        raise RuntimeError("a skeleton problem has no utilities (build it with skeleton=False)")
+
+    def to_json(self, robots: RobotTable) -> dict[str, Any]:
+        raise RuntimeError("a skeleton problem cannot be saved")
+
+
+def _skeleton_tasks(view: DefenderView) -> list[Task]:
+    """The tasks of `_tasks` (same ids, same order) with no utilities."""
+    none = Unvalued()
+    return ([Task(explore_task_id(r), none) for r in range(len(view.region_centers))]
+            + [Task(capture_task_id(t), none) for t in view.target_ids.tolist()]
+            + [Task(defend_task_id(k), none) for k in range(len(view.cluster_means))])
+
+
 def problem_from_view(view: DefenderView, cfg: ScenarioCfg,
-                      previous: dict[int, int] | None = None) -> CoalitionProblem:
+                      previous: dict[int, int] | None = None,
+                      skeleton: bool = False) -> CoalitionProblem:
     """The coalition problem of this step over the defenders in view order (robot id =
-    world id); `previous` (world robot id -> task id) seeds `initial` where still valid."""
+    world id); `previous` (world robot id -> task id) seeds `initial` where still valid.
+
+    `skeleton`: the same robots, tasks, capable sets and `initial`, without the task
+    utilities and without the radio graph -- what a robot needs between coordination
+    triggers (its carried task and its coalition, for motion), at a third of the cost."""
     n_regions, n_clusters = len(view.region_centers), len(view.cluster_means)
     if n_regions > DEFEND_BASE:
         raise ConfigError(f"world.regions: at most {math.isqrt(DEFEND_BASE)} per side "
@@ -152,7 +180,7 @@ def problem_from_view(view: DefenderView, cfg: ScenarioCfg,
         raise ConfigError(f"resources.clusters: at most {CAPTURE_BASE - DEFEND_BASE}")
     table = RobotTable(np.asarray(view.ids, dtype=np.int64), view.pose[:, :2].astype(float),
                        view.pose[:, 2].astype(float), view.speed.astype(float))
-    tasks = _tasks(view, cfg, table)
+    tasks = _skeleton_tasks(view) if skeleton else _tasks(view, cfg, table)
     capable = _capable(view, cfg, n_regions, len(view.target_ids))
     robots = [Robot(int(rid), capable[i], None, "scout" if scout else "swat",
                     (float(x), float(y), float(h)), float(v))
@@ -160,8 +188,8 @@ def problem_from_view(view: DefenderView, cfg: ScenarioCfg,
                   view.ids.tolist(), view.is_scout.tolist(), view.pose.tolist(),
                   view.speed.tolist()))]
     xy = table.pos
-    edges = (team_edges(view.is_scout, xy, cfg.scout.comm_range)
-             + team_edges(~view.is_scout, xy, cfg.swat.comm_range))
+    edges = [] if skeleton else (team_edges(view.is_scout, xy, cfg.scout.comm_range)
+                                 + team_edges(~view.is_scout, xy, cfg.swat.comm_range))
     meta = {"step": int(view.step), "time": float(view.time)}
     return build_problem(robots, tasks, table, edges, _initial(robots, tasks, previous), meta)
 

@@ -103,3 +103,20 @@ def test_an_inconsistent_view_is_refused_by_the_codec(bad):
     drops = DropCounter()
     data = msgpack.packb([SCHEMA, "view", fields], use_bin_type=True)
     assert decode(data, drops) is None and drops["values"] == 1
+
+
+def test_a_skeleton_problem_carries_tasks_and_moves_robots_as_the_full_one():
+    for cfg, view in list(views())[::8]:
+        prev = {int(i): (1000 + int(view.target_ids[0]) if len(view.target_ids) and i % 2
+                         else int(i) % 9) for i in view.ids}
+        full = problem_from_view(view, cfg, prev)
+        bare = problem_from_view(view, cfg, prev, skeleton=True)
+        assert [t.id for t in bare.tasks] == [t.id for t in full.tasks]
+        assert np.array_equal(bare.capable, full.capable)
+        assert np.array_equal(bare.initial, full.initial)
+        goals = motion_goals(view, full, full.initial, cfg)
+        for d, rid in enumerate(view.ids.tolist()):
+            assert np.array_equal(motion_goal(view, bare, bare.initial, cfg, rid), goals[d],
+                                  equal_nan=True)
+        with pytest.raises(RuntimeError, match="skeleton"):
+            bare.tasks[0].utility.value(np.array([0]))
