@@ -52,7 +52,7 @@ def _memory(pids: list[int]) -> tuple[int, int]:
             text = Path(f"/proc/{pid}/smaps_rollup").read_text()
         except OSError:
             continue
-        for key, value in re.findall(r"^(Pss|Rss):\s+(\d+) kB", text, re.M):
+        for key, value in re.findall(r"^(Pss|Rss):\s+(\d+) kB", text, re.MULTILINE):
             if key == "Pss":
                 pss += int(value) * 1024
             else:

@@ -149,16 +149,8 @@ class BaseCache:
     def validated(self, key: int, best: tuple[int, ...], problem: CoalitionProblem,
                   parent: GainEvaluator | None = None) -> GainEvaluator | None:
         """The evaluator of a received best, or None if it is malformed or its key is wrong."""
-        ev = self._by_key.get(key)
-        if ev is not None:
-            return ev if ev.base_tuple == best else None
-        try:
-            cand = np.asarray(best, dtype=np.int64)
-        except (TypeError, ValueError, OverflowError):
-            return None
-        if not problem.is_valid(cand) or assignment_key(cand) != key:
-            return None
-        return self.get(key, cand, parent)
+        cand = self.checked(key, best, problem)
+        return None if cand is None else self.get(key, cand, parent)
 
     def checked(self, key: int, best: tuple[int, ...],
                 problem: CoalitionProblem) -> np.ndarray | None:
