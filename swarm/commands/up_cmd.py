@@ -131,6 +131,12 @@ class Swarm:
             if a.is_alive():
                 a.kill()
                 a.join()
+        if self.agents:  # the fork server too, now rather than when it notices we left
+            from multiprocessing import forkserver
+
+            stop = getattr(getattr(forkserver, "_forkserver", None), "_stop", None)
+            if stop is not None:
+                stop()
         for log in self._logs:
             log.close()
 
