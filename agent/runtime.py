@@ -76,6 +76,7 @@ class AgentStats:
     missing_packets: int = 0  # announced by the clock, not heard within PACKET_WAIT
     not_neighbour: int = 0  # heard from a robot the problem's radio graph does not link
     control_drops: int = 0  # control messages that failed to decode
+    bad_messages: int = 0  # decoded but not actionable (inconsistent with the run)
     radio_drops: dict[str, int] = field(default_factory=dict)
     latency_s: list[float] = field(default_factory=list)
     step_wall_s: float = 0.0  # view to command, summed (waiting for neighbours included)
@@ -168,13 +169,22 @@ class Agent:
             msg = decode(data, self.drops)
             if msg is None:
                 self.stats.control_drops += 1
-            elif isinstance(msg, EpisodeEnd):
+                continue
+            if isinstance(msg, EpisodeEnd):
                 return msg.reason
-            elif isinstance(msg, TeamView):
-                self._on_view(msg)
-            elif isinstance(msg, RoundGo):
-                self._goes.append(msg)
-            self._run_goes()
+            try:
+                if isinstance(msg, TeamView):
+                    self._on_view(msg)
+                elif isinstance(msg, RoundGo):
+                    self._goes.append(msg)
+                self._run_goes()
+            except (SwarmError, ValueError, IndexError, KeyError) as e:
+                # well-formed on the wire but not a view or call this robot can act on
+                # (e.g. a view from a world server of another scenario): dropped, counted
+                self.stats.bad_messages += 1
+                self.trigger = None
+                log.warning("robot %d: dropped a %s it cannot act on: %s", self.robot,
+                            type(msg).__name__, e)
 
     def _on_view(self, msg: TeamView) -> None:
         t0, c0 = time.perf_counter(), time.thread_time()

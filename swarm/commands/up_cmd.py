@@ -241,6 +241,7 @@ def _follow(router: Any, run: str, agents: int, steps: int, world: subprocess.Po
     bar = _Progress()
     try:
         announced = False
+        reported = 0
         while world.poll() is None:
             time.sleep(0.2)
             if not announced:
@@ -250,7 +251,12 @@ def _follow(router: Any, run: str, agents: int, steps: int, world: subprocess.Po
                     bar.done(f"swarm up: {len(live)}/{agents} agents live after "
                              f"{time.monotonic() - t0:.1f} s")
             else:
-                bar.show(f"step {state['step'] + 1}/{steps}, agents live {len(live)}")
+                text = f"step {state['step'] + 1}/{steps}, agents live {len(live)}"
+                bar.show(text)
+                tenth = (state["step"] + 1) * 10 // max(steps, 1)
+                if not bar.tty and tenth > reported:  # a log line every 10% off a terminal
+                    reported = tenth
+                    print(f"swarm up: {text}, {time.monotonic() - t0:.0f} s", file=sys.stderr)
         bar.done(None)
     finally:
         sub.undeclare()
