@@ -182,7 +182,6 @@ class Agent:
                 # well-formed on the wire but not a view or call this robot can act on
                 # (e.g. a view from a world server of another scenario): dropped, counted
                 self.stats.bad_messages += 1
-                self.trigger = None
                 log.warning("robot %d: dropped a %s it cannot act on: %s", self.robot,
                             type(msg).__name__, e)
 
@@ -190,25 +189,42 @@ class Agent:
         t0, c0 = time.perf_counter(), time.thread_time()
         if msg.step < (self.msg.step if self.msg is not None else -1):
             return  # an old view overtaken by a newer one
-        self.msg, self.view = msg, from_wire(msg)
-        self.trigger = None
+        self._check_view(msg)
+        view = from_wire(msg)
+        problem = None  # None: not (or no longer) a member of the team's problem
+        if self.robot in msg.ids:
+            problem = problem_from_view(view, self.cfg, previous=tasks_of(msg),
+                                        skeleton=msg.trigger < 0)
+        # nothing above changed our state: a view we cannot use leaves us as we were
+        self.msg, self.view, self.problem, self.trigger = msg, view, problem, None
         self._goes = [g for g in self._goes if g.step >= msg.step]
         self.stats.steps += 1
-        if self.robot not in msg.ids:
-            self.problem = None  # not (or no longer) a member of the team's problem
-            return
-        self.problem = problem_from_view(self.view, self.cfg, previous=tasks_of(msg),
-                                         skeleton=msg.trigger < 0)
         self.stats.cpu_view_s += time.thread_time() - c0
+        if problem is None:
+            return
         index = msg.ids.index(self.robot)
         self.radio.move(msg.pose[index][:2])
         if msg.trigger < 0:
-            self._command(self.problem.initial)
+            self._command(problem.initial)
         elif self.info.clock == "lockstep":
             self._start_trigger()
         else:
             self._realtime_trigger()
         self.stats.step_wall_s += time.perf_counter() - t0
+
+    def _check_view(self, msg: TeamView) -> None:
+        """ValueError unless the view fits this run (its step, defenders and grids): a
+        stray or garbled view must not become the step we follow. (A forged view that fits
+        is for access control to stop: deploy/ and docs/runtime.md.)"""
+        w = self.cfg.world
+        defenders = set(self.info.swat_ids) | set(self.info.scout_ids)
+        if not 0 <= msg.step < self.info.steps:
+            raise ValueError(f"step {msg.step} is outside the episode (0..{self.info.steps - 1})")
+        if not set(msg.ids) <= defenders:
+            raise ValueError("it lists robots that are not defenders of this run")
+        if msg.size != w.size or len(msg.region_centers) != w.regions ** 2 \
+                or msg.grid != math.ceil(w.size / w.cell - 1e-9):
+            raise ValueError("its workspace, regions or coverage grid are not this run's")
 
     def _start_trigger(self) -> None:
         assert self.msg is not None and self.problem is not None

@@ -44,11 +44,12 @@ def _group_alive(pgid: int) -> bool:
 class Up:
     """One `swarm up` in its own process group."""
 
-    def __init__(self, tmp: Path, *args: str) -> None:
+    def __init__(self, tmp: Path, *args: str, port: int | None = None) -> None:
         self.dir = tmp / "run"
         self.rrd = tmp / "swarm.rrd"
+        self.port = port or free_port()
         self.argv = [*SWARM, "up", "--robots", str(ROBOTS), "--viewer", "none",
-                     "--rrd", str(self.rrd), "--port", str(free_port()), "--run-dir",
+                     "--rrd", str(self.rrd), "--port", str(self.port), "--run-dir",
                      str(self.dir), "--json", *args]
         self.proc = subprocess.Popen(self.argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                      start_new_session=True, text=True)
@@ -147,3 +148,45 @@ def test_realtime_clock_runs_on_the_wall_clock(up, tmp_path):
     assert got["clock"] == "realtime" and len(got["episode"]["score_trace"]) == 4
     assert got["episode"]["wall_s"] >= 4 * 0.9  # dt = 1 s per step
     assert time.monotonic() - t0 >= 4
+
+
+@pytest.mark.timeout(300)
+def test_junk_and_impossible_views_are_dropped_and_counted(up, tmp_path):
+    """Bytes that are not messages, an old schema, and a view no agent can build a problem
+    from (published on the agents' own control keys mid-run): every agent keeps going, the
+    episode ends equal to `swarm sim`, and the drops are counted."""
+    import msgpack
+
+    from swarm.protocol import keys
+    from swarm.protocol.codec import SCHEMA, encode
+    from swarm.protocol.messages import TeamView
+    from swarm.transport.zenoh import client_session
+
+    run = Up(tmp_path, "--steps", "120", "--seed", "5", "--run", "junk")
+    up.append(run)
+    log = run.dir / "world_server.log"
+    end = time.monotonic() + 120
+    while time.monotonic() < end and "agents live" not in (log.read_text() if log.exists()
+                                                           else ""):
+        time.sleep(0.1)
+    session = client_session(f"tcp/127.0.0.1:{run.port}")
+    try:
+        impossible = TeamView(10**6, 0.0, -1, 100.0, (0,), (False,), ((1.0, 1.0, 0.0),), (1.0,),
+                              (-1,), (), (), 0.9, ((1.0, 1.0),) * 101, 1.0, (0.5,) * 101, 0,
+                              (), 5.0, (), (), (), (), ())
+        for team in ("swat", "scout"):
+            for key in (keys.team_view("junk", team), keys.round_go("junk", team)):
+                session.put(key, b"\xc1 not msgpack")
+                session.put(key, msgpack.packb([SCHEMA + 7, "view", []]))
+            session.put(keys.team_view("junk", team), encode(impossible))
+    finally:
+        session.close()
+    got = run.finish()
+    _assert_nothing_left(run)
+    cfg = load_scenario("default").scaled(ROBOTS)
+    want = run_episode(cfg, "ks2", 5, steps=120)
+    assert got["episode"]["utility"] == want.utility
+    assert got["episode"]["score_trace"] == want.score_trace
+    stats = [json.loads(p.read_text()) for p in (run.dir / "stats").glob("agent-*.json")]
+    assert len(stats) == AGENTS
+    assert all(s["control_drops"] >= 2 and s["bad_messages"] >= 1 for s in stats)
