@@ -67,6 +67,8 @@ def register(sub: Any) -> dict[str, Any]:
                    help="endpoint, e.g. tcp/192.168.1.10:7447 (repeatable; default loopback)")
     r.add_argument("--connect", action="append", default=[],
                    help="another host's router (repeatable)")
+    r.add_argument("--config", default=None,
+                   help="a Zenoh router config file (access control, TLS): deploy/")
     v = sub.add_parser("viz", help="the Rerun bridge: log a running swarm")
     v.add_argument("--connect", default="tcp/127.0.0.1:7447")
     v.add_argument("--run", default="swarm")
@@ -286,7 +288,7 @@ def cmd_router(args: argparse.Namespace) -> int:
     from swarm.transport.zenoh import Router
 
     listen = args.listen or ["tcp/127.0.0.1:7447"]
-    with Router(listen, connect=args.connect):
+    with Router(listen, connect=args.connect, config_file=args.config):
         print(f"zenoh router listening on {', '.join(listen)}; Ctrl-C stops it",
               file=sys.stderr)
         try:

@@ -19,6 +19,7 @@ oldest samples, counted as `overflow` drops; size it with `buffer`.
 from __future__ import annotations
 
 import json
+import os
 import threading
 import time
 from collections import deque
@@ -68,11 +69,21 @@ def open_session(conf: zenoh.Config, what: str) -> zenoh.Session:
         raise TransportError(f"{what}: {first}") from None
 
 
+USER_ENV, PASSWORD_ENV = "SWARM_ZENOH_USER", "SWARM_ZENOH_PASSWORD"
+
+
 def client_session(connect: Sequence[str] | str) -> zenoh.Session:
-    """A client session of the router(s) at `connect`."""
+    """A client session of the router(s) at `connect`. With SWARM_ZENOH_USER and
+    SWARM_ZENOH_PASSWORD set, it authenticates (a router with access control:
+    deploy/router-acl.json5)."""
     eps = [connect] if isinstance(connect, str) else list(connect)
-    return open_session(zenoh_config("client", connect=eps),
-                        f"cannot reach the Zenoh router at {', '.join(eps)} (is it running?)")
+    conf = zenoh_config("client", connect=eps)
+    user = os.environ.get(USER_ENV)
+    if user:
+        conf.insert_json5("transport/auth/usrpwd", json.dumps(
+            {"user": user, "password": os.environ.get(PASSWORD_ENV, "")}))
+    return open_session(conf, f"cannot reach the Zenoh router at {', '.join(eps)} (is it "
+                              f"running{'; are the user and password right' if user else ''}?)")
 
 
 class Router:
@@ -80,11 +91,20 @@ class Router:
     listens on every interface by default) and optionally connecting to other routers."""
 
     def __init__(self, listen: Sequence[str] | str = "tcp/127.0.0.1:7447",
-                 connect: Sequence[str] = ()) -> None:
+                 connect: Sequence[str] = (), config_file: str | None = None) -> None:
         self.listen = [listen] if isinstance(listen, str) else list(listen)
         # alone (no routers to connect to) there is nothing to wait for at start
         conf = zenoh_config("router", listen=self.listen, connect=list(connect) or None,
                             scouting_delay_ms=None if connect else 0)
+        if config_file is not None:  # a deployment's file (access control, TLS), our endpoints
+            try:
+                conf = zenoh.Config.from_file(config_file)
+            except (zenoh.ZError, OSError, ValueError) as err:
+                raise TransportError(f"cannot load the router config {config_file}: "
+                                     f"{str(err).split(' at /')[0]}") from None
+            conf.insert_json5("listen/endpoints", json.dumps(self.listen))
+            if connect:
+                conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
         self.session = open_session(conf, f"cannot start a Zenoh router on "
                                           f"{', '.join(self.listen)} (port in use? pick another)")
         self._sync = self.session.declare_queryable(keys.ROUTER_SYNC, _answer_sync)
