@@ -303,7 +303,9 @@ class WorldServer:
                 res.messages += m.messages
                 res.packets += m.packets
                 sent += m.packets
-                own[robot] = task_index.get(m.task, IDLE)
+                j = task_index.get(m.task, IDLE)
+                # a task outside the robot's capable set is not a task it can execute
+                own[robot] = j if problem.capable[index[robot], j] else IDLE
             keys_ = {index[r]: m.key for r, m in got.items()}
             converged = (len(got) == len(members & self.live) and sent == 0
                          and all(m.idle for m in got.values()) and agree(problem, keys_))

@@ -103,15 +103,14 @@ class Swarm:
         ctx.set_forkserver_preload(["agent.runtime"])
         stats = self.run_dir / "stats"
         stats.mkdir(exist_ok=True)
+        for old in (*stats.glob("agent-*.json"), *stats.glob("agent-*.pid")):
+            old.unlink()  # a reused --run-dir: these files are this run's
         for r in robots:
             p = ctx.Process(target=main_process, name=f"agent-{r}", daemon=False,
                             args=(r, [endpoint], run, 120.0, str(stats),
                                   str(self.run_dir / "agents.log")))
             p.start()
             self.agents.append(p)
-
-    def pids(self) -> list[int]:
-        return [p.pid for p in self.procs] + [a.pid for a in self.agents if a.pid]
 
     def close(self, grace: float = 5.0) -> None:
         """Stop every process started here: SIGTERM, then SIGKILL after `grace` seconds."""
@@ -157,6 +156,7 @@ def cmd_up(args: argparse.Namespace) -> int:
     run = args.run or f"up-{os.getpid()}"
     run_dir = Path(args.run_dir or tempfile.mkdtemp(prefix=f"swarm-{run}-"))
     run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "summary.json").unlink(missing_ok=True)
     rrd = Path(args.rrd) if args.rrd else run_dir / "swarm.rrd"
     viewer = args.viewer or ("spawn" if _display() else "none")
     endpoint = f"tcp/127.0.0.1:{args.port}"
