@@ -1,0 +1,45 @@
+"""What the viewer draws: each defender linked to its task's place, in its task's colour."""
+from __future__ import annotations
+
+import numpy as np
+
+from swarm.protocol.messages import TeamView, WorldState
+from swarm.viz.scene import scene, task_colour
+
+
+def _view() -> TeamView:
+    return TeamView(7, 7.0, -1, 100.0, (0, 1, 2, 3), (False, False, False, True),
+                    ((10.0, 10.0, 0.0),) * 4, (1.0,) * 4, (-1,) * 4, (5,), ((50.0, 50.0),),
+                    0.9, ((16.5, 16.5), (50.0, 16.5)), 16.5, (0.5, 0.5), 1, (None,), 100.0,
+                    (), ((80.0, 80.0),), (1.5,), (1.0,), (0,))
+
+
+def _state(tasks: tuple[int, ...]) -> WorldState:
+    return WorldState(7, 7.0, 2, 1, 9, 1, (0, 1, 2), ((1.0, 2.0, 0.0), (3.0, 4.0, 0.0),
+                                                      (5.0, 6.0, 0.0)),
+                      (3,), ((7.0, 8.0, 1.0),), (5,), ((40.0, 45.0, 0.0),), (11,),
+                      ((81.0, 79.0),), 3.25, (0, 1, 2, 3), tasks)
+
+
+def test_each_defender_is_linked_to_its_tasks_place():
+    sc = scene(_state((1005, 100, -1, 1)), _view())
+    links = {tuple(link[0]): tuple(link[1]) for link in sc.links}
+    assert links[(1.0, 2.0)] == (40.0, 45.0)  # capture target 5: its true position
+    assert links[(3.0, 4.0)] == (80.0, 80.0)  # defend cluster 0: the estimated mean
+    assert (5.0, 6.0) not in links  # idle
+    assert links[(7.0, 8.0)] == (50.0, 16.5)  # explore region 1: its centre
+    assert sc.link_tasks == [1005, 100, 1]
+    assert len(sc.rings) == 1 and np.allclose(np.hypot(*(sc.rings[0] - (80.0, 80.0)).T), 3.0)
+    assert sc.scalars == {"captures": 2.0, "taken": 1.0, "score": 1.0, "utility": 3.25,
+                          "resources": 9.0}
+
+
+def test_without_the_teams_view_only_captures_are_placed():
+    sc = scene(_state((1005, 100, -1, 1)), None)
+    assert sc.link_tasks == [1005] and sc.rings == []
+
+
+def test_task_colours_are_stable_and_tell_tasks_apart():
+    assert task_colour(-1) == (150, 150, 150)
+    assert task_colour(1005) == task_colour(1005)
+    assert len({task_colour(t) for t in (0, 1, 2, 100, 101, 1000, 1001)}) == 7
