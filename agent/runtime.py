@@ -33,7 +33,6 @@ import numpy as np
 from swarm.coalition.ks_coal import KsCoalRobot, message_count
 from swarm.coalition.runner import ks_robot
 from swarm.config import ScenarioCfg, scenario_from_json
-from swarm.episode import trigger_seed
 from swarm.errors import SwarmError
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
@@ -49,6 +48,7 @@ from swarm.protocol.messages import (
     WorldInfo,
 )
 from swarm.protocol.views import from_wire, tasks_of
+from swarm.schedule import trigger_seed
 from swarm.tasks.build import problem_from_view
 from swarm.tasks.motion import motion_goal
 from swarm.transport.base import Envelope

@@ -17,6 +17,7 @@ from swarm.coalition.algorithms import solve
 from swarm.config import ScenarioCfg
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
+from swarm.schedule import is_trigger, trigger_seed
 from swarm.tasks.build import problem_from_view
 from swarm.tasks.motion import motion_goals
 from swarm.world.kinematics import goto
@@ -102,16 +103,6 @@ def run_episode(cfg: ScenarioCfg, algo: str, seed: int, steps: int | None = None
                                                          sc.score)
     res.wall_s = time.perf_counter() - start
     return res
-
-
-def is_trigger(step: int, cfg: ScenarioCfg, captured: bool) -> bool:
-    """Coordination runs every `coordination.period` steps and at the step after a capture."""
-    return step % cfg.coordination.period == 0 or captured
-
-
-def trigger_seed(seed: int, step: int) -> int:
-    """The seed of the coordination at `step` (Random-K's budgets, max-sum's ties)."""
-    return int(np.random.SeedSequence([seed, step]).generate_state(1)[0])
 
 
 def _coordinate(problem: CoalitionProblem, team: TeamUtility, algo: str, k: int | None,

@@ -36,7 +36,7 @@ import numpy as np
 from swarm.coalition.algorithms import KS_FAMILY
 from swarm.coalition.runner import agree
 from swarm.config import ScenarioCfg, scenario_to_json
-from swarm.episode import EpisodeResult, is_trigger
+from swarm.episode import EpisodeResult
 from swarm.errors import SwarmError
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
@@ -57,6 +57,7 @@ from swarm.protocol.messages import (
     as_poses,
 )
 from swarm.protocol.views import keep_defenders, to_wire
+from swarm.schedule import is_trigger
 from swarm.tasks.build import problem_from_view
 from swarm.transport.zenoh import client_session, publisher, serve, sync, watch_liveliness
 from swarm.world.knowledge import Knowledge
