@@ -54,6 +54,15 @@ class Up:
         self.proc = subprocess.Popen(self.argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                      start_new_session=True, text=True)
 
+    def wait_live(self, timeout: float = 120.0) -> Path:
+        """Wait until the world server logs that the agents are live; its log file."""
+        log = self.dir / "world_server.log"
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and "agents live" not in (log.read_text() if log.exists()
+                                                               else ""):
+            time.sleep(0.1)
+        return log
+
     def finish(self, timeout: float = 240.0) -> dict:
         out, err = self.proc.communicate(timeout=timeout)
         assert self.proc.returncode == 0, f"swarm up failed ({self.proc.returncode}):\n{err}"
@@ -120,11 +129,7 @@ def test_lockstep_run_equals_swarm_sim_with_one_process_per_robot(up, tmp_path):
 def test_a_killed_agent_is_noticed_and_the_episode_goes_on(up, tmp_path):
     run = Up(tmp_path, "--steps", "150", "--clock", "lockstep", "--seed", "1")
     up.append(run)
-    log = run.dir / "world_server.log"
-    end = time.monotonic() + 120
-    while time.monotonic() < end and "agents live" not in (log.read_text() if log.exists()
-                                                           else ""):
-        time.sleep(0.1)
+    log = run.wait_live()
     victim = run.dir / "stats" / "agent-2.pid"
     assert victim.exists(), "agent 2 never started"
     time.sleep(0.5)
@@ -164,11 +169,7 @@ def test_junk_and_impossible_views_are_dropped_and_counted(up, tmp_path):
 
     run = Up(tmp_path, "--steps", "120", "--seed", "5", "--run", "junk")
     up.append(run)
-    log = run.dir / "world_server.log"
-    end = time.monotonic() + 120
-    while time.monotonic() < end and "agents live" not in (log.read_text() if log.exists()
-                                                           else ""):
-        time.sleep(0.1)
+    run.wait_live()
     session = client_session(f"tcp/127.0.0.1:{run.port}")
     try:
         impossible = TeamView(10**6, 0.0, -1, 100.0, (0,), (False,), ((1.0, 1.0, 0.0),), (1.0,),
