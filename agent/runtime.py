@@ -99,6 +99,7 @@ class _Trigger:
     index: int  # this robot's problem index
     robot: KsCoalRobot
     neighbours: frozenset[int]
+    by_id: dict[int, int]  # world id -> problem index
     early: list[CoalitionPacket] = field(default_factory=list)  # of a later round
 
 
@@ -229,12 +230,13 @@ class Agent:
     def _start_trigger(self) -> None:
         assert self.msg is not None and self.problem is not None
         p = self.problem
-        index = [r.id for r in p.robots].index(self.robot)
+        by_id = {r.id: i for i, r in enumerate(p.robots)}
+        index = by_id[self.robot]
         team = TeamUtility(p)
         rb = ks_robot(p, index, self.info.algo, self.info.k or None,
                       trigger_seed(self.info.seed, self.msg.step), self.cfg.coordination.chain_budget,
                       team)
-        self.trigger = _Trigger(self.msg, p, index, rb, frozenset(p.neighbors[index]))
+        self.trigger = _Trigger(self.msg, p, index, rb, frozenset(p.neighbors[index]), by_id)
         self.stats.triggers += 1
 
     # ------------------------------------------------------------------ lockstep rounds
@@ -287,8 +289,7 @@ class Agent:
         each link in order, but a packet and the clock's call travel different routes
         (sender -> router -> us, and sender -> router -> world server -> router -> us), so
         the call can overtake the packet."""
-        index = {r.id: i for i, r in enumerate(tr.problem.robots)}
-        expect = {s for s in senders if s != self.robot and index.get(s) in tr.neighbours} \
+        expect = {s for s in senders if s != self.robot and tr.by_id.get(s) in tr.neighbours} \
             if self.info.radio == "sim" else set()
         now: list[CoalitionPacket] = []
         got = tr.early + self.radio.receive()
@@ -315,10 +316,9 @@ class Agent:
         return self._envelopes(tr, now)
 
     def _envelopes(self, tr: _Trigger, packets: list[CoalitionPacket]) -> list[Envelope]:
-        index = {r.id: i for i, r in enumerate(tr.problem.robots)}
         out = []
         for p in sorted(packets, key=lambda q: (q.sender, q.seq)):
-            i = index.get(p.sender)
+            i = tr.by_id.get(p.sender)
             if i is None or (self.info.radio == "sim" and i not in tr.neighbours):
                 self.stats.not_neighbour += 1
                 continue
