@@ -36,19 +36,28 @@ def connected_edges(draw: Any, n: int) -> list[list[int]] | None:
     return [list(e) for e in sorted(edges)]
 
 
+def robot_specs(draw: Any, n: int, m: int, max_k: int,
+                min_tasks: int) -> tuple[list[dict[str, Any]], dict[str, int]]:
+    """n robot entries (capable sets of at least `min_tasks` of m tasks, k in 1..max_k) and
+    an `initial` map drawn from their options (idle included)."""
+    robots, initial = [], {}
+    for i in range(n):
+        cap = draw(st.lists(st.integers(0, m - 1), min_size=min_tasks, max_size=m,
+                            unique=True)) if m else []
+        robots.append({"id": i, "tasks": cap, "k": draw(st.integers(1, max_k))})
+        choice = draw(st.sampled_from(cap + [-1]))
+        if choice >= 0:
+            initial[str(i)] = choice
+    return robots, initial
+
+
 @st.composite
 def problems(draw: Any, max_robots: int = 5, max_tasks: int = 3, max_k: int = 3,
              complete: bool | None = None) -> CoalitionProblem:
     n = draw(st.integers(2, max_robots))
     m = draw(st.integers(1, max_tasks))
     tasks = [{"id": t, "utility": draw(utility_specs(n))} for t in range(m)]
-    robots, initial = [], {}
-    for i in range(n):
-        cap = draw(st.lists(st.integers(0, m - 1), min_size=1, max_size=m, unique=True))
-        robots.append({"id": i, "tasks": cap, "k": draw(st.integers(1, max_k))})
-        choice = draw(st.sampled_from(cap + [-1]))
-        if choice >= 0:
-            initial[str(i)] = choice
+    robots, initial = robot_specs(draw, n, m, max_k, min_tasks=1)
     data: dict[str, Any] = {"format": "coalition-problem/1", "robots": robots, "tasks": tasks,
                             "initial": initial}
     edges = None if complete else draw(connected_edges(n))

@@ -25,7 +25,7 @@ from swarm.model.problem import IDLE, CoalitionProblem, problem_from_json
 from swarm.model.team import TeamUtility
 from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
-from tests.unit.coalition.problems import utility_specs
+from tests.unit.coalition.problems import robot_specs, utility_specs
 
 FAST = settings(max_examples=150, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
@@ -53,13 +53,7 @@ def odd_problems(draw: Any, max_robots: int = 4, max_tasks: int = 3, max_k: int 
     m = draw(st.integers(0, max_tasks))
     tasks = [{"id": t, "utility": draw(st.one_of(utility_specs(n), tie_specs(n)))}
              for t in range(m)]
-    robots, initial = [], {}
-    for i in range(n):
-        cap = draw(st.lists(st.integers(0, m - 1), max_size=m, unique=True)) if m else []
-        robots.append({"id": i, "tasks": cap, "k": draw(st.integers(1, max_k))})
-        choice = draw(st.sampled_from(cap + [-1]))
-        if choice >= 0:
-            initial[str(i)] = choice
+    robots, initial = robot_specs(draw, n, m, max_k, min_tasks=0)
     data: dict[str, Any] = {"format": "coalition-problem/1", "robots": robots, "tasks": tasks,
                             "initial": initial}
     pairs = [[a, b] for a in range(n) for b in range(a + 1, n)]
