@@ -13,7 +13,7 @@ follows the team's shared view (`TeamView`) step by step:
    `--clock realtime` the agent paces the rounds on its own wall clock;
 4. motion: its own goal (`motion_goal`) and unicycle command, sent to the world server.
 
-No torch here (DESIGN section 6: memory); numpy runs single-threaded (`swarm up` sets the
+No torch here (docs/runtime.md: memory); numpy runs single-threaded (`swarm up` sets the
 thread variables; set them yourself when you start agents by hand). Malformed or foreign
 packets are dropped and counted by the codec and the radio, never raised.
 """
@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm.coalition.ks_coal import KsCoalRobot, message_count
+from swarm.coalition.ks_coal import KsCoalRobot
 from swarm.coalition.runner import ks_robot
 from swarm.config import ScenarioCfg, scenario_from_json
 from swarm.errors import SwarmError
@@ -234,9 +234,11 @@ class Agent:
         index = by_id[self.robot]
         team = TeamUtility(p)
         rb = ks_robot(p, index, self.info.algo, self.info.k or None,
-                      trigger_seed(self.info.seed, self.msg.step), self.cfg.coordination.chain_budget,
-                      team)
-        self.trigger = _Trigger(self.msg, p, index, rb, frozenset(p.neighbors[index]), by_id)
+                      trigger_seed(self.info.seed, self.msg.step),
+                      self.cfg.coordination.chains_per_round, team)
+        neighbours = frozenset(p.neighbors[index])
+        self.trigger = _Trigger(self.msg, p, index, rb, neighbours, by_id)
+        self.radio.reach([p.robots[j].id for j in sorted(neighbours)])
         self.stats.triggers += 1
 
     # ------------------------------------------------------------------ lockstep rounds
@@ -269,12 +271,12 @@ class Agent:
         c2 = time.thread_time()
         self.stats.cpu_receive_s += c1 - c0
         self.stats.cpu_coalition_s += c2 - c1
-        packets = messages = 0
+        before = self.radio.counters.as_dict()
         if pkt is not None:
             self.radio.broadcast(CoalitionPacket.from_ks(pkt, step=go.step, trigger=go.trigger,
-                                                         round=go.round))
-            packets = len(tr.neighbours)
-            messages = message_count(pkt) * packets
+                                                         round=go.round), pkt.messages)
+        packets = self.radio.counters.packets - before["packets"]
+        messages = self.radio.counters.messages - before["messages"]
         self.stats.rounds += 1
         self.stats.packets_sent += packets
         self._answer(go, packets, messages, heard=len(inbox), sent=pkt is not None)
@@ -292,7 +294,7 @@ class Agent:
         expect = {s for s in senders if s != self.robot and tr.by_id.get(s) in tr.neighbours} \
             if self.info.radio == "sim" else set()
         now: list[CoalitionPacket] = []
-        got = tr.early + self.radio.receive()
+        got = tr.early + self._packets()
         tr.early = []
         end = time.monotonic() + PACKET_WAIT
         while True:
@@ -308,18 +310,25 @@ class Agent:
             if not expect or left <= 0:
                 break
             self.radio.wait(min(left, 0.05))
-            got = self.radio.receive()
+            got = self._packets()
         if expect:
             self.stats.missing_packets += len(expect)
             log.warning("step %d round %d: no packet from neighbours %s within %.1f s",
                         tr.view.step, rnd, sorted(expect), PACKET_WAIT)
         return self._envelopes(tr, now)
 
+    def _packets(self) -> list[CoalitionPacket]:
+        """The coalition packets the radio accepted (it drops, by the problem's radio
+        graph, those of robots that are not our neighbours: `reach`)."""
+        return [e.payload for e in self.radio.receive()]
+
     def _envelopes(self, tr: _Trigger, packets: list[CoalitionPacket]) -> list[Envelope]:
+        """The packets as `KsCoalRobot.step` reads them: from problem indices, in (sender,
+        seq) order."""
         out = []
         for p in sorted(packets, key=lambda q: (q.sender, q.seq)):
             i = tr.by_id.get(p.sender)
-            if i is None or (self.info.radio == "sim" and i not in tr.neighbours):
+            if i is None:  # not a member of this trigger's problem
                 self.stats.not_neighbour += 1
                 continue
             out.append(Envelope(i, p.ks(), p.messages))
@@ -356,21 +365,22 @@ class Agent:
         rounds = self.cfg.coordination.rounds
         period = min(0.05, 0.5 * self.cfg.world.dt / max(rounds, 1))
         # robots' ticks are phase-offset within the period, so that 170 radios do not all
-        # send at once (DESIGN section 6: p99 latency 23 ms offset, 76 ms together)
+        # send at once (docs/runtime.md: p99 latency 23 ms offset, 76 ms together)
         phase = (self.robot * 0.6180339887498949) % 1.0
         start = time.monotonic()
         for r in range(1, rounds + 1):
             time.sleep(max(0.0, start + (r - 1 + phase) * period - time.monotonic()))
-            got = tr.early + self.radio.receive()
+            got = tr.early + self._packets()
             tr.early = [p for p in got if p.step == tr.view.step and p.round >= r]
             now = [p for p in got if p.step == tr.view.step and p.trigger == tr.view.trigger
                    and p.round < r]
             self.stats.stale_packets += len(got) - len(now) - len(tr.early)
             pkt = tr.robot.step(self._envelopes(tr, now))
             if pkt is not None:
+                sent = self.radio.counters.packets
                 self.radio.broadcast(CoalitionPacket.from_ks(
-                    pkt, step=tr.view.step, trigger=tr.view.trigger, round=r))
-                self.stats.packets_sent += len(tr.neighbours)
+                    pkt, step=tr.view.step, trigger=tr.view.trigger, round=r), pkt.messages)
+                self.stats.packets_sent += self.radio.counters.packets - sent
             self.stats.rounds += 1
         self.trigger = None
         self._command(tr.robot.best)
@@ -393,6 +403,7 @@ class Agent:
         if self.session.is_closed():
             return
         self.stats.radio_drops = self.radio.drops.as_dict()
+        self.stats.not_neighbour += self.radio.drops["not_neighbour"]
         t = os.times()
         self.stats.cpu_s = t.user + t.system
         self.stats.cpu_main_s = time.thread_time()
@@ -411,7 +422,7 @@ def _span(ids: tuple[int, ...]) -> str:
 
 
 def single_threaded() -> None:
-    """numpy's BLAS starts a thread pool per process unless told not to (DESIGN section 6);
+    """numpy's BLAS starts a thread pool per process unless told not to (docs/runtime.md);
     effective only before numpy is first imported, so `swarm up` sets it for its children."""
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")

@@ -32,18 +32,12 @@ from typing import Any
 
 import numpy as np
 
-from swarm.coalition.algorithms import solve
 from swarm.config import ScenarioCfg, load_scenario
-from swarm.episode import snapshot_problem
+from swarm.episode import PHASES, Episode, InProcess, commands, snapshot_problem
 from swarm.errors import SwarmError
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.tasks.build import problem_from_view
-from swarm.tasks.motion import motion_goals
-from swarm.world.kinematics import goto
-from swarm.world.knowledge import Knowledge
-from swarm.world.sim import World
-from swarm.world.view import DefenderView
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 KINDS = ("explore", "capture", "defend")
@@ -98,56 +92,18 @@ def write_json(data: dict[str, Any], out: Path) -> None:
 
 # ---- (a) the simulation step -----------------------------------------------------------
 
-class Driver:
-    """One episode as `run_episode` drives it (coordination every period steps and after
-    a capture, motion strategies between), with its state exposed between the pieces."""
-
-    def __init__(self, cfg: ScenarioCfg, seed: int, algo: str) -> None:
-        self.cfg, self.seed, self.algo = cfg, seed, algo
-        self.world, self.knowledge = World(cfg, seed), Knowledge(cfg)
-        self.tasks_by_id: dict[int, int] = {}
-        self.captured = False
-
-    def sense(self) -> tuple[DefenderView, CoalitionProblem]:
-        self.knowledge.update(self.world.observe())
-        view = self.knowledge.view()
-        return view, problem_from_view(view, self.cfg, previous=self.tasks_by_id)
-
-    def triggered(self, step: int) -> bool:
-        return step % self.cfg.coordination.period == 0 or self.captured
-
-    def decide(self, step: int, problem: CoalitionProblem) -> np.ndarray:
-        assign = problem.initial
-        if self.triggered(step):
-            sub = int(np.random.SeedSequence([self.seed, step]).generate_state(1)[0])
-            assign = solve(problem, self.algo, rounds=self.cfg.coordination.rounds,
-                           seed=sub, budget=self.cfg.coordination.chain_budget).assignment
-        self.tasks_by_id = problem.assignment_to_ids(assign)
-        return assign
-
-    def commands(self, view: DefenderView, problem: CoalitionProblem,
-                 assign: np.ndarray) -> np.ndarray:
-        """(D, 2) (v, omega): each defender drives to its task's motion goal."""
-        goals = motion_goals(view, problem, assign, self.cfg)
-        turn = np.where(view.is_scout, self.cfg.scout.turn_rate, self.cfg.swat.turn_rate)
-        return goto(view.pose, goals, view.speed, turn, dt=self.cfg.world.dt)
-
-    def act(self, cmd: np.ndarray) -> None:
-        self.captured = self.world.step(cmd).captures > 0
-
-
 def bench_state(cfg: ScenarioCfg, seed: int, step: int, algo: str,
                 repeats: int) -> tuple[dict[str, Any], CoalitionProblem]:
     """Each piece of step `step`, repeated from that step's fixed state."""
-    drv = Driver(cfg, seed, algo)
-    for s in range(step):
-        view, problem = drv.sense()
-        drv.act(drv.commands(view, problem, drv.decide(s, problem)))
-    world0, kn0 = copy.deepcopy(drv.world), copy.deepcopy(drv.knowledge)
-    obs = drv.world.observe()
-    view, problem = drv.sense()
-    assign = drv.decide(step, problem)
-    cmd = drv.commands(view, problem, assign)
+    ep = Episode(cfg, seed, InProcess(cfg, algo, seed), algo=algo)
+    for _ in range(step):
+        ep.step()
+    world0, kn0, previous = copy.deepcopy(ep.world), copy.deepcopy(ep.knowledge), ep.tasks_by_id
+    obs = ep.world.observe()
+    ep.step()
+    view, problem, assign = ep.view, ep.problem, ep.assignment
+    assert view is not None and problem is not None and assign is not None
+    cmd = commands(view, problem, assign, cfg)
     box: dict[str, Any] = {}
 
     def fresh_world() -> None:
@@ -159,10 +115,9 @@ def bench_state(cfg: ScenarioCfg, seed: int, step: int, algo: str,
     out = {
         "World.observe": timed(world0.observe, repeats),
         "Knowledge.update": timed(lambda: box["k"].update(obs), repeats, fresh_knowledge),
-        "Knowledge.view": timed(drv.knowledge.view, repeats),
-        "problem_from_view": timed(lambda: problem_from_view(view, cfg, drv.tasks_by_id),
-                                   repeats),
-        "motion commands": timed(lambda: drv.commands(view, problem, assign), repeats),
+        "Knowledge.view": timed(ep.knowledge.view, repeats),
+        "problem_from_view": timed(lambda: problem_from_view(view, cfg, previous), repeats),
+        "motion commands": timed(lambda: commands(view, problem, assign, cfg), repeats),
         "World.step": timed(lambda: box["w"].step(cmd), repeats, fresh_world),
     }
     probe = copy.deepcopy(kn0)
@@ -176,35 +131,24 @@ def bench_state(cfg: ScenarioCfg, seed: int, step: int, algo: str,
 
 def bench_episode(cfg: ScenarioCfg, seed: int, steps: int, algo: str,
                   warmup: int) -> dict[str, Any]:
-    """Each piece timed once per step over an episode of `steps` steps."""
-    drv = Driver(cfg, seed, algo)
-    names = ("World.observe", "Knowledge.update", "Knowledge.view", "problem_from_view",
-             "coordination", "motion commands", "World.step")
-    samples: dict[str, list[float]] = {n: [] for n in names}
-    carry: list[float] = []  # the coordination slot on steps without a trigger
-    for s in range(steps):
-        triggered = drv.triggered(s)
-        t = [time.perf_counter()]
-        obs = drv.world.observe()
-        t.append(time.perf_counter())
-        drv.knowledge.update(obs)
-        t.append(time.perf_counter())
-        view = drv.knowledge.view()
-        t.append(time.perf_counter())
-        problem = problem_from_view(view, cfg, previous=drv.tasks_by_id)
-        t.append(time.perf_counter())
-        assign = drv.decide(s, problem)
-        t.append(time.perf_counter())
-        cmd = drv.commands(view, problem, assign)
-        t.append(time.perf_counter())
-        drv.act(cmd)
-        t.append(time.perf_counter())
-        if s >= warmup:
-            for n, a, b in zip(names, t, t[1:]):
-                (samples[n] if n != "coordination" or triggered else carry).append(b - a)
-    out = {("coordination (triggers)" if n == "coordination" else n): stats(v)
-           for n, v in samples.items()}
-    out["no trigger (carry)"] = stats(carry)
+    """Each piece timed once per step over an episode of `steps` steps (the step loop's
+    own phase timings, `Episode(phases=...)`)."""
+    phases: dict[str, list[float]] = {}
+    ep = Episode(cfg, seed, InProcess(cfg, algo, seed), algo=algo, steps=steps, phases=phases)
+    triggered = []
+    for _ in range(steps):
+        before = ep.result.triggers
+        ep.step()
+        triggered.append(ep.result.triggers > before)
+    out = {}
+    for name in PHASES:
+        samples = phases[name][warmup:]
+        if name == "coordination":
+            flags = triggered[warmup:]
+            out["coordination (triggers)"] = stats([t for t, f in zip(samples, flags) if f])
+            out["no trigger (carry)"] = stats([t for t, f in zip(samples, flags) if not f])
+        else:
+            out[name] = stats(samples)
     return out
 
 
@@ -333,8 +277,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"({repeats} x {inner} calls; rho: {repeats} x 1 cold, "
                 f"{repeats} x {max(1, inner // 10)} warm)", utilities, _utility_note)
     if not same:
-        print("note: this benchmark's driver no longer matches run_episode (snapshot_problem "
-              "differs at this step); update Driver")
+        print("note: the repeated state's problem differs from snapshot_problem at this step")
     write_json({"bench": "world", "scenario": cfg.name, "seed": args.seed, "step": args.step,
                 "algo": args.algo, "repeats": repeats, "inner": inner,
                 "machine": machine, "state": state, "episode_steps": ep_steps,

@@ -1,4 +1,4 @@
-"""Scenario configuration: frozen dataclasses loaded from TOML (DESIGN section 5).
+"""Scenario configuration: frozen dataclasses loaded from TOML (docs/world.md, docs/conventions.md).
 
 Unknown keys and ill-typed values are refused with the key's dotted name. Scenarios ship
 as TOML files in `swarm/scenarios/`; `--scenario` takes such a name or a path.
@@ -54,7 +54,7 @@ class ResourcesCfg:
 class CoordinationCfg:
     period: int = 5  # steps between two coordination triggers (also on each capture)
     rounds: int = 20  # communication rounds per trigger
-    chain_budget: int = 0  # KS-COAL chains a robot extends per round (0 = all); see ks_coal
+    chains_per_round: int = 0  # KS-COAL chains a robot extends per round (0 = all); see ks_coal
 
 
 @dataclass(frozen=True)
@@ -110,6 +110,10 @@ def _coerce(value: Any, typ: Any, key: str) -> Any:
     raise ConfigError(f"{key}: expected {typ.__name__}, got {value!r}")
 
 
+# keys of older scenario files, and their names now
+RENAMED = {"coordination.chain_budget": "coordination.chains_per_round"}
+
+
 def _build(cls: Any, data: Any, prefix: str) -> Any:
     if not isinstance(data, dict):
         raise ConfigError(f"{prefix or 'scenario'}: expected a table, got {data!r}")
@@ -117,7 +121,9 @@ def _build(cls: Any, data: Any, prefix: str) -> Any:
     names = {f.name for f in fields(cls)}
     for key in data:
         if key not in names:
-            raise ConfigError(f"{prefix + '.' if prefix else ''}{key}: unknown key")
+            where = f"{prefix + '.' if prefix else ''}{key}"
+            hint = f" (renamed {RENAMED[where]})" if where in RENAMED else ""
+            raise ConfigError(f"{where}: unknown key{hint}")
     kwargs = {}
     for f in fields(cls):
         key = f"{prefix + '.' if prefix else ''}{f.name}"
@@ -134,7 +140,7 @@ def _check_positive(cfg: Any, prefix: str) -> None:
     for f in fields(cfg):
         v = getattr(cfg, f.name)
         ok_zero = f.name in ("comm_range", "margin", "max_explore", "max_capture", "max_defend",
-                             "chain_budget")
+                             "chains_per_round")
         if isinstance(v, (int, float)) and not isinstance(v, bool) and (v < 0 or (v == 0 and not ok_zero)):
             raise ConfigError(f"{prefix + '.' if prefix else ''}{f.name}: must be positive, got {v}")
 

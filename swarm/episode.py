@@ -1,15 +1,23 @@
-"""One in-process episode: the world steps, the defenders sense, coordinate and move.
+"""The one step loop of an episode: the world steps, the defenders sense, coordinate, move.
 
-Coordination runs every `coordination.period` steps and at the step after a capture,
-with `coordination.rounds` communication rounds over the in-memory radio (DESIGN
-section 5). Between triggers every robot keeps its task (its task id carried over to the
-step's fresh problem) and follows that task's motion strategy.
+Every runner drives this loop: `swarm sim` and the benches with `InProcess` (the
+algorithms over the in-memory network), the world server with its lockstep or realtime
+clock over Zenoh (world_server/clocks.py). What differs is a `Coordinator`; the sensing,
+the team's knowledge, the coalition problem, the trigger schedule (`swarm.schedule`), the
+bookkeeping of the result and the physics are written here once. docs/architecture.md
+follows one trigger through it.
+
+Coordination runs every `coordination.period` steps and at the step after a capture, with
+`coordination.rounds` communication rounds. Between triggers every robot keeps its task
+(its task id carried over to the step's fresh problem) and follows that task's motion
+strategy.
 """
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -23,7 +31,7 @@ from swarm.tasks.motion import motion_goals
 from swarm.world.kinematics import goto
 from swarm.world.knowledge import Knowledge
 from swarm.world.sim import World
-from swarm.world.view import DefenderView
+from swarm.world.view import DefenderView, keep_defenders
 
 
 @dataclass
@@ -52,6 +60,193 @@ class EpisodeResult:
         return d
 
 
+@dataclass(frozen=True)
+class Coordination:
+    """What one trigger's coordination decided, and what it cost."""
+
+    assignment: np.ndarray  # the executed task of each robot (problem indices, -1 idle)
+    messages: int = 0
+    packets: int = 0
+    rounds: int = 0
+    converged: bool = False
+    wall_s: float = 0.0
+
+
+class Coordinator(Protocol):
+    """How the defenders of an `Episode` decide and act; the loop calls, each step:
+    `live`, then `begin` with the step's view and problem, `coordinate` at a trigger,
+    `act`, and `end` after the world has stepped."""
+
+    def live(self, step: int) -> np.ndarray | None:
+        """(D,) bool mask of the defenders taking part this step; None: all of them."""
+
+    def begin(self, step: int, view: DefenderView, problem: CoalitionProblem, trigger: int,
+              previous: dict[int, int]) -> None:
+        """The step's view and problem are known (`trigger` -1: no coordination)."""
+
+    def coordinate(self, step: int, trigger: int, problem: CoalitionProblem,
+                   team: TeamUtility) -> Coordination:
+        """The coordination of trigger number `trigger` at `step`."""
+
+    def act(self, step: int, view: DefenderView, problem: CoalitionProblem,
+            assign: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """((D, 2) unicycle commands (v m/s, omega rad/s) by defender, the assignment the
+        defenders execute this step)."""
+
+    def end(self, step: int, episode: Episode) -> None:
+        """The world has stepped (`episode.world`, `episode.tasks_by_id`)."""
+
+
+def commands(view: DefenderView, problem: CoalitionProblem, assign: np.ndarray,
+             cfg: ScenarioCfg) -> np.ndarray:
+    """(len(view.ids), 2) commands: each defender of the view drives to its task's goal."""
+    goals = motion_goals(view, problem, assign, cfg)
+    turn = np.where(view.is_scout, cfg.scout.turn_rate, cfg.swat.turn_rate)
+    return goto(view.pose, goals, view.speed, turn, dt=cfg.world.dt)
+
+
+class InProcess:
+    """Every defender in this process: `algo` over the in-memory network at a trigger,
+    each robot's motion strategy from the executed assignment."""
+
+    def __init__(self, cfg: ScenarioCfg, algo: str, seed: int, k: int | None = None) -> None:
+        self.cfg, self.algo, self.seed, self.k = cfg, algo, seed, k
+
+    def live(self, step: int) -> np.ndarray | None:
+        return None
+
+    def begin(self, step: int, view: DefenderView, problem: CoalitionProblem, trigger: int,
+              previous: dict[int, int]) -> None:
+        pass
+
+    def coordinate(self, step: int, trigger: int, problem: CoalitionProblem,
+                   team: TeamUtility) -> Coordination:
+        out = solve(problem, self.algo, k=self.k, rounds=self.cfg.coordination.rounds,
+                    seed=trigger_seed(self.seed, step), team=team,
+                    budget=self.cfg.coordination.chains_per_round)
+        return Coordination(out.assignment, out.messages, out.packets, out.rounds,
+                            out.converged, out.wall_s)
+
+    def act(self, step: int, view: DefenderView, problem: CoalitionProblem,
+            assign: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return commands(view, problem, assign, self.cfg), assign
+
+    def end(self, step: int, episode: Episode) -> None:
+        pass
+
+
+PHASES = ("World.observe", "Knowledge.update", "Knowledge.view", "problem_from_view",
+          "coordination", "motion commands", "World.step")
+
+
+class Episode:
+    """One episode of `cfg` with `seed`, its defenders driven by `coordinator`; same
+    inputs, same result. `step()` runs one step, `run()` the rest of the episode.
+
+    Hooks: `on_problem(step, problem)`, `on_assign(step, tasks)` (robot id -> task id
+    executed, -1 idle), `on_step(step)`. With `phases` (a dict) each step appends the wall
+    time of each of `PHASES` to it, in seconds (benchmarks/bench_world.py)."""
+
+    def __init__(self, cfg: ScenarioCfg, seed: int, coordinator: Coordinator, *, algo: str,
+                 steps: int | None = None,
+                 on_problem: Callable[[int, CoalitionProblem], None] | None = None,
+                 on_assign: Callable[[int, dict[int, int]], None] | None = None,
+                 on_step: Callable[[int], None] | None = None,
+                 phases: dict[str, list[float]] | None = None) -> None:
+        self.cfg, self.seed, self.coordinator = cfg, seed, coordinator
+        self.steps = cfg.world.steps if steps is None else steps
+        self.world = World(cfg, seed)
+        self.knowledge = Knowledge(cfg)
+        self.result = EpisodeResult(seed=seed, algo=algo, steps=self.steps)
+        self.tasks_by_id: dict[int, int] = {}  # robot id -> task id executed last step
+        self.captured = False  # a capture in the last step: coordinate now
+        self.step_count = 0
+        self.on_problem, self.on_assign, self.on_step = on_problem, on_assign, on_step
+        self.phases = phases
+        # the last step's view, problem and executed assignment (inspection, benchmarks)
+        self.view: DefenderView | None = None
+        self.problem: CoalitionProblem | None = None
+        self.assignment: np.ndarray | None = None
+
+    def step(self) -> None:
+        """One step: sense, build the problem, coordinate at a trigger, move."""
+        t0 = time.perf_counter()
+        step, cfg, res, c = self.step_count, self.cfg, self.result, self.coordinator
+        live = c.live(step)
+        obs = self.world.observe()
+        t1 = time.perf_counter()
+        self.knowledge.update(obs if live is None else obs.subset(live))
+        t2 = time.perf_counter()
+        view = self.knowledge.view()
+        if live is not None:
+            view = keep_defenders(view, live)
+        t3 = time.perf_counter()
+        problem = problem_from_view(view, cfg, previous=self.tasks_by_id)
+        t4 = time.perf_counter()
+        if self.on_problem is not None:
+            self.on_problem(step, problem)
+        trigger = res.triggers if is_trigger(step, cfg, self.captured) else -1
+        c.begin(step, view, problem, trigger, self.tasks_by_id)
+        assign = problem.initial
+        team = TeamUtility(problem)
+        if trigger >= 0:
+            assign = self._coordinate(step, trigger, problem, team)
+        t5 = time.perf_counter()
+        cmd, assign = c.act(step, view, problem, assign)
+        t6 = time.perf_counter()
+        self.tasks_by_id = problem.assignment_to_ids(assign)
+        self.view, self.problem, self.assignment = view, problem, assign
+        if self.on_assign is not None:
+            self.on_assign(step, self.tasks_by_id)
+        res.utility += team.rho(assign)
+        events = self.world.step(cmd)
+        t7 = time.perf_counter()
+        self.captured = events.captures > 0
+        res.score_trace.append(self.world.score().score)
+        self.step_count += 1
+        c.end(step, self)
+        if self.phases is not None:
+            marks = (t0, t1, t2, t3, t4, t5, t6, t7)
+            for name, a, b in zip(PHASES, marks, marks[1:]):
+                self.phases.setdefault(name, []).append(b - a)
+        if self.on_step is not None:
+            self.on_step(step)
+
+    def _coordinate(self, step: int, trigger: int, problem: CoalitionProblem,
+                    team: TeamUtility) -> np.ndarray:
+        out = self.coordinator.coordinate(step, trigger, problem, team)
+        res = self.result
+        res.triggers += 1
+        res.messages += out.messages
+        res.packets += out.packets
+        res.rounds += out.rounds
+        res.converged += int(out.converged)
+        res.coord_wall_s += out.wall_s
+        return out.assignment
+
+    def run(self) -> EpisodeResult:
+        """The remaining steps; the result with the final score."""
+        start = time.perf_counter()
+        while self.step_count < self.steps:
+            self.step()
+        sc, res = self.world.score(), self.result
+        res.captures, res.taken, res.preserved, res.score = (sc.captures, sc.taken,
+                                                             sc.preserved, sc.score)
+        res.wall_s = time.perf_counter() - start
+        return res
+
+
+def run_episode(cfg: ScenarioCfg, algo: str, seed: int, steps: int | None = None,
+                k: int | None = None,
+                on_problem: Callable[[int, CoalitionProblem], None] | None = None,
+                on_step: Callable[[int], None] | None = None,
+                on_assign: Callable[[int, dict[int, int]], None] | None = None) -> EpisodeResult:
+    """Run one in-process episode; same (cfg, algo, seed, steps, k), same result.
+    `on_assign(step, tasks)` sees what every defender executes (robot id -> task id)."""
+    return Episode(cfg, seed, InProcess(cfg, algo, seed, k), algo=algo, steps=steps,
+                   on_problem=on_problem, on_assign=on_assign, on_step=on_step).run()
+
+
 def snapshot_problem(cfg: ScenarioCfg, seed: int, step: int, algo: str = "greedy_ne",
                      k: int | None = None) -> CoalitionProblem:
     """The coalition problem the defenders face at `step` of the episode with `seed`."""
@@ -61,66 +256,8 @@ def snapshot_problem(cfg: ScenarioCfg, seed: int, step: int, algo: str = "greedy
         if s == step:
             found.append(problem)
 
-    run_episode(cfg, algo, seed, steps=step + 1, k=k, on_problem=grab)
+    ep = Episode(cfg, seed, InProcess(cfg, algo, seed, k), algo=algo, steps=step + 1,
+                 on_problem=grab)
+    while not found:
+        ep.step()
     return found[0]
-
-
-def run_episode(cfg: ScenarioCfg, algo: str, seed: int, steps: int | None = None,
-                k: int | None = None,
-                on_problem: Callable[[int, CoalitionProblem], None] | None = None,
-                on_step: Callable[[int], None] | None = None,
-                on_assign: Callable[[int, dict[int, int]], None] | None = None) -> EpisodeResult:
-    """Run one episode; same (cfg, algo, seed, steps, k), same result. `on_assign(step,
-    tasks)` sees what every defender executes (robot id -> task id, -1 idle)."""
-    steps = cfg.world.steps if steps is None else steps
-    world = World(cfg, seed)
-    knowledge = Knowledge(cfg)
-    res = EpisodeResult(seed=seed, algo=algo, steps=steps)
-    tasks_by_id: dict[int, int] = {}
-    captured = False
-    start = time.perf_counter()
-    for step in range(steps):
-        knowledge.update(world.observe())
-        view = knowledge.view()
-        problem = problem_from_view(view, cfg, previous=tasks_by_id)
-        if on_problem is not None:
-            on_problem(step, problem)
-        assign = problem.initial
-        team = TeamUtility(problem)
-        if is_trigger(step, cfg, captured):
-            assign = _coordinate(problem, team, algo, k, seed, step, cfg, res)
-        tasks_by_id = problem.assignment_to_ids(assign)
-        if on_assign is not None:
-            on_assign(step, tasks_by_id)
-        res.utility += team.rho(assign)
-        events = world.step(_commands(view, problem, assign, cfg))
-        captured = events.captures > 0
-        res.score_trace.append(world.score().score)
-        if on_step is not None:
-            on_step(step)
-    sc = world.score()
-    res.captures, res.taken, res.preserved, res.score = (sc.captures, sc.taken, sc.preserved,
-                                                         sc.score)
-    res.wall_s = time.perf_counter() - start
-    return res
-
-
-def _coordinate(problem: CoalitionProblem, team: TeamUtility, algo: str, k: int | None,
-                seed: int, step: int, cfg: ScenarioCfg, res: EpisodeResult) -> np.ndarray:
-    out = solve(problem, algo, k=k, rounds=cfg.coordination.rounds, seed=trigger_seed(seed, step),
-                team=team,
-                budget=cfg.coordination.chain_budget)
-    res.triggers += 1
-    res.messages += out.messages
-    res.packets += out.packets
-    res.rounds += out.rounds
-    res.converged += int(out.converged)
-    res.coord_wall_s += out.wall_s
-    return out.assignment
-
-
-def _commands(view: DefenderView, problem: CoalitionProblem, assign: np.ndarray,
-              cfg: ScenarioCfg) -> np.ndarray:
-    goals = motion_goals(view, problem, assign, cfg)
-    turn = np.where(view.is_scout, cfg.scout.turn_rate, cfg.swat.turn_rate)
-    return goto(view.pose, goals, view.speed, turn, dt=cfg.world.dt)

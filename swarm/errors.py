@@ -16,3 +16,7 @@ class ProblemError(SwarmError):
 
 class ConfigError(SwarmError):
     """A scenario/config file with an unknown or ill-typed key; the message names the key."""
+
+
+class TransportError(SwarmError):
+    """A transport that cannot start (port in use, router unreachable); one clear line."""

@@ -4,17 +4,19 @@ Each step it
 1. senses for the live defenders (`World.observe`, restricted to robots whose agent holds
    a liveliness token) and updates the team's knowledge (`Knowledge`: coverage,
    detections, the online GMM; the simulation's stand-in for a shared map, so the heavy
-   estimator runs in one process, DESIGN section 7);
-2. publishes that knowledge as a `TeamView` per team and each robot's own
-   `RobotObservation`;
+   estimator runs in one process, docs/runtime.md);
+2. publishes that knowledge as a `TeamView` per team;
 3. at a coordination trigger, with `--clock lockstep`, calls the coalition rounds
    (`RoundGo`): round 0 lets every agent take its place on the radio, rounds 1.. are
    KS-COAL rounds, and it stops as soon as the round's answers (`RoundDone`) say the
-   team has converged, by the in-process driver's own test (same keys within each radio
-   component, every robot idle, nothing in flight), or after `coordination.rounds`;
+   team has converged, by the in-process driver's own test, or after
+   `coordination.rounds`;
 4. waits for every live agent's `VelocityCommand` (lockstep; `--clock realtime` takes
    what arrived within the step's wall-clock period), steps the world and publishes the
    `WorldState` for the viewer bridge.
+
+The step loop is `swarm.episode.Episode`, the one `swarm sim` runs; this server is its
+coordinator through one of the clocks of world_server/clocks.py, and owns the Zenoh side.
 
 A robot whose agent disappears (its token goes) leaves the team's problem from the next
 step on; its body stays where it stopped. An agent that misses a deadline is logged by id
@@ -28,26 +30,24 @@ import logging
 import os
 import queue
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from swarm.coalition.algorithms import KS_FAMILY
-from swarm.coalition.runner import agree
 from swarm.config import ScenarioCfg, scenario_to_json
-from swarm.episode import EpisodeResult
+from swarm.episode import Episode, EpisodeResult
 from swarm.errors import SwarmError
-from swarm.model.problem import IDLE, CoalitionProblem
-from swarm.model.team import TeamUtility
+from swarm.model.problem import IDLE
 from swarm.protocol import keys
 from swarm.protocol.codec import DropCounter, decode, encode
 from swarm.protocol.messages import (
     CLOCKS,
+    DEFENDER_TEAMS,
     RADIOS,
     EpisodeEnd,
-    RobotObservation,
-    RoundDone,
     RoundGo,
     VelocityCommand,
     WorldInfo,
@@ -56,15 +56,12 @@ from swarm.protocol.messages import (
     as_points,
     as_poses,
 )
-from swarm.protocol.views import keep_defenders, to_wire
-from swarm.schedule import is_trigger
-from swarm.tasks.build import problem_from_view
+from swarm.protocol.views import to_wire
 from swarm.transport.zenoh import client_session, publisher, serve, sync, watch_liveliness
-from swarm.world.knowledge import Knowledge
-from swarm.world.sim import World
+from swarm.world.view import DefenderView
+from world_server.clocks import LockstepClock, RealtimeClock
 
 log = logging.getLogger("world_server")
-TEAMS = ("swat", "scout")
 
 
 @dataclass
@@ -99,13 +96,13 @@ class WorldServer:
         self.deadline, self.join_timeout = deadline, join_timeout
         self.viewers = viewers  # viewer bridges to wait for before the first step
         self.viewers_live: set[int] = set()
-        self.world = World(cfg, seed)
-        self.knowledge = Knowledge(cfg)
+        clock_of = LockstepClock if clock == "lockstep" else RealtimeClock
+        self.episode = Episode(cfg, seed, clock_of(self), algo=algo, steps=self.steps)
+        self.world, self.result = self.episode.world, self.episode.result
         d = self.world.n_defenders
         self.ids = np.arange(d, dtype=np.int64)
         self.team_of = {int(i): ("swat" if i < self.world.n_swat else "scout")
                         for i in self.ids}
-        self.result = EpisodeResult(seed=seed, algo=algo, steps=self.steps)
         self.stats = ServerStats()
         self.drops = DropCounter()
         self.live: set[int] = set()
@@ -127,12 +124,10 @@ class WorldServer:
     def _open(self) -> None:
         s, run = self.session, self.run
         self._info = serve(s, keys.world_info(run), encode(self.info()))
-        self._pub_view = {t: publisher(s, keys.team_view(run, t)) for t in TEAMS}
-        self._pub_go = {t: publisher(s, keys.round_go(run, t)) for t in TEAMS}
+        self._pub_view = {t: publisher(s, keys.team_view(run, t)) for t in DEFENDER_TEAMS}
+        self._pub_go = {t: publisher(s, keys.round_go(run, t)) for t in DEFENDER_TEAMS}
         self._pub_state = publisher(s, keys.world_state(run))
         self._pub_end = publisher(s, keys.episode_end(run))
-        self._obs = {int(i): publisher(s, keys.observation(run, self.team_of[int(i)], int(i)),
-                                       reliable=False) for i in self.ids}
         self._subs = [
             s.declare_subscriber(keys.commands(run), lambda x: self._q.put(("msg", x.payload.to_bytes()))),
             s.declare_subscriber(keys.rounds_done(run), lambda x: self._q.put(("msg", x.payload.to_bytes()))),
@@ -180,7 +175,7 @@ class WorldServer:
             log.warning("robot %d lost (its liveliness token went) at step %d; the team "
                         "carries on without it", robot, self.world.step_count)
 
-    def _wait(self, want: set[int], accept: Any, what: str) -> dict[int, Any]:
+    def wait_for(self, want: set[int], accept: Any, what: str) -> dict[int, Any]:
         """Answers from the robots in `want` that `accept(msg)` takes (robot -> msg), until
         all still-live ones answered or the deadline passed (then the late are logged)."""
         got: dict[int, Any] = {}
@@ -220,132 +215,48 @@ class WorldServer:
             log.info("all %d agents live after %.2f s", len(want), self.stats.joined_s)
 
     # ------------------------------------------------------------------ the episode
-    def run_episode(self, on_step: Any = None) -> EpisodeResult:
+    def run_episode(self, on_step: Callable[[int], None] | None = None) -> EpisodeResult:
+        """Wait for the agents, then run the episode's steps (`swarm.episode.Episode`) with
+        this server's clock as the coordinator; the agents are told it ended."""
         self.join()
-        res, cfg, w = self.result, self.cfg, self.world
-        tasks_by_id: dict[int, int] = {}
-        captured = False
-        start = time.perf_counter()
-        for step in range(self.steps):
-            tick = time.monotonic()
-            live = np.isin(self.ids, sorted(self.live))
-            obs = w.observe()
-            self.knowledge.update(obs if live.all() else obs.subset(live))
-            view = keep_defenders(self.knowledge.view(), live) if not live.all() \
-                else self.knowledge.view()
-            problem = problem_from_view(view, cfg, previous=tasks_by_id)
-            trigger = res.triggers if is_trigger(step, cfg, captured) else -1
-            prev = np.array([tasks_by_id.get(int(i), IDLE) for i in view.ids], dtype=np.int64)
-            wire = encode(to_wire(view, prev, trigger))
-            for t in TEAMS:
-                self._pub_view[t].put(wire)
-            self._observations(obs, live)
-            assign = problem.initial
-            if trigger >= 0 and self.clock == "lockstep":
-                assign = self._coordinate(step, trigger, problem)
-            if trigger >= 0:
-                res.triggers += 1
-            cmds = self._commands(step, {int(i) for i in view.ids}, tick)
-            if self.clock == "realtime":
-                assign = _reported(problem, cmds, assign)
-            tasks_by_id = problem.assignment_to_ids(assign)
-            self.assignments.append([tasks_by_id.get(int(i), IDLE) for i in self.ids])
-            res.utility += TeamUtility(problem).rho(assign)
-            cmd = np.zeros((len(self.ids), 2))
-            for r, c in cmds.items():
-                cmd[r] = (c.v, c.omega)
-            events = w.step(cmd)
-            captured = events.captures > 0
-            res.score_trace.append(w.score().score)
-            self._state(step, tasks_by_id)
-            if on_step is not None:
-                on_step(step)
-        sc = w.score()
-        res.captures, res.taken, res.preserved, res.score = (sc.captures, sc.taken,
-                                                             sc.preserved, sc.score)
-        res.wall_s = time.perf_counter() - start
+        self.episode.on_step = on_step
+        res = self.episode.run()
         self.stats.steps_per_s = self.steps / res.wall_s if res.wall_s > 0 else 0.0
         self.stats.control_drops = self.drops.as_dict()
         self._pub_end.put(encode(EpisodeEnd(self.steps, "finished")))
         return res
 
-    def _observations(self, obs: Any, live: np.ndarray) -> None:
-        for d in np.flatnonzero(live).tolist():
-            det = obs.detections(d)
-            self._obs[d].put(encode(RobotObservation(
-                obs.step, obs.time, d, as_poses(obs.pose[d:d + 1])[0], as_ints(det.target_ids),
-                as_points(det.target_pos), as_ints(det.resource_ids),
-                as_points(det.resource_pos))))
+    def publish_view(self, view: DefenderView, trigger: int, previous: dict[int, int]) -> None:
+        prev = np.array([previous.get(int(i), IDLE) for i in view.ids], dtype=np.int64)
+        wire = encode(to_wire(view, prev, trigger))
+        for t in DEFENDER_TEAMS:
+            self._pub_view[t].put(wire)
 
-    def _coordinate(self, step: int, trigger: int, problem: CoalitionProblem) -> np.ndarray:
-        """The lockstep rounds of one trigger; the executed assignment (problem indices)."""
-        t0 = time.perf_counter()
-        res = self.result
-        index = {r.id: i for i, r in enumerate(problem.robots)}
-        members = set(index)
-        task_index = {t.id: j for j, t in enumerate(problem.tasks)}
-        own = {r.id: int(problem.initial[i]) for i, r in enumerate(problem.robots)}
+    def commands_lockstep(self, step: int, members: set[int]) -> dict[int, VelocityCommand]:
+        """Every live member's command of `step` (or those in by the deadline)."""
+        return self.wait_for(members, lambda m: _command_of(m, step), "command")
 
-        def done(rnd: int) -> Any:
-            return lambda m: m.robot if isinstance(m, RoundDone) and m.step == step \
-                and m.trigger == trigger and m.round == rnd else None
-
-        self._go(RoundGo(step, trigger, 0, False, (), ()))
-        self._wait(members, done(0), "radio ready")
-        rounds, converged = 0, False
-        senders: tuple[int, ...] = ()
-        for rnd in range(1, self.cfg.coordination.rounds + 1):
-            self._go(RoundGo(step, trigger, rnd, False, (), senders))
-            got = self._wait(members, done(rnd), f"round {rnd}")
-            rounds = rnd
-            senders = tuple(sorted(r for r, m in got.items() if m.sent))
-            sent = 0
-            for robot, m in got.items():
-                res.messages += m.messages
-                res.packets += m.packets
-                sent += m.packets
-                j = task_index.get(m.task, IDLE)
-                # a task outside the robot's capable set is not a task it can execute
-                own[robot] = j if problem.capable[index[robot], j] else IDLE
-            keys_ = {index[r]: m.key for r, m in got.items()}
-            converged = (len(got) == len(members & self.live) and sent == 0
-                         and all(m.idle for m in got.values()) and agree(problem, keys_))
-            if converged:
-                break
-        assign = np.array([own[r.id] for r in problem.robots], dtype=np.int64)
-        self._go(RoundGo(step, trigger, rounds, True,
-                         tuple(IDLE if a == IDLE else problem.tasks[a].id
-                               for a in assign.tolist()), ()))
-        res.rounds += rounds
-        res.converged += int(converged)
-        wall = time.perf_counter() - t0
-        res.coord_wall_s += wall
-        return assign
-
-    def _go(self, go: RoundGo) -> None:
-        data = encode(go)
-        for t in TEAMS:
-            self._pub_go[t].put(data)
-
-    def _commands(self, step: int, members: set[int], tick: float) -> dict[int, VelocityCommand]:
-        def cmd(m: Any) -> int | None:
-            return m.robot if isinstance(m, VelocityCommand) and m.step == step else None
-
-        if self.clock == "lockstep":
-            return self._wait(members, cmd, "command")
+    def commands_until(self, step: int, members: set[int],
+                       end: float) -> dict[int, VelocityCommand]:
+        """The members' commands of `step` that arrive before monotonic time `end`."""
         got: dict[int, VelocityCommand] = {}
-        end = tick + self.cfg.world.dt
         while (left := end - time.monotonic()) > 0:
             m = self._pump(left)
-            r = cmd(m)
+            r = _command_of(m, step)
             if r is not None and r in members:
                 got[r] = m
         return got
 
-    def _state(self, step: int, tasks_by_id: dict[int, int]) -> None:
+    def go(self, go: RoundGo) -> None:
+        data = encode(go)
+        for t in DEFENDER_TEAMS:
+            self._pub_go[t].put(data)
+
+    def publish_state(self, step: int, tasks_by_id: dict[int, int]) -> None:
         w, sc = self.world, self.world.score()
         d = w.n_defenders
         ids = self.ids.tolist()
+        self.assignments.append([tasks_by_id.get(int(i), IDLE) for i in self.ids])
         defenders = sorted(tasks_by_id)
         self._pub_state.put(encode(WorldState(
             step, w.time, sc.captures, sc.taken, sc.preserved, sc.score,
@@ -362,17 +273,8 @@ class WorldServer:
                 "algo": self.algo, "clock": self.clock, "steps": self.steps}
 
 
-def _reported(problem: CoalitionProblem, cmds: dict[int, VelocityCommand],
-              fallback: np.ndarray) -> np.ndarray:
-    """The assignment the agents say they execute (realtime: there is no round record)."""
-    by_id = {t.id: j for j, t in enumerate(problem.tasks)}
-    out = fallback.copy()
-    for i, r in enumerate(problem.robots):
-        c = cmds.get(r.id)
-        if c is not None:
-            j = by_id.get(c.task, IDLE)
-            out[i] = j if problem.capable[i, j] else IDLE
-    return out
+def _command_of(m: Any, step: int) -> int | None:
+    return m.robot if isinstance(m, VelocityCommand) and m.step == step else None
 
 
 def _ids(ids: list[int]) -> str:

@@ -5,7 +5,6 @@ Baselines: docs/baselines.md; KS-COAL: docs/ks_coal.md.
 from __future__ import annotations
 
 import time
-from typing import Protocol
 
 import numpy as np
 
@@ -13,41 +12,21 @@ from swarm.coalition.exact import solve_exact
 from swarm.coalition.fast_max_sum import run_fast_max_sum
 from swarm.coalition.greedy_ne import run_greedy_ne
 from swarm.coalition.result import SolveResult
-from swarm.coalition.runner import run_ks_coal
+from swarm.coalition.runner import chain_budgets, run_ks_coal
 from swarm.errors import SwarmError
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
-from swarm.transport.base import Network
+from swarm.transport.memory import MemoryNetwork
 
-DEFAULT_K = 2
-KS_FIXED = {"ks2": 2, "ks3": 3, "ks4": 4}
 KS_FAMILY = ("ks", "ks2", "ks3", "ks4", "random_k")  # what agent processes run (`swarm up`)
 ALGORITHMS = ("ks", "ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum", "exact")
 # the learned methods of the paper (section V.B); not in ALGORITHMS, so the CLI rejects them
 LEARNED = ("nac", "nack", "nacinit", "hgan", "rl")
 
 
-class CoalitionAlgorithm(Protocol):
-    def __call__(self, problem: CoalitionProblem, *, rounds: int, seed: int,
-                 initial: np.ndarray | None = None, team: TeamUtility | None = None,
-                 network: Network | None = None) -> SolveResult: ...
-
-
-def chain_budgets(problem: CoalitionProblem, algo: str, k: int | None, seed: int) -> np.ndarray:
-    """k_i per robot: --k overrides; ks uses the file's k (default 2); Random-K draws 1..4."""
-    n = problem.n_robots
-    if algo in KS_FIXED:
-        return np.full(n, KS_FIXED[algo], dtype=np.int64)
-    if algo == "random_k":
-        return np.random.default_rng(seed).integers(1, 5, size=n)
-    if k is not None:
-        return np.full(n, k, dtype=np.int64)
-    return problem.ks(DEFAULT_K)
-
-
 def solve(problem: CoalitionProblem, algo: str, *, k: int | None = None, rounds: int = 200,
           seed: int = 0, initial: np.ndarray | None = None, team: TeamUtility | None = None,
-          network: Network | None = None, refresh: int = 0, budget: int = 0) -> SolveResult:
+          network: MemoryNetwork | None = None, refresh: int = 0, budget: int = 0) -> SolveResult:
     """Run `algo` on `problem`; the one entry point of the CLI, sim and benches.
 
     `k`, `refresh` and `budget` (chains extended per robot and round, 0: all) concern the KS

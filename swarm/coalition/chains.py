@@ -13,8 +13,8 @@ import numpy as np
 
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
+from swarm.protocol.coalition import Delta
 
-Delta = tuple[tuple[int, int], ...]
 EMPTY: Delta = ()
 
 

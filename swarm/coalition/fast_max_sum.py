@@ -23,11 +23,11 @@ import numpy as np
 
 from swarm.coalition.fms_factor import EXACT_SCOPE, TaskFactor
 from swarm.coalition.result import SolveResult
+from swarm.coalition.rounds import exchange_round
 from swarm.coalition.routing import Topology
-from swarm.coalition.runner import exchange_round
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
-from swarm.transport.base import Envelope, Network
+from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
 
 TOL = 1e-6  # a message that moved less than this is not re-sent
@@ -181,7 +181,7 @@ def build_robots(problem: CoalitionProblem, topo: Topology, seed: int = 0,
 
 
 def run_fast_max_sum(problem: CoalitionProblem, rounds: int = 20, seed: int = 0,
-                     network: Network | None = None, team: TeamUtility | None = None,
+                     network: MemoryNetwork | None = None, team: TeamUtility | None = None,
                      damping: float = 0.0, exact_scope: int = EXACT_SCOPE, tol: float = TOL,
                      noise: float = NOISE) -> SolveResult:
     """Run fast-max-sum for at most `rounds` rounds; stop early once converged.

@@ -23,14 +23,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarm.coalition.result import SolveResult
+from swarm.coalition.rounds import exchange_round
 from swarm.coalition.routing import Topology, task_radius
-from swarm.coalition.runner import exchange_round
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
-from swarm.transport.base import Envelope, Network
+from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
 
-EPS = 1e-9  # a best response must raise rho by more than this (DESIGN section 4)
+EPS = 1e-9  # a best response must raise rho by more than this (docs/baselines.md)
 
 
 OFFER, BID, SWITCHED = "offer", "bid", "switched"
@@ -206,7 +206,7 @@ Observer = Callable[[int, list[GreedyNeRobot]], None]
 
 
 def run_greedy_ne(problem: CoalitionProblem, rounds: int = 200,
-                  initial: np.ndarray | None = None, network: Network | None = None,
+                  initial: np.ndarray | None = None, network: MemoryNetwork | None = None,
                   team: TeamUtility | None = None, radius: int | None = None,
                   observer: Observer | None = None) -> SolveResult:
     """Run distributed GreedyNE for at most `rounds` rounds; stop early once converged.

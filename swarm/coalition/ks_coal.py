@@ -19,29 +19,18 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from swarm.coalition.chains import EMPTY, BaseCache, Delta, apply, assignment_key
+from swarm.coalition.chains import EMPTY, BaseCache, apply, assignment_key
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
+from swarm.protocol.coalition import Delta, KsPacket
 from swarm.transport.base import Envelope
 
-EPS = 1e-9  # an improvement must raise rho by more than this (DESIGN section 4)
+EPS = 1e-9  # an improvement must raise rho by more than this (docs/ks_coal.md)
 MAX_CHAIN = 64  # a received chain claiming more switches left than this is malformed
-
-
-@dataclass(frozen=True)
-class KsPacket:
-    """Everything one robot says in one round (bundled chains + consensus)."""
-
-    key: int  # fingerprint of the sender's best; the base of its chains
-    utility: float  # rho of the sender's best
-    best: tuple[int, ...] | None  # the sender's best, sent when it changed (or on refresh)
-    # (delta, switches still allowed, gain of the delta on the base); last robot = sender
-    chains: tuple[tuple[Delta, int, float], ...]
 
 
 class KsCoalRobot:
@@ -279,4 +268,4 @@ class KsCoalRobot:
 
 def message_count(pkt: KsPacket) -> int:
     """Chain messages in a packet; a best assignment alone counts as one message."""
-    return len(pkt.chains) + (1 if pkt.best is not None and not pkt.chains else 0)
+    return pkt.messages

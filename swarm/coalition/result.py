@@ -1,4 +1,4 @@
-"""The result every coalition algorithm returns, and its JSON form (DESIGN section 3)."""
+"""The result every coalition algorithm returns, and its JSON form (docs/ks_coal.md)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field

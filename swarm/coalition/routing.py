@@ -4,7 +4,7 @@ The baselines use what a link-state routing layer (e.g. OLSR) gives every robot:
 distance between any two robots and the next hop towards one that is not a neighbour.
 KS-COAL's robots hold the same graph (`problem.neighbors`); the routing layer's own traffic
 is not counted, as neighbour discovery is not for KS-COAL (docs/baselines.md). What the
-algorithms send over it goes through the Network and is counted there.
+algorithms send over it goes through their radios and is counted there.
 """
 from __future__ import annotations
 

@@ -1,28 +1,42 @@
-"""Drives per-robot coalition state machines round by round over a Network.
+"""Drives the KS-COAL robots round by round over the in-memory network.
 
 The same robots run in-process here (benches, tests, `swarm solve`, `swarm sim`) and one
-per process over Zenoh; only the Network differs.
+per process over Zenoh (agent/); only the radio differs. `ks_robot` builds one robot as
+this driver does, for an agent process.
 """
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
-from typing import Any
 
 import numpy as np
 
 from swarm.coalition.chains import BaseCache
 from swarm.coalition.ks_coal import KsCoalRobot, message_count
 from swarm.coalition.result import SolveResult
+from swarm.coalition.rounds import agree, exchange_round, settled
 from swarm.errors import SwarmError
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
-from swarm.transport.base import Network
 from swarm.transport.memory import MemoryNetwork
+
+DEFAULT_K = 2
+KS_FIXED = {"ks2": 2, "ks3": 3, "ks4": 4}
+
+
+def chain_budgets(problem: CoalitionProblem, algo: str, k: int | None, seed: int) -> np.ndarray:
+    """k_i per robot: --k overrides; ks uses the file's k (default 2); Random-K draws 1..4."""
+    n = problem.n_robots
+    if algo in KS_FIXED:
+        return np.full(n, KS_FIXED[algo], dtype=np.int64)
+    if algo == "random_k":
+        return np.random.default_rng(seed).integers(1, 5, size=n)
+    if k is not None:
+        return np.full(n, k, dtype=np.int64)
+    return problem.ks(DEFAULT_K)
 
 
 def run_ks_coal(problem: CoalitionProblem, ks: np.ndarray, rounds: int = 200,
-                initial: np.ndarray | None = None, network: Network | None = None,
+                initial: np.ndarray | None = None, network: MemoryNetwork | None = None,
                 team: TeamUtility | None = None, refresh: int = 0, patience: int | None = None,
                 algo: str = "ks", budget: int = 0) -> SolveResult:
     """Run KS-COAL for at most `rounds` rounds; stop early once converged.
@@ -48,16 +62,15 @@ def run_ks_coal(problem: CoalitionProblem, ks: np.ndarray, rounds: int = 200,
     done = 0
     for r in range(1, rounds + 1):
         exchange_round(robots, net, message_count)
-        quiet = all(rb.idle for rb in robots)
         done = r
         history.append(_snapshot(r, start, robots, team, net))
-        same = _agree(problem, robots)
         if refresh:
             # also every queue empty: work still waiting is work not yet done
-            converged = same and all(r - rb.changed_round >= patience and not rb.queue
-                                     for rb in robots)
+            converged = _agree(problem, robots) and all(
+                r - rb.changed_round >= patience and not rb.queue for rb in robots)
         else:
-            converged = same and quiet and net.in_flight() == 0
+            converged = settled(problem, {i: rb.key for i, rb in enumerate(robots)},
+                                all(rb.idle for rb in robots), net.in_flight())
         if converged:
             break
     return _result(algo, problem, robots, team, net, done, converged,
@@ -68,43 +81,15 @@ def ks_robot(problem: CoalitionProblem, index: int, algo: str, k: int | None, se
              budget: int = 0, team: TeamUtility | None = None) -> KsCoalRobot:
     """Robot `index` of a KS-family run, built exactly as `solve` builds it in-process
     (same k_i, same start, same budget): what one agent process runs at a trigger."""
-    from swarm.coalition.algorithms import chain_budgets  # algorithms imports this module
-
     team = team or TeamUtility(problem)
     ks = chain_budgets(problem, algo, k, seed)
     return KsCoalRobot(index, problem, team, int(ks[index]), problem.initial, 0,
                        BaseCache(team), budget)
 
 
-def agree(problem: CoalitionProblem, keys: dict[int, int]) -> bool:
-    """Robots (problem index -> key of its best) agree within each radio component."""
-    seen: dict[int, int] = {}
-    comps = problem.components
-    for i, key in keys.items():
-        if seen.setdefault(int(comps[i]), key) != key:
-            return False
-    return True
-
-
 def _agree(problem: CoalitionProblem, robots: list[KsCoalRobot]) -> bool:
-    """Every robot holds the same best as the rest of its communication component.
-
-    Robots that no radio path connects cannot agree; each component reaches its own
-    consensus (the paper assumes a connected graph; docs/ks_coal.md)."""
+    """Every robot holds the same best as the rest of its communication component."""
     return agree(problem, {i: rb.key for i, rb in enumerate(robots)})
-
-
-def exchange_round(robots: Sequence[Any], net: Network, count: Callable[[Any], int]) -> bool:
-    """One synchronous round: each robot reads its inbox, steps and broadcasts what it
-    has to say (`count` gives the algorithm messages in a packet); True if anyone spoke."""
-    sent = False
-    for i, rb in enumerate(robots):
-        pkt = rb.step(net.inbox(i))
-        if pkt is not None:
-            sent = True
-            net.broadcast(i, pkt, count(pkt))
-    net.advance()
-    return sent
 
 
 def executed(robots: list[KsCoalRobot]) -> np.ndarray:
@@ -113,7 +98,7 @@ def executed(robots: list[KsCoalRobot]) -> np.ndarray:
 
 
 def _snapshot(r: int, start: float, robots: list[KsCoalRobot], team: TeamUtility,
-              net: Network) -> dict[str, float]:
+              net: MemoryNetwork) -> dict[str, float]:
     return {"round": r, "wall_s": time.perf_counter() - start,
             "best": max(rb.best_u for rb in robots) if robots else 0.0,
             "utility": team.rho(executed(robots)),
@@ -121,7 +106,7 @@ def _snapshot(r: int, start: float, robots: list[KsCoalRobot], team: TeamUtility
 
 
 def _result(algo: str, problem: CoalitionProblem, robots: list[KsCoalRobot], team: TeamUtility,
-            net: Network, rounds: int, converged: bool, wall: float,
+            net: MemoryNetwork, rounds: int, converged: bool, wall: float,
             history: list[dict[str, float]]) -> SolveResult:
     assign = executed(robots)
     extra = {"stale_chains": sum(rb.stale for rb in robots),

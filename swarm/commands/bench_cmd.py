@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from swarm.bench.harness import NON_LEARNED
-from swarm.commands.problem_cmds import _nonneg, _positive
+from swarm.commands.common import nonneg, positive
 from swarm.commands.sim_cmd import parse_seeds
 from swarm.errors import SwarmError
 
@@ -33,18 +33,19 @@ def register(sub: Any) -> dict[str, Any]:
         p.add_argument("--quick", action="store_true", help="reduced size (the test suite's)")
         p.add_argument("--out", default="results", help="output folder")
         if kind == "static":
-            p.add_argument("--rounds", type=_positive, default=20)
-            p.add_argument("--budget", type=_nonneg, default=0,
-                           help="KS-COAL chains extended per robot per round (0 = all)")
+            p.add_argument("--rounds", type=positive, default=20)
+            p.add_argument("--per-round", "--budget", dest="budget", type=nonneg, default=0,
+                           help="KS-COAL: received chains a robot extends per round, first "
+                                "in first out (0 = all)")
             p.add_argument("--problem", default=None, help="a problem file instead of the snapshot")
-            p.add_argument("--seed", type=_nonneg, default=0)
-            p.add_argument("--step", type=_nonneg, default=50)
+            p.add_argument("--seed", type=nonneg, default=0)
+            p.add_argument("--step", type=nonneg, default=50)
             p.add_argument("--start", choices=("idle", "previous"), default="idle",
                            help="start from all idle, or from the snapshot's previous solution")
         else:
             p.add_argument("--seeds", type=parse_seeds, default=None, help="default 0-9")
-            p.add_argument("--steps", type=_positive, default=None)
-            p.add_argument("--jobs", type=_positive, default=os.cpu_count() or 1)
+            p.add_argument("--steps", type=positive, default=None)
+            p.add_argument("--jobs", type=positive, default=os.cpu_count() or 1)
     r = kinds.add_parser("report", help="write docs/results.md from the bench files")
     r.add_argument("--dir", default="results")
     r.add_argument("-o", "--output", default="docs/results.md")

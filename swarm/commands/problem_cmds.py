@@ -7,38 +7,24 @@ from collections import Counter
 from typing import Any
 
 from swarm.coalition.algorithms import ALGORITHMS, solve
+from swarm.commands.common import nonneg, positive
 from swarm.config import load_scenario, scenario_names
 from swarm.errors import SwarmError
-from swarm.model.problem import IDLE, CoalitionProblem, load_problem
+from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
-
-
-def _at_least(minimum: int):  # type: ignore[no-untyped-def]
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if v < minimum:
-            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {v}")
-        return v
-
-    return parse
-
-
-_positive = _at_least(1)
-_nonneg = _at_least(0)
+from swarm.tasks import load_problem
 
 
 def register(sub: Any) -> dict[str, Any]:
     p = sub.add_parser("solve", help="solve a coalition-problem file")
     p.add_argument("file")
     p.add_argument("--algo", choices=ALGORITHMS, default="ks")
-    p.add_argument("--k", type=_positive, default=None, help="chain budget for every robot")
-    p.add_argument("--rounds", type=_positive, default=200, help="communication rounds at most")
-    p.add_argument("--seed", type=_nonneg, default=0)
-    p.add_argument("--budget", type=_nonneg, default=0,
-                   help="KS-COAL: chains a robot extends per round, best first (0 = all)")
+    p.add_argument("--k", type=positive, default=None, help="chain budget for every robot")
+    p.add_argument("--rounds", type=positive, default=200, help="communication rounds at most")
+    p.add_argument("--seed", type=nonneg, default=0)
+    p.add_argument("--per-round", "--budget", dest="budget", type=nonneg, default=0,
+                   help="KS-COAL: received chains a robot extends per round, first in first "
+                        "out (0 = all)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     c = sub.add_parser("check", help="validate a coalition-problem file and summarise it")
     c.add_argument("file")

@@ -8,7 +8,7 @@ from collections.abc import Callable
 from typing import Any
 
 from swarm.coalition.algorithms import ALGORITHMS
-from swarm.commands.problem_cmds import _nonneg, _positive
+from swarm.commands.common import format_totals, nonneg, positive, print_episode
 from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import EpisodeResult, run_episode, snapshot_problem
 from swarm.errors import SwarmError
@@ -50,19 +50,19 @@ def register(sub: Any) -> dict[str, Any]:
     p = sub.add_parser("sim", help="run whole episodes in-process")
     p.add_argument("--scenario", default="default", help="a shipped scenario name or a path")
     p.add_argument("--algo", choices=SIM_ALGOS, default="greedy_ne")
-    p.add_argument("--k", type=_positive, default=None, help="chain budget for --algo ks")
+    p.add_argument("--k", type=positive, default=None, help="chain budget for --algo ks")
     p.add_argument("--seeds", type=parse_seeds, default=[0], help="e.g. 0, 0-9 or 1,4,7")
-    p.add_argument("--steps", type=_positive, default=None, help="default: the scenario's")
-    p.add_argument("--robots", type=_positive, default=None,
+    p.add_argument("--steps", type=positive, default=None, help="default: the scenario's")
+    p.add_argument("--robots", type=positive, default=None,
                    help="scale the scenario's team mix to this many robots in all")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     s = sub.add_parser("snapshot", help="write the coalition problem of a simulation step")
     s.add_argument("--scenario", default="default")
-    s.add_argument("--seed", type=_nonneg, default=0)
-    s.add_argument("--step", type=_nonneg, default=50)
+    s.add_argument("--seed", type=nonneg, default=0)
+    s.add_argument("--step", type=nonneg, default=50)
     s.add_argument("--algo", choices=SIM_ALGOS, default="greedy_ne",
                    help="how the defenders coordinate up to that step")
-    s.add_argument("--robots", type=_positive, default=None)
+    s.add_argument("--robots", type=positive, default=None)
     s.add_argument("-o", "--output", required=True)
     return {"sim": cmd_sim, "snapshot": cmd_snapshot}
 
@@ -94,28 +94,17 @@ def cmd_sim(args: argparse.Namespace) -> int:
             bar.close()
         results.append(res)
         if not args.json:
-            _print_episode(res)
+            print_episode(res)
     totals = {key: sum(getattr(r, key) for r in results) for key in TOTAL_KEYS}
     if args.json:
         print(json.dumps({"scenario": cfg.name, "algo": args.algo, "steps": steps,
                           "episodes": [r.as_dict() for r in results], "total": totals}))
         return 0
     if len(results) > 1:
-        print(f"total over {len(results)} seeds: " + _fmt(totals))
+        print(f"total over {len(results)} seeds: " + format_totals(totals))
     print(f"episode finished: {cfg.name}, {cfg.swat.count} SWAT, {cfg.scout.count} SCOUT, "
           f"{cfg.target.count} TARGET, {steps} steps, coordination by {args.algo}")
     return 0
-
-
-def _fmt(d: dict[str, Any]) -> str:
-    return (f"captures {d['captures']}  taken {d['taken']}  preserved {d['preserved']}  "
-            f"score {d['score']}  utility {d['utility']:.2f}  messages {d['messages']}  "
-            f"coordination {d['coord_wall_s']:.2f} s")
-
-
-def _print_episode(r: EpisodeResult) -> None:
-    print(f"seed {r.seed}: " + _fmt(r.as_dict()) +
-          f"  ({r.triggers} triggers, {r.converged} converged, {r.wall_s:.1f} s)")
 
 
 def cmd_snapshot(args: argparse.Namespace) -> int:

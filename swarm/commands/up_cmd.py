@@ -5,8 +5,8 @@ the world server (`python -m world_server`), the Rerun bridge (`python -m swarm.
 and one OS process per defender robot. Agent processes are forked from a fork server that
 has imported the agent code once (`multiprocessing`'s "forkserver" start method): each
 agent still is its own process with its own Zenoh session, but it starts in milliseconds
-and shares the pages of the imported libraries with the others (DESIGN section 6's
-memory budget). TARGET robots are the intruders; the world server simulates them.
+and shares the pages of the imported libraries with the others (docs/runtime.md,
+memory per process). TARGET robots are the intruders; the world server simulates them.
 
 Every process it started is stopped at the end, on Ctrl-C and when one fails: first
 politely (SIGTERM), then SIGKILL. Logs go to the run directory it prints.
@@ -26,37 +26,40 @@ from pathlib import Path
 from typing import Any
 
 from swarm.coalition.algorithms import KS_FAMILY
-from swarm.commands.problem_cmds import _nonneg, _positive
-from swarm.commands.sim_cmd import _print_episode
+from swarm.commands.common import nonneg, positive, print_episode
 from swarm.config import load_scenario
 from swarm.episode import EpisodeResult
 from swarm.errors import SwarmError
+from swarm.launch import call
 from swarm.protocol.messages import CLOCKS, RADIOS
+from swarm.viz import cli as viz_cli
+from swarm.viz.cli import VIEWERS
 
-VIEWERS = ("spawn", "web", "none")
+AGENT = "agent.runtime"  # the agent program, started by name (`swarm.launch.call`)
+
 DEFAULT_ROBOTS = 170
 
 
 def register(sub: Any) -> dict[str, Any]:
     p = sub.add_parser("up", help="run the swarm on this host: router, world server, one "
                                   "process per robot, Rerun bridge")
-    p.add_argument("--robots", type=_positive, default=None,
+    p.add_argument("--robots", type=positive, default=None,
                    help=f"robots in all, the scenario's team mix scaled (default "
                         f"{DEFAULT_ROBOTS}, or the scenario's own count with --scenario)")
     p.add_argument("--scenario", default=None, help="a shipped scenario name or a path")
-    p.add_argument("--steps", type=_positive, default=None, help="default: the scenario's")
-    p.add_argument("--seed", type=_nonneg, default=0)
+    p.add_argument("--steps", type=positive, default=None, help="default: the scenario's")
+    p.add_argument("--seed", type=nonneg, default=0)
     p.add_argument("--clock", choices=CLOCKS, default="lockstep")
     p.add_argument("--radio", choices=RADIOS, default="sim")
     p.add_argument("--algo", choices=KS_FAMILY, default="ks2")
-    p.add_argument("--k", type=_positive, default=None, help="chain budget for --algo ks")
+    p.add_argument("--k", type=positive, default=None, help="chain budget for --algo ks")
     p.add_argument("--viewer", choices=VIEWERS, default=None,
                    help="spawn a native viewer, serve the web viewer on localhost, or none "
                         "(default: spawn where there is a display, else none)")
     p.add_argument("--rrd", default=None, help="the recording (default: RUN_DIR/swarm.rrd)")
-    p.add_argument("--web-port", type=_positive, default=9090,
+    p.add_argument("--web-port", type=positive, default=9090,
                    help="the web viewer's port with --viewer web (on 127.0.0.1)")
-    p.add_argument("--port", type=_positive, default=7447, help="the router's TCP port")
+    p.add_argument("--port", type=positive, default=7447, help="the router's TCP port")
     p.add_argument("--run", default=None, help="run id (default: up-<pid>)")
     p.add_argument("--run-dir", default=None, help="logs, stats, summary (default: a temp dir)")
     p.add_argument("--deadline", type=float, default=10.0,
@@ -69,13 +72,8 @@ def register(sub: Any) -> dict[str, Any]:
                    help="another host's router (repeatable)")
     r.add_argument("--config", default=None,
                    help="a Zenoh router config file (access control, TLS): deploy/")
-    v = sub.add_parser("viz", help="the Rerun bridge: log a running swarm")
-    v.add_argument("--connect", default="tcp/127.0.0.1:7447")
-    v.add_argument("--run", default="swarm")
-    v.add_argument("--viewer", choices=VIEWERS, default="spawn")
-    v.add_argument("--rrd", default=None, help="also write the recording here")
-    v.add_argument("--web-port", type=_positive, default=9090)
-    return {"up": cmd_up, "router": cmd_router, "viz": cmd_viz}
+    viz_cli.add_arguments(sub.add_parser("viz", help="the Rerun bridge: log a running swarm"))
+    return {"up": cmd_up, "router": cmd_router, "viz": viz_cli.run}
 
 
 # ---------------------------------------------------------------------- swarm up
@@ -97,17 +95,15 @@ class Swarm:
         return proc
 
     def start_agents(self, robots: list[int], endpoint: str, run: str) -> None:
-        from agent.runtime import main_process
-
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["agent.runtime"])
+        ctx.set_forkserver_preload([AGENT])
         stats = self.run_dir / "stats"
         stats.mkdir(exist_ok=True)
         for old in (*stats.glob("agent-*.json"), *stats.glob("agent-*.pid")):
             old.unlink()  # a reused --run-dir: these files are this run's
         for r in robots:
-            p = ctx.Process(target=main_process, name=f"agent-{r}", daemon=False,
-                            args=(r, [endpoint], run, 120.0, str(stats),
+            p = ctx.Process(target=call, name=f"agent-{r}", daemon=False,
+                            args=(AGENT, "main_process", r, [endpoint], run, 120.0, str(stats),
                                   str(self.run_dir / "agents.log")))
             p.start()
             self.agents.append(p)
@@ -164,7 +160,7 @@ def cmd_up(args: argparse.Namespace) -> int:
     defenders = list(range(cfg.swat.count + cfg.scout.count))
     summary = run_dir / "summary.json"
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = "1"  # for the fork server and the children (DESIGN section 6)
+        os.environ[var] = "1"  # for the fork server and the children (docs/runtime.md)
     print(f"swarm up: {cfg.name}, {cfg.swat.count} SWAT + {cfg.scout.count} SCOUT agents "
           f"(one process each) + {cfg.target.count} TARGET simulated, {steps} steps, "
           f"{args.clock} clock, {args.algo}; run {run}, logs in {run_dir}", file=sys.stderr)
@@ -206,7 +202,7 @@ def cmd_up(args: argparse.Namespace) -> int:
         return 0
     ep = data["episode"]
     res = EpisodeResult(**{k: ep[k] for k in EpisodeResult.__dataclass_fields__ if k in ep})
-    _print_episode(res)
+    print_episode(res)
     srv = data["server"]
     print(f"episode finished: {cfg.name}, {cfg.swat.count} SWAT, {cfg.scout.count} SCOUT, "
           f"{cfg.target.count} TARGET, {steps} steps, coordination by {args.algo} over Zenoh "
@@ -296,9 +292,3 @@ def cmd_router(args: argparse.Namespace) -> int:
         except KeyboardInterrupt:
             pass
     return 0
-
-
-def cmd_viz(args: argparse.Namespace) -> int:
-    from swarm.viz.bridge import run_bridge
-
-    return run_bridge(args.connect, args.run, args.viewer, args.rrd, args.web_port)

@@ -1,6 +1,6 @@
 """The coalition problem F = (R, Omega, f, K) (paper eq. 1) and its JSON file format.
 
-Format `coalition-problem/1` is fixed by DESIGN section 3. Internally robots and tasks are
+Format `coalition-problem/1` is fixed in docs/ks_coal.md. Internally robots and tasks are
 addressed by their *index* (position in the file); ids are only for input and output.
 An assignment is an int array over robot indices holding a task index or IDLE (-1).
 """
@@ -30,7 +30,7 @@ from swarm.model.validate import (
 
 FORMAT = "coalition-problem/1"
 IDLE = -1
-TEAMS = ("scout", "swat", "target")
+ROBOT_TYPES = ("scout", "swat", "target")  # a robot's optional "team" field
 
 
 @dataclass(frozen=True)
@@ -97,14 +97,6 @@ class CoalitionProblem:
 
     def edges(self) -> list[tuple[int, int]]:
         return [(i, j) for i, ns in enumerate(self.neighbors) for j in ns if i < j]
-
-    def assignment_from_ids(self, by_id: dict[int, int]) -> np.ndarray:
-        rix = {r.id: i for i, r in enumerate(self.robots)}
-        tix = {t.id: m for m, t in enumerate(self.tasks)}
-        out = np.full(self.n_robots, IDLE, dtype=np.int64)
-        for rid, tid in by_id.items():
-            out[rix[rid]] = IDLE if tid == IDLE else tix[tid]
-        return out
 
     def assignment_to_ids(self, assign: np.ndarray) -> dict[int, int]:
         return {r.id: (IDLE if a == IDLE else self.tasks[a].id)
@@ -215,8 +207,8 @@ def _parse_robot(raw: Any, i: int, tix: dict[int, int]) -> Robot:
         tasks.append(tix[tid])
     k = as_int(raw["k"], f"{w}.k", minimum=1) if "k" in raw and raw["k"] is not None else None
     team = as_str(raw["team"], f"{w}.team") if "team" in raw else None
-    if team is not None and team not in TEAMS:
-        raise ProblemError(f"{w}.team", f"must be one of {', '.join(TEAMS)}, got {team!r}")
+    if team is not None and team not in ROBOT_TYPES:
+        raise ProblemError(f"{w}.team", f"must be one of {', '.join(ROBOT_TYPES)}, got {team!r}")
     pose = as_point(raw["pose"], f"{w}.pose", 3) if "pose" in raw else None
     speed = as_float(raw["speed"], f"{w}.speed", minimum=0.0) if "speed" in raw else None
     return Robot(rid, tuple(tasks), k, team, pose, speed)  # type: ignore[arg-type]

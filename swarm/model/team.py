@@ -37,9 +37,6 @@ class TeamUtility:
                 groups[a].append(i)
         return [tuple(g) for g in groups]
 
-    def task_values(self, assign: np.ndarray) -> np.ndarray:
-        return np.array([self.f(m, c) for m, c in enumerate(self.coalitions(assign))])
-
     def rho(self, assign: np.ndarray) -> float:
         """Team utility: mean over tasks, summed in task order so every robot gets one float."""
         return float(sum(self.f(m, c) for m, c in enumerate(self.coalitions(assign)))) / self.m

@@ -2,7 +2,7 @@
 
 A utility maps a coalition -- an int array of robot *indices* into the problem's robot
 table -- to a non-negative float, zero for the empty coalition. Generic kinds are defined
-here (DESIGN section 3); the scenario kinds (`explore`, `capture`, `defend`) register
+here (docs/ks_coal.md); the scenario kinds (`explore`, `capture`, `defend`) register
 themselves from `swarm.tasks`.
 """
 from __future__ import annotations
@@ -61,7 +61,10 @@ UtilityParser = Callable[[dict[str, Any], RobotTable, str], Utility]
 UTILITY_KINDS: dict[str, UtilityParser] = {}
 
 
-def register(kind: str) -> Callable[[UtilityParser], UtilityParser]:
+def register_utility(kind: str) -> Callable[[UtilityParser], UtilityParser]:
+    """Decorator: `fn(spec, robots, where) -> Utility` parses the utility kind `kind` of a
+    problem file (examples/custom_utility.py). The scenario kinds (`explore`, `capture`,
+    `defend`) register when `swarm.tasks` is imported."""
     def deco(fn: UtilityParser) -> UtilityParser:
         UTILITY_KINDS[kind] = fn
         return fn
@@ -69,15 +72,20 @@ def register(kind: str) -> Callable[[UtilityParser], UtilityParser]:
     return deco
 
 
+register = register_utility
+
+
 def parse_utility(spec: Any, robots: RobotTable, where: str) -> Utility:
     """Build a Utility from its JSON spec; refuses unknown kinds and bad fields."""
-    import swarm.tasks  # noqa: F401  (registers the scenario kinds)
 
     spec = as_dict(spec, where)
     kind = need(spec, "kind", where)
     if kind not in UTILITY_KINDS:
         known = ", ".join(sorted(UTILITY_KINDS))
-        raise ProblemError(f"{where}.kind", f"unknown utility kind {kind!r} (known: {known})")
+        hint = "" if "capture" in UTILITY_KINDS else \
+            "; the scenario kinds register when swarm.tasks is imported: swarm.load_problem"
+        raise ProblemError(f"{where}.kind",
+                           f"unknown utility kind {kind!r} (known: {known}{hint})")
     return UTILITY_KINDS[kind](spec, robots, where)
 
 

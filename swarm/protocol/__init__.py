@@ -1,5 +1,5 @@
 """Wire protocol of the swarm: messages (`messages`), the msgpack codec (`codec`) and the
-Zenoh key expressions (`keys`), each defined once (STYLE rule 3; docs/protocol.md).
+Zenoh key expressions (`keys`), each defined once (docs/conventions.md; docs/protocol.md).
 
 No zenoh here: the protocol is pure data, so tests and the in-memory radio use it too.
 """
@@ -8,10 +8,8 @@ from __future__ import annotations
 from swarm.protocol.codec import DROPS, MAX_SIZE, SCHEMA, DropCounter, decode, encode
 from swarm.protocol.messages import (
     CoalitionPacket,
-    Detections,
     EpisodeEnd,
     Message,
-    RobotObservation,
     RoundDone,
     RoundGo,
     TeamView,
@@ -20,6 +18,6 @@ from swarm.protocol.messages import (
     WorldState,
 )
 
-__all__ = ["DROPS", "MAX_SIZE", "SCHEMA", "CoalitionPacket", "Detections", "DropCounter",
-           "EpisodeEnd", "Message", "RobotObservation", "RoundDone", "RoundGo", "TeamView", "VelocityCommand", "WorldInfo",
+__all__ = ["DROPS", "MAX_SIZE", "SCHEMA", "CoalitionPacket", "DropCounter", "EpisodeEnd",
+           "Message", "RoundDone", "RoundGo", "TeamView", "VelocityCommand", "WorldInfo",
            "WorldState", "decode", "encode"]

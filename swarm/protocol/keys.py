@@ -2,14 +2,12 @@
 
     swarm/<run>/world/info                  WorldInfo (put once, and a queryable)
     swarm/<run>/world/state                 WorldState, each step (for the viewer bridge)
-    swarm/<run>/obs/<team>/<id>             RobotObservation for robot <id>
     swarm/<run>/cmd/<team>/<id>             VelocityCommand from robot <id>
     swarm/<run>/view/<team>                 TeamView, each step (the team's shared knowledge)
     swarm/<run>/go/<team>                   RoundGo, the lockstep clock's coalition rounds
     swarm/<run>/done/<team>/<id>            RoundDone from robot <id> (lockstep clock)
     swarm/<run>/end                         EpisodeEnd (agents exit)
     swarm/<run>/coal/<team>/<cx>/<cy>       CoalitionPacket, keyed by the sender's cell
-    swarm/<run>/det/<id>                    Detections from SCOUT <id>
     swarm/<run>/alive/<team>/<id>           liveliness token of robot <id>
     swarm/@router/sync                      the router's barrier queryable (not per run)
 
@@ -72,8 +70,6 @@ def world_state(run: str) -> str:
     return f"{_base(run, 'world')}/state"
 
 
-def observation(run: str, team: str, robot: int) -> str:
-    return _per_robot(run, "obs", team, robot)
 
 
 def command(run: str, team: str, robot: int) -> str:
@@ -105,8 +101,6 @@ def episode_end(run: str) -> str:
     return f"{_base(run, 'end')}"
 
 
-def alive_team(run: str, team: str) -> str:
-    return f"{_base(run, 'alive')}/{check_name(team, 'team')}/*"
 
 
 def alive_robot(key: str) -> tuple[str, int] | None:
@@ -117,12 +111,8 @@ def alive_robot(key: str) -> tuple[str, int] | None:
     return parts[3], int(parts[4])
 
 
-def detections(run: str, scout: int) -> str:
-    return f"{_base(run, 'det')}/{_robot(scout)}"
 
 
-def detections_all(run: str) -> str:
-    return f"{_base(run, 'det')}/*"
 
 
 def alive(run: str, team: str, robot: int) -> str:

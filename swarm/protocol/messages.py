@@ -1,4 +1,4 @@
-"""Wire messages of the swarm (DESIGN section 6): frozen dataclasses, one type tag each.
+"""Wire messages of the swarm (docs/protocol.md): frozen dataclasses, one type tag each.
 
 Every message that crosses a process boundary is defined here and nowhere else; the codec
 (`swarm.protocol.codec`) turns them into msgpack bytes and back, and the key builders
@@ -15,16 +15,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from swarm.coalition.chains import Delta
-from swarm.coalition.ks_coal import KsPacket
+from swarm.protocol.coalition import Chain, KsPacket
 
 Cell = tuple[int, int]  # (cx, cy): floor of x and y over the cell side
 Point = tuple[float, float]  # (x, y), metres
 Pose = tuple[float, float, float]  # (x, y, heading), metres and radians
-Chain = tuple[Delta, int, float]  # (delta, switches still allowed, gain) as in KsPacket
 
 CLOCKS = ("lockstep", "realtime")
 RADIOS = ("sim", "real")
+DEFENDER_TEAMS = ("swat", "scout")  # the teams of agents; each has its own keys
 
 
 def as_ints(values: Any) -> tuple[int, ...]:
@@ -76,25 +75,6 @@ class WorldInfo:
 
 
 @dataclass(frozen=True, slots=True)
-class RobotObservation:
-    """What one defender senses at one step: its own pose and what is in its sensing range."""
-
-    TAG: ClassVar[str] = "obs"
-    step: int
-    time: float  # simulated seconds since the start
-    robot: int  # world id
-    pose: Pose
-    target_ids: tuple[int, ...]
-    target_pos: tuple[Point, ...]
-    resource_ids: tuple[int, ...]
-    resource_pos: tuple[Point, ...]
-
-    def __post_init__(self) -> None:
-        _same_length(self.target_ids, self.target_pos, "targets")
-        _same_length(self.resource_ids, self.resource_pos, "resources")
-
-
-@dataclass(frozen=True, slots=True)
 class VelocityCommand:
     """An agent's unicycle command for one step (held over the step)."""
 
@@ -138,23 +118,6 @@ class WorldState:
 
 
 @dataclass(frozen=True, slots=True)
-class Detections:
-    """What one SCOUT saw at one step; every SWAT reads it (DESIGN section 5)."""
-
-    TAG: ClassVar[str] = "det"
-    step: int
-    sender: int  # the SCOUT's world id
-    target_ids: tuple[int, ...]
-    target_pos: tuple[Point, ...]
-    resource_ids: tuple[int, ...]
-    resource_pos: tuple[Point, ...]
-
-    def __post_init__(self) -> None:
-        _same_length(self.target_ids, self.target_pos, "targets")
-        _same_length(self.resource_ids, self.resource_pos, "resources")
-
-
-@dataclass(frozen=True, slots=True)
 class CoalitionPacket:
     """One KS-COAL packet (`KsPacket`) with the header the radio needs.
 
@@ -192,8 +155,8 @@ class CoalitionPacket:
 
     @property
     def messages(self) -> int:
-        """Chain messages bundled (a best alone counts as one), as `ks_coal.message_count`."""
-        return len(self.chains) + (1 if self.best is not None and not self.chains else 0)
+        """Chain messages bundled (a best alone counts as one), as `KsPacket.messages`."""
+        return self.ks().messages
 
 
 @dataclass(frozen=True, slots=True)
@@ -300,8 +263,8 @@ class EpisodeEnd:
     reason: str
 
 
-Message = (WorldInfo | RobotObservation | VelocityCommand | WorldState | Detections
-           | CoalitionPacket | TeamView | RoundGo | RoundDone | EpisodeEnd)
-MESSAGE_TYPES: tuple[type[Any], ...] = (WorldInfo, RobotObservation, VelocityCommand,
-                                        WorldState, Detections, CoalitionPacket, TeamView,
-                                        RoundGo, RoundDone, EpisodeEnd)
+Message = (WorldInfo | VelocityCommand | WorldState | CoalitionPacket | TeamView | RoundGo
+           | RoundDone | EpisodeEnd)
+MESSAGE_TYPES: tuple[type[Any], ...] = (WorldInfo, VelocityCommand, WorldState,
+                                        CoalitionPacket, TeamView, RoundGo, RoundDone,
+                                        EpisodeEnd)

@@ -65,18 +65,3 @@ def from_wire(msg: TeamView) -> DefenderView:
 def tasks_of(msg: TeamView) -> dict[int, int]:
     """robot id -> task id executed at the step before (the `previous` of the problem)."""
     return dict(zip(msg.ids, msg.tasks))
-
-
-def keep_defenders(view: DefenderView, keep: np.ndarray) -> DefenderView:
-    """The same view listing only the defenders in the (D,) bool mask `keep` (the live
-    ones): a robot whose agent is gone is no longer a member of the team's problem."""
-    k = np.asarray(keep, dtype=bool)
-    return DefenderView(
-        step=view.step, time=view.time, size=view.size, ids=view.ids[k],
-        is_scout=view.is_scout[k], pose=view.pose[k], speed=view.speed[k],
-        target_ids=view.target_ids, target_pos=view.target_pos,
-        target_speed=view.target_speed, region_centers=view.region_centers,
-        region_half=view.region_half, region_uncertainty=view.region_uncertainty,
-        cell_age=view.cell_age, cell=view.cell, resources=view.resources,
-        cluster_means=view.cluster_means, cluster_std=view.cluster_std,
-        cluster_weight=view.cluster_weight, cluster_count=view.cluster_count)

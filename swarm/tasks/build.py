@@ -1,18 +1,16 @@
 """The coalition problem F = (R, Omega, f, K) (paper eq. 1) of one simulation step.
 
-`problem_from_view` turns what the defenders know (a DefenderView) into a problem: one
-`explore` task per region, one `capture` task per detected target, one `defend` task per
-estimated cluster; bounded capable sets; the teams' communication graphs. Task ids are
-stable across steps (docs/tasks.md):
-
-    explore region r -> r,   defend cluster k -> 100 + k,   capture target t -> 1000 + t.
+`problem_from_view` turns what the defenders know (a DefenderView) into a problem: the
+tasks of every kind of `swarm.tasks.kinds.KINDS` (one `explore` task per region, one
+`capture` task per detected target, one `defend` task per estimated cluster, in that
+order); bounded capable sets; the teams' communication graphs. Task ids are stable across
+steps (docs/tasks.md): each kind's id base plus the task's region / target / cluster.
 
 Metres, seconds.
 """
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -22,103 +20,27 @@ from scipy.spatial import cKDTree
 from swarm.config import ScenarioCfg
 from swarm.errors import ConfigError
 from swarm.model.problem import IDLE, CoalitionProblem, Robot, Task, build_problem
-from swarm.model.utility import RobotTable, Utility
-from swarm.tasks.capture import make_capture
-from swarm.tasks.defend import make_defend, ring_radius
-from swarm.tasks.explore import make_explore, sweep_rate
+from swarm.model.utility import RobotTable
+from swarm.tasks.kinds import KINDS
 from swarm.world.view import DefenderView
 
-DEFEND_BASE = 100  # task id of cluster k is DEFEND_BASE + k
-CAPTURE_BASE = 1000  # task id of target t is CAPTURE_BASE + t
-EXPLORE_WEIGHT = 1.0  # value of a region whose cells are all uncertain
-ARRIVAL_WEIGHT = 1.0  # value of one resource expected to arrive in a cluster
-CAPTURE_RAYS = 32  # sampled escape directions of a capture utility
+
+def _tasks(view: DefenderView, cfg: ScenarioCfg, table: RobotTable,
+           refs: list[list[int]]) -> list[Task]:
+    return [Task(kind.task_id(ref), u) for kind, rs in zip(KINDS, refs)
+            for ref, u in zip(rs, kind.utilities(view, cfg, table))]
 
 
-def explore_task_id(region: int) -> int:
-    return int(region)
-
-
-def defend_task_id(cluster: int) -> int:
-    return DEFEND_BASE + int(cluster)
-
-
-def capture_task_id(target: int) -> int:
-    return CAPTURE_BASE + int(target)
-
-
-def task_ref(task_id: int) -> tuple[str, int]:
-    """(kind, region / cluster / target id) named by a task id of this scheme."""
-    if task_id >= CAPTURE_BASE:
-        return "capture", task_id - CAPTURE_BASE
-    if task_id >= DEFEND_BASE:
-        return "defend", task_id - DEFEND_BASE
-    return "explore", task_id
-
-
-def capture_value(target: np.ndarray, resources: np.ndarray, target_speed: float,
-                  horizon: float) -> float:
-    """1 + exp(-d / (v_t * horizon)): one capture, plus the threat of a target d metres
-    from the nearest known available resource (about the chance it takes it in time)."""
-    if len(resources) == 0 or target_speed <= 0.0:
-        return 1.0
-    d = float(np.min(np.hypot(*(resources - target).T)))
-    return 1.0 + math.exp(-d / (target_speed * horizon))
-
-
-def cluster_value(count: float, weight: float, horizon: float, period: float) -> float:
-    """Known available resources in the cluster plus ARRIVAL_WEIGHT times the resources
-    expected to arrive in it over the horizon (one every `period` s, share `weight`)."""
-    return float(count) + ARRIVAL_WEIGHT * float(weight) * horizon / period
-
-
-def _tasks(view: DefenderView, cfg: ScenarioCfg, table: RobotTable) -> list[Task]:
-    t = cfg.tasks
-    window = cfg.coordination.period * cfg.world.dt
-    rate = sweep_rate(cfg.scout.sensing, cfg.scout.speed, window, view.region_half)
-    tasks = [Task(explore_task_id(r), make_explore(
-        EXPLORE_WEIGHT, float(np.clip(view.region_uncertainty[r], 0.0, 1.0)), tuple(c),
-        view.region_half, rate, t.horizon, table))
-        for r, c in enumerate(view.region_centers)]
-    for tid, tp in zip(view.target_ids.tolist(), view.target_pos):
-        e = np.clip(tp, 0.0, view.size)
-        v = capture_value(e, view.resources, view.target_speed, t.horizon)
-        tasks.append(Task(capture_task_id(tid), make_capture(
-            v, tuple(e), view.target_speed, view.size, table, CAPTURE_RAYS)))
-    cap = cfg.ranges.capture
-    for k, mean in enumerate(view.cluster_means):
-        v = cluster_value(view.cluster_count[k], view.cluster_weight[k], t.horizon,
-                          cfg.resources.period)
-        tasks.append(Task(defend_task_id(k), make_defend(
-            v, tuple(mean), ring_radius(view.cluster_std[k], cap), 2.0 * cap, t.horizon,
-            table)))
-    return tasks
-
-
-def nearest_ranked(src: np.ndarray, dst: np.ndarray, reach: float, most: int) -> list[list[int]]:
-    """For each source point, the indices of at most `most` destination points within
-    `reach` metres (inclusive), nearest first (ties by index)."""
-    if len(dst) == 0 or most <= 0:
-        return [[] for _ in range(len(src))]
-    d = np.hypot(*(src[:, None, :] - dst[None, :, :]).transpose(2, 0, 1))
-    order = np.argsort(d, axis=1, kind="stable")[:, :most]
-    return [[int(j) for j in row if d[i, j] <= reach] for i, row in enumerate(order)]
-
-
-def _capable(view: DefenderView, cfg: ScenarioCfg, n_regions: int,
-             n_targets: int) -> list[tuple[int, ...]]:
-    """Capable sets as task indices (explore, then capture, then defend tasks)."""
-    t, xy = cfg.tasks, view.pose[:, :2]
-    explore = nearest_ranked(xy, view.region_centers, math.inf, t.max_explore)
-    capture = nearest_ranked(xy, view.target_pos, t.capture_reach, t.max_capture)
-    defend = nearest_ranked(xy, view.cluster_means, t.defend_reach, t.max_defend)
+def _capable(view: DefenderView, cfg: ScenarioCfg,
+             refs: list[list[int]]) -> list[tuple[int, ...]]:
+    """Capable sets as task indices, each kind's tasks after the previous kind's."""
+    offsets = np.cumsum([0] + [len(r) for r in refs])[:-1].tolist()
+    per_kind = [kind.capable(view, cfg) for kind in KINDS]
     out = []
     for i, scout in enumerate(view.is_scout.tolist()):
-        if scout:
-            out.append(tuple(sorted(explore[i])))
-        else:
-            out.append(tuple(sorted([n_regions + j for j in capture[i]]
-                                    + [n_regions + n_targets + k for k in defend[i]])))
+        team = "scout" if scout else "swat"
+        out.append(tuple(sorted(off + j for kind, off, cap in zip(KINDS, offsets, per_kind)
+                                if kind.team == team for j in cap[i])))
     return out
 
 
@@ -155,12 +77,19 @@ class Unvalued:
         raise RuntimeError("a skeleton problem cannot be saved")
 
 
-def _skeleton_tasks(view: DefenderView) -> list[Task]:
+def _skeleton_tasks(refs: list[list[int]]) -> list[Task]:
     """The tasks of `_tasks` (same ids, same order) with no utilities."""
     none = Unvalued()
-    return ([Task(explore_task_id(r), none) for r in range(len(view.region_centers))]
-            + [Task(capture_task_id(t), none) for t in view.target_ids.tolist()]
-            + [Task(defend_task_id(k), none) for k in range(len(view.cluster_means))])
+    return [Task(kind.task_id(ref), none) for kind, rs in zip(KINDS, refs) for ref in rs]
+
+
+def _refs(view: DefenderView) -> list[list[int]]:
+    """Each kind's task refs of this step; refused when a kind's id range overflows."""
+    refs = [kind.refs(view) for kind in KINDS]
+    for kind, rs in zip(KINDS, refs):
+        if rs and max(rs) >= kind.span:
+            raise ConfigError(kind.limit or f"{kind.name}: at most {kind.span} tasks")
+    return refs
 
 
 def problem_from_view(view: DefenderView, cfg: ScenarioCfg,
@@ -172,16 +101,11 @@ def problem_from_view(view: DefenderView, cfg: ScenarioCfg,
     `skeleton`: the same robots, tasks, capable sets and `initial`, without the task
     utilities and without the radio graph -- what a robot needs between coordination
     triggers (its carried task and its coalition, for motion), at a third of the cost."""
-    n_regions, n_clusters = len(view.region_centers), len(view.cluster_means)
-    if n_regions > DEFEND_BASE:
-        raise ConfigError(f"world.regions: at most {math.isqrt(DEFEND_BASE)} per side "
-                          f"(task ids of regions must stay below {DEFEND_BASE})")
-    if n_clusters > CAPTURE_BASE - DEFEND_BASE:
-        raise ConfigError(f"resources.clusters: at most {CAPTURE_BASE - DEFEND_BASE}")
+    refs = _refs(view)
     table = RobotTable(np.asarray(view.ids, dtype=np.int64), view.pose[:, :2].astype(float),
                        view.pose[:, 2].astype(float), view.speed.astype(float))
-    tasks = _skeleton_tasks(view) if skeleton else _tasks(view, cfg, table)
-    capable = _capable(view, cfg, n_regions, len(view.target_ids))
+    tasks = _skeleton_tasks(refs) if skeleton else _tasks(view, cfg, table, refs)
+    capable = _capable(view, cfg, refs)
     robots = [Robot(int(rid), capable[i], None, "scout" if scout else "swat",
                     (float(x), float(y), float(h)), float(v))
               for i, (rid, scout, (x, y, h), v) in enumerate(zip(
@@ -192,11 +116,3 @@ def problem_from_view(view: DefenderView, cfg: ScenarioCfg,
                                  + team_edges(~view.is_scout, xy, cfg.swat.comm_range))
     meta = {"step": int(view.step), "time": float(view.time)}
     return build_problem(robots, tasks, table, edges, _initial(robots, tasks, previous), meta)
-
-
-def utility_of(problem: CoalitionProblem, task_id: int) -> Utility | None:
-    """The utility of the task with this id, None when the problem has no such task."""
-    for t in problem.tasks:
-        if t.id == task_id:
-            return t.utility
-    return None

@@ -19,14 +19,18 @@ submodular; a pursuer not faster than the evader covers nothing. Metres, seconds
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
 
+from swarm.config import ScenarioCfg
 from swarm.errors import ProblemError
 from swarm.model.utility import RobotTable, Utility, register
 from swarm.model.validate import as_float, as_int, as_point, need, positive_field, reject_unknown
+from swarm.tasks.kind import Places, Point, TaskKind, nearest_ranked
+from swarm.world.view import DefenderView
 
 MIN_RAYS = 4
 _EPS = 1e-9
@@ -234,3 +238,78 @@ def _parse_capture(spec: dict[str, Any], robots: RobotTable, where: str) -> Util
     ve = as_float(need(spec, "evader_speed", where), f"{where}.evader_speed", minimum=0.0)
     rays = as_int(need(spec, "rays", where), f"{where}.rays", minimum=MIN_RAYS)
     return make_capture(v, (ex, ey), ve, size, robots, rays)
+
+
+# ---------------------------------------------------------------- the kind
+
+CAPTURE_RAYS = 32  # sampled escape directions of a capture utility
+
+
+def capture_value(target: np.ndarray, resources: np.ndarray, target_speed: float,
+                  horizon: float) -> float:
+    """1 + exp(-d / (v_t * horizon)): one capture, plus the threat of a target d metres
+    from the nearest known available resource (about the chance it takes it in time)."""
+    if len(resources) == 0 or target_speed <= 0.0:
+        return 1.0
+    d = float(np.min(np.hypot(*(resources - target).T)))
+    return 1.0 + math.exp(-d / (target_speed * horizon))
+
+
+def capture_goals(evader: np.ndarray, evader_speed: float, pos: np.ndarray, speed: np.ndarray,
+                  size: float) -> np.ndarray:
+    """(m, 2) parallel-pursuit goals: the point where each pursuer's Apollonius circle
+    meets the ray from the evader to the farthest point of its safe region. Both reach that
+    point at the same time, so the line of sight keeps its direction and every Apollonius
+    disc is contained in the previous one (Petrosjan 1993). A pursuer that is not faster,
+    or an evader with nowhere to go, gets pure pursuit (the evader's position)."""
+    e = np.clip(np.asarray(evader, dtype=float), 0.0, size)
+    goals = np.tile(e, (len(pos), 1))
+    far = safe_region_far_point(e, evader_speed, pos, speed, size)
+    dist = float(np.hypot(*(far - e)))
+    if dist <= 1e-9 or len(pos) == 0:
+        return goals
+    u = (far - e) / dist
+    t = disc_exit(e, evader_speed, pos, speed, u[None])[:, 0]
+    ok = np.isfinite(t)
+    goals[ok] = e + t[ok, None] * u
+    return goals
+
+
+def _refs(view: DefenderView) -> list[int]:
+    return [int(t) for t in view.target_ids.tolist()]
+
+
+def _utilities(view: DefenderView, cfg: ScenarioCfg, table: RobotTable) -> list[Utility]:
+    out: list[Utility] = []
+    for tp in view.target_pos:
+        e = np.clip(tp, 0.0, view.size)
+        v = capture_value(e, view.resources, view.target_speed, cfg.tasks.horizon)
+        out.append(make_capture(v, tuple(e), view.target_speed, view.size, table, CAPTURE_RAYS))
+    return out
+
+
+def _capable(view: DefenderView, cfg: ScenarioCfg) -> list[list[int]]:
+    return nearest_ranked(view.pose[:, :2], view.target_pos, cfg.tasks.capture_reach,
+                          cfg.tasks.max_capture)
+
+
+def _goals(view: DefenderView, ref: int, members: np.ndarray, cfg: ScenarioCfg,
+           utility: Utility | None) -> np.ndarray | None:
+    hit = np.flatnonzero(view.target_ids == ref)
+    if len(hit):
+        e = view.target_pos[hit[0]]
+    elif isinstance(utility, Capture):  # out of sight now: its last known position
+        e = np.asarray(utility.evader)
+    else:
+        return None
+    return capture_goals(e, view.target_speed, view.pose[members, :2], view.speed[members],
+                         view.size)
+
+
+def _place(ref: int, places: Places) -> Point | None:
+    xy = places.targets.get(ref)
+    return None if xy is None else (float(xy[0]), float(xy[1]))
+
+
+# capture target t -> task id 1000 + t
+KIND = TaskKind("capture", "swat", 1000, 2 ** 40, _refs, _utilities, _capable, _goals, _place)

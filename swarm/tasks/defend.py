@@ -15,9 +15,13 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
+from swarm.config import ScenarioCfg
 from swarm.model.utility import RobotTable, Utility, register
 from swarm.model.validate import as_float, as_point, need, positive_field, reject_unknown
+from swarm.tasks.kind import Places, Point, TaskKind, in_list, nearest_ranked
+from swarm.world.view import DefenderView
 
 RING_FACTOR = 3.0  # ring radius in cluster standard deviations beyond the capture range
 
@@ -89,3 +93,74 @@ def _parse_defend(spec: dict[str, Any], robots: RobotTable, where: str) -> Utili
     arc = positive_field(spec, "arc", where)
     horizon = positive_field(spec, "horizon", where)
     return make_defend(v, (cx, cy), radius, arc, horizon, robots)
+
+
+# ---------------------------------------------------------------- the kind
+
+ARRIVAL_WEIGHT = 1.0  # value of one resource expected to arrive in a cluster
+
+
+def cluster_value(count: float, weight: float, horizon: float, period: float) -> float:
+    """Known available resources in the cluster plus ARRIVAL_WEIGHT times the resources
+    expected to arrive in it over the horizon (one every `period` s, share `weight`)."""
+    return float(count) + ARRIVAL_WEIGHT * float(weight) * horizon / period
+
+
+def ring_slots(center: np.ndarray, radius: float, pos: np.ndarray) -> np.ndarray:
+    """(m, 2) goals evenly spaced on the ring: the first defender (lowest id) keeps its
+    bearing and goes radially, fixing the ring's phase; the others take the remaining
+    slots by the Hungarian method on distance."""
+    m = len(pos)
+    if m == 0:
+        return np.empty((0, 2))
+    d0 = pos[0] - center
+    phase = math.atan2(d0[1], d0[0]) if np.hypot(*d0) > 1e-9 else 0.0
+    a = phase + 2.0 * np.pi * np.arange(m) / m
+    slots = center + radius * np.stack([np.cos(a), np.sin(a)], axis=1)
+    goals = np.empty((m, 2))
+    goals[0] = slots[0]
+    if m > 1:
+        cost = np.hypot(*(pos[1:, None, :] - slots[None, 1:]).transpose(2, 0, 1))
+        rows, cols = linear_sum_assignment(cost)
+        goals[1 + rows] = slots[1 + cols]
+    return goals
+
+
+def _refs(view: DefenderView) -> list[int]:
+    return list(range(len(view.cluster_means)))
+
+
+def _utilities(view: DefenderView, cfg: ScenarioCfg, table: RobotTable) -> list[Utility]:
+    cap = cfg.ranges.capture
+    out: list[Utility] = []
+    for k, mean in enumerate(view.cluster_means):
+        v = cluster_value(view.cluster_count[k], view.cluster_weight[k], cfg.tasks.horizon,
+                          cfg.resources.period)
+        out.append(make_defend(v, tuple(mean), ring_radius(view.cluster_std[k], cap),
+                               2.0 * cap, cfg.tasks.horizon, table))
+    return out
+
+
+def _capable(view: DefenderView, cfg: ScenarioCfg) -> list[list[int]]:
+    return nearest_ranked(view.pose[:, :2], view.cluster_means, cfg.tasks.defend_reach,
+                          cfg.tasks.max_defend)
+
+
+def _goals(view: DefenderView, ref: int, members: np.ndarray, cfg: ScenarioCfg,
+           utility: Utility | None) -> np.ndarray | None:
+    pos = view.pose[members, :2]
+    if 0 <= ref < len(view.cluster_means):
+        c = view.cluster_means[ref]
+        return ring_slots(c, ring_radius(view.cluster_std[ref], cfg.ranges.capture), pos)
+    if isinstance(utility, Defend):  # the estimate lost the cluster: its last ring
+        return ring_slots(np.asarray(utility.center), utility.radius, pos)
+    return None
+
+
+def _place(ref: int, places: Places) -> Point | None:
+    return in_list(ref, places.cluster_means)
+
+
+# defend cluster k -> task id 100 + k; at most 900 clusters
+KIND = TaskKind("defend", "swat", 100, 900, _refs, _utilities, _capable, _goals, _place,
+                "resources.clusters: at most 900")

@@ -16,10 +16,14 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
+from swarm.config import ScenarioCfg
 from swarm.errors import ProblemError
 from swarm.model.utility import RobotTable, Utility, register
 from swarm.model.validate import as_float, as_point, need, positive_field, reject_unknown
+from swarm.tasks.kind import Places, Point, TaskKind, in_list, nearest_ranked
+from swarm.world.view import DefenderView
 
 
 def sweep_rate(sensing: float, speed: float, window: float, half: float) -> float:
@@ -95,3 +99,79 @@ def _parse_explore(spec: dict[str, Any], robots: RobotTable, where: str) -> Util
     rate = unit_field(spec, "rate", where)
     horizon = positive_field(spec, "horizon", where)
     return make_explore(weight, unc, (cx, cy), half, rate, horizon, robots)
+
+
+# ---------------------------------------------------------------- the kind
+
+EXPLORE_WEIGHT = 1.0  # value of a region whose cells are all uncertain
+
+
+def cell_centres(view: DefenderView) -> np.ndarray:
+    """(G, G, 2) centres of the in-workspace part of each coverage cell [row=y, col=x]."""
+    g = view.cell_age.shape[0]
+    lo = np.arange(g) * view.cell
+    mid = (lo + np.minimum(lo + view.cell, view.size)) / 2.0
+    cy, cx = np.meshgrid(mid, mid, indexing="ij")
+    return np.stack([cx, cy], axis=2)
+
+
+def region_cells(view: DefenderView, region: int) -> tuple[np.ndarray, np.ndarray]:
+    """(centres (C, 2), ages (C,)) of the cells of a region: those whose centre is nearest
+    (L-inf) to the region's centre."""
+    xy = cell_centres(view).reshape(-1, 2)
+    linf = np.max(np.abs(xy[:, None, :] - view.region_centers[None]), axis=2)
+    mine = np.argmin(linf, axis=1) == region
+    return xy[mine], view.cell_age.reshape(-1)[mine]
+
+
+def explore_goals(pos: np.ndarray, cells: np.ndarray, ages: np.ndarray, band: float,
+                  fallback: np.ndarray) -> np.ndarray:
+    """(m, 2) distinct target cells for m scouts: the cells within `band` seconds of the
+    oldest age (all never-seen cells, age inf, tie), topped up to m with the next oldest,
+    matched to the scouts by the Hungarian method on distance. Scouts left without a cell
+    (more scouts than cells) go to `fallback`."""
+    goals = np.tile(np.asarray(fallback, float), (len(pos), 1))
+    if len(cells) == 0 or len(pos) == 0:
+        return goals
+    order = np.argsort(-ages, kind="stable")
+    cand = np.flatnonzero(ages >= ages[order[0]] - band)
+    if len(cand) < len(pos):
+        cand = order[:len(pos)]
+    cost = np.hypot(*(pos[:, None, :] - cells[cand][None]).transpose(2, 0, 1))
+    rows, cols = linear_sum_assignment(cost)
+    goals[rows] = cells[cand[cols]]
+    return goals
+
+
+def _refs(view: DefenderView) -> list[int]:
+    return list(range(len(view.region_centers)))
+
+
+def _utilities(view: DefenderView, cfg: ScenarioCfg, table: RobotTable) -> list[Utility]:
+    window = cfg.coordination.period * cfg.world.dt
+    rate = sweep_rate(cfg.scout.sensing, cfg.scout.speed, window, view.region_half)
+    return [make_explore(EXPLORE_WEIGHT, float(np.clip(view.region_uncertainty[r], 0.0, 1.0)),
+                         tuple(c), view.region_half, rate, cfg.tasks.horizon, table)
+            for r, c in enumerate(view.region_centers)]
+
+
+def _capable(view: DefenderView, cfg: ScenarioCfg) -> list[list[int]]:
+    return nearest_ranked(view.pose[:, :2], view.region_centers, math.inf, cfg.tasks.max_explore)
+
+
+def _goals(view: DefenderView, ref: int, members: np.ndarray, cfg: ScenarioCfg,
+           utility: Utility | None) -> np.ndarray | None:
+    if not 0 <= ref < len(view.region_centers):
+        return None
+    cells, ages = region_cells(view, ref)
+    return explore_goals(view.pose[members, :2], cells, ages, cfg.world.dt,
+                         view.region_centers[ref])
+
+
+def _place(ref: int, places: Places) -> Point | None:
+    return in_list(ref, places.region_centers)
+
+
+# explore region r -> task id r; at most 100 regions (10 x 10)
+KIND = TaskKind("explore", "scout", 0, 100, _refs, _utilities, _capable, _goals, _place,
+                "world.regions: at most 10 per side (task ids of regions must stay below 100)")

@@ -1,10 +1,9 @@
-"""The transports the coalition agents speak (STYLE rule 2).
+"""The transports the coalition algorithms speak (docs/architecture.md, "Transport").
 
-- `base`: the round-based `Network` protocol the in-process runner drives (benches, tests)
-  and its `Counters`.
-- `memory`: `MemoryNetwork`, the in-memory range-filtered radio behind `Network`.
-- `radio`: `Radio`, one robot's radio (broadcast / receive / move), with `MemoryRadio`
-  over a MemoryNetwork and the receive filter both radios share.
+- `base`: `Radio`, the one interface (one robot's end of the medium), its `Counters` and
+  `Envelope`.
+- `memory`: `MemoryNetwork`, the in-memory medium, and its per-robot `MemoryRadio`.
+- `packets`: the wire half of a radio over bytes (header stamping, the receive filter).
 - `zenoh`: `ZenohRadio`, `Router`, `zenoh_config` -- the only module importing zenoh.
 
 Nothing is imported here, so importing the package never loads zenoh (or scipy).

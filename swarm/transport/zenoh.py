@@ -1,18 +1,18 @@
-"""The Zenoh adapter: the only module of the project that imports zenoh (STYLE rule 2).
+"""The Zenoh adapter: the only module of the project that imports zenoh (docs/conventions.md).
 
 - `zenoh_config`: the one place where transport flags are set (mode, endpoints,
   multicast scouting), as zenoh-python's examples/common/common.py does.
-- `Router`: a Python session in router mode, listening on given endpoints (DESIGN
-  section 6: one router per host; agents are its clients -- 170 peers collapse, 170
+- `Router`: a Python session in router mode, listening on given endpoints
+  (docs/runtime.md: one router per host; agents are its clients -- 170 peers collapse, 170
   clients of a router do not). It answers `keys.ROUTER_SYNC`, the barrier `sync` uses.
-- `ZenohRadio`: one robot's `Radio` over a client session. It publishes on the key of its
+- `ZenohRadio`: one robot's `Radio` (`swarm.transport.base`) over a client session. It publishes on the key of its
   current cell and subscribes to the cells around it (simulated radio), re-subscribing
   when it moves; or, with `radio="real"`, to the whole team's key without a range check.
 
 Received samples are appended, with their arrival time, to one bounded deque by a
 callback on zenoh's network thread (an append is atomic; nothing is decoded there);
 `receive()` drains it, decodes and filters the samples (`PacketFilter`), records each
-accepted packet's latency (arrival minus the sender's `sent_at`: one clock on one host, an
+accepted packet (an `Envelope` from the sender's world id) and its latency (arrival minus the sender's `sent_at`: one clock on one host, an
 NTP-disciplined one across hosts) and orders them by (sender, seq). A full deque loses its
 oldest samples, counted as `overflow` drops; size it with `buffer`.
 """
@@ -23,19 +23,19 @@ import os
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Collection, Iterable, Sequence
 from typing import Any, Self
 
 import zenoh
 
+from swarm.errors import TransportError
 from swarm.protocol import keys
 from swarm.protocol.codec import DropCounter
-from swarm.protocol.messages import CoalitionPacket, Point
-from swarm.transport.base import Counters
-from swarm.transport.radio import Header, PacketFilter, TransportError, as_point
+from swarm.protocol.messages import RADIOS, CoalitionPacket, Point
+from swarm.transport.base import Counters, Envelope
+from swarm.transport.packets import Header, PacketFilter, as_point
 
 MODES = ("router", "client", "peer")
-RADIOS = ("sim", "real")
 
 
 def zenoh_config(mode: str, listen: Sequence[str] | None = None,
@@ -198,7 +198,8 @@ class ZenohRadio:
         self._subs: dict[str, Any] = {}
         self._inq: deque[tuple[float, bytes]] = deque()
         self._data = threading.Event()  # set when a sample arrives
-        self.latencies: deque[float] = deque(maxlen=100_000)  # seconds, newest kept
+        self._latencies: deque[float] = deque(maxlen=100_000)  # seconds, newest kept
+        self._recipients = 1  # neighbours a broadcast is counted for (`reach`)
         self._pub: Any = None
         self._pub_key = ""
         self._closed = False
@@ -224,6 +225,10 @@ class ZenohRadio:
         return self._header.robot
 
     @property
+    def latencies(self) -> Collection[float]:
+        return self._latencies
+
+    @property
     def echoes(self) -> int:
         return self._filter.echoes
 
@@ -232,15 +237,18 @@ class ZenohRadio:
         with self._lock:
             return sorted(self._subs)
 
-    def broadcast(self, packet: CoalitionPacket) -> None:
+    def broadcast(self, payload: CoalitionPacket, messages: int) -> None:
+        """Stamp the header on `payload` and publish it on the key of our cell; counted
+        for the neighbours `reach` named (one when it named none)."""
+        if not isinstance(payload, CoalitionPacket):
+            raise TypeError(f"a ZenohRadio carries CoalitionPackets, not {type(payload)}")
         with self._lock:
             self._check_open()
-            pkt, data = self._header.stamp(packet, self._position)
+            _, data = self._header.stamp(payload, self._position)
             self._pub.put(data)
-            self.counters.packets += 1
-            self.counters.messages += pkt.messages
+            self.counters.sent(self._recipients, messages)
 
-    def receive(self) -> list[CoalitionPacket]:
+    def receive(self) -> list[Envelope]:
         with self._lock:
             self._check_open()
             self._data.clear()
@@ -250,8 +258,16 @@ class ZenohRadio:
                 pkt = self._filter.one(data, self._position)
                 if pkt is not None:
                     out.append(pkt)
-                    self.latencies.append(arrived - pkt.sent_at)
-            return self._filter.order(out)
+                    self._latencies.append(arrived - pkt.sent_at)
+            return [Envelope(p.sender, p, p.messages) for p in self._filter.order(out)]
+
+    def reach(self, neighbours: Collection[int]) -> None:
+        """Count broadcasts for these neighbours (world ids); with the simulated radio,
+        hear only them (`not_neighbour` drops): the problem's graph is the range's."""
+        with self._lock:
+            self._recipients = len(neighbours)
+            if self.radio == "sim":
+                self._filter.neighbours = frozenset(int(n) for n in neighbours)
 
     def _arrive(self, sample: Any) -> None:
         """zenoh's network thread: keep the bytes and the arrival time, nothing more."""

@@ -1,1 +1,1 @@
-"""The Rerun bridge (`swarm viz`): the only package that imports rerun (STYLE rule 2)."""
+"""The Rerun bridge (`swarm viz`): the only package that imports rerun (docs/conventions.md)."""

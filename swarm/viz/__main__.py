@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from swarm.cli import main
+from swarm.viz.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main(["viz", *sys.argv[1:]]))
+    sys.exit(main())

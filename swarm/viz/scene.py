@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarm.protocol.messages import TeamView, WorldState
-from swarm.tasks.build import task_ref
+from swarm.tasks.kind import Places
+from swarm.tasks.kinds import kind_of
 
 HEADING = 2.0  # length of a heading tick, metres
 RING_POINTS = 33
@@ -80,18 +81,13 @@ def scene(state: WorldState, view: TeamView | None) -> Scene:
 
 def _place(task: int, targets: Mapping[int, tuple[float, ...]],
            view: TeamView | None) -> tuple[float, float] | None:
+    """Where a robot on `task` is linked to: its kind says (`TaskKind.place`)."""
     if task < 0:
         return None
-    kind, ref = task_ref(task)
-    if kind == "capture" and ref in targets:
-        return (targets[ref][0], targets[ref][1])
-    if view is None:
-        return None
-    if kind == "defend" and 0 <= ref < len(view.cluster_means):
-        return view.cluster_means[ref]
-    if kind == "explore" and 0 <= ref < len(view.region_centers):
-        return view.region_centers[ref]
-    return None
+    kind = kind_of(task)
+    places = Places(targets, view.cluster_means if view is not None else (),
+                    view.region_centers if view is not None else ())
+    return kind.place(task - kind.id_base, places)
 
 
 def headings(xy: np.ndarray, th: np.ndarray) -> list[np.ndarray]:

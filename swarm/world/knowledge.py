@@ -1,4 +1,4 @@
-"""What the defenders know, built only from their observations (DESIGN section 5).
+"""What the defenders know, built only from their observations (docs/world.md).
 
 `Knowledge` folds `Observation`s (from `World.observe()`, or a robot's share of one via
 `Observation.subset`) into: a coverage grid with the time each cell was last seen, the

@@ -1,4 +1,4 @@
-"""The pure, seeded world (paper sections II and V.A; DESIGN section 5).
+"""The pure, seeded world (paper sections II and V.A; docs/world.md).
 
 `World(cfg, seed)` owns physics, sensing, the resource stream, TARGET behaviour and the
 score. It has no clock and no I/O: `step(cmd)` advances one time step of `cfg.world.dt`
@@ -159,10 +159,6 @@ class World:
     @property
     def n_robots(self) -> int:
         return len(self.pose)
-
-    def defender_pose(self) -> np.ndarray:
-        """(D, 3) poses of SWAT then SCOUT robots (a copy)."""
-        return self.pose[:self.n_defenders].copy()
 
     def target_pose(self) -> np.ndarray:
         """(T, 3) true target poses, aligned with `target_ids` (for the server and viz only)."""

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from swarm.transport.radio import TransportError
+from swarm.errors import TransportError
 from swarm.transport.zenoh import PASSWORD_ENV, USER_ENV, Router, client_session
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -1,35 +1,47 @@
-"""One conformance suite for every Radio (STYLE rule 2): in memory and over Zenoh.
+"""One conformance suite for every `Radio` (docs/conventions.md): in memory and over Zenoh.
 
-The Zenoh side runs a router session on a free loopback port and one client session per
-robot, multicast scouting off. `deliver()` is a barrier, not a sleep: every session does a
-round trip to the router twice (the first pass flushes what was sent through the router,
-the second makes sure what the router routed has arrived), so "nothing arrived" is a fact
-and not a guess. Positive checks still poll with a hard deadline.
+Both fabrics give each radio the same radio graph, computed from the robots' positions as
+the problem's is (same run and team, within `RANGE`, or the whole team), through
+`Radio.reach`; the memory one over a `MemoryNetwork`, the Zenoh one over a router session
+on a free loopback port and one client session per robot, multicast scouting off.
+`deliver()` is a barrier, not a sleep: over Zenoh every session does a round trip to the
+router twice (the first pass flushes what was sent through the router, the second makes
+sure what the router routed has arrived), so "nothing arrived" is a fact and not a guess.
+Positive checks still poll with a hard deadline. What only a radio over bytes can meet
+(malformed bytes, foreign runs and teams on our keys, the stamped header) is Zenoh's alone.
 """
 from __future__ import annotations
 
+import math
 import os
 import socket
 import threading
 import time
 from collections.abc import Iterator
+from typing import Any
 
 import pytest
 
 from swarm.protocol import keys
 from swarm.protocol.codec import encode
 from swarm.protocol.messages import CoalitionPacket, Point, WorldInfo
-from swarm.transport.radio import MemoryAir, Radio
+from swarm.transport.base import Radio
+from swarm.transport.memory import MemoryNetwork
 
 RUN = "conf"
 RANGE = 20.0  # metres; also the cell side
 DEADLINE = 5.0  # seconds a positive check may wait
 CHAINS = ((((0, 1), (3, 2)), 2, 0.5), ((), 1, 0.0))
+CAPACITY = 64
 
 
 def packet(rnd: int = 0, best: tuple[int, ...] | None = (1, -1, 2)) -> CoalitionPacket:
     return CoalitionPacket("", "", 7, 1, rnd, -1, -1, 0.0, (0, 0), (0.0, 0.0), 12345, 0.75,
                            best, CHAINS)
+
+
+def send(radio: Radio, pkt: CoalitionPacket) -> None:
+    radio.broadcast(pkt, pkt.messages)
 
 
 def foreign(run: str, team: str, position: Point) -> bytes:
@@ -38,32 +50,46 @@ def foreign(run: str, team: str, position: Point) -> bytes:
     return encode(pkt)
 
 
-class MemoryFabric:
+class Fabric:
+    """Radios by robot id, and the radio graph their positions make."""
+
     polls = False
 
     def __init__(self) -> None:
-        self.air = MemoryAir(capacity=32, radio_range=RANGE)
-        self.air_wide = MemoryAir(capacity=8, radio_range=None)
-        self._injectors: dict[tuple[str, str, Point], int] = {}
+        self.placed: dict[int, tuple[Radio, str, str, bool]] = {}  # robot -> radio, run, team
+
+    def add(self, robot: int, radio: Radio, run: str, team: str, ranged: bool) -> Radio:
+        self.placed[robot] = (radio, run, team, ranged)
+        self.rewire()
+        return radio
+
+    def move(self, radio: Radio, position: Point) -> None:
+        radio.move(position)
+        self.rewire()
+
+    def rewire(self) -> None:
+        for me, (radio, run, team, ranged) in self.placed.items():
+            radio.reach([other for other, (r, run2, team2, _) in self.placed.items()
+                         if other != me and (run2, team2) == (run, team)
+                         and (not ranged or math.dist(r.position, radio.position) <= RANGE)])
+
+
+class MemoryFabric(Fabric):
+    def __init__(self) -> None:
+        super().__init__()
+        self.net = MemoryNetwork([() for _ in range(CAPACITY)])
 
     def radio(self, robot: int, position: Point, *, team: str = "swat", run: str = RUN,
               ranged: bool = True) -> Radio:
-        air = self.air if ranged else self.air_wide
-        return air.radio(run=run, team=team, robot=robot, position=position)
+        r = self.net.radio(robot)
+        r.move(position)
+        return self.add(robot, r, run, team, ranged)
 
     def settle(self) -> None:
         pass
 
-    def inject(self, data: bytes, position: Point, team: str = "swat") -> None:
-        where = (RUN, team, position)
-        if where not in self._injectors:
-            self._injectors[where] = self.air.radio(run=RUN, team=team, robot=900 + len(
-                self._injectors), position=position).index
-        self.air.net.broadcast(self._injectors[where], data, 0)
-
     def deliver(self) -> None:
-        self.air.advance()
-        self.air_wide.advance()
+        self.net.advance()
 
     def close(self) -> None:
         pass
@@ -75,17 +101,18 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-class ZenohFabric:
+class ZenohFabric(Fabric):
     polls = True
 
     def __init__(self) -> None:
         from swarm.transport import zenoh as zt
 
+        super().__init__()
         self.zt = zt
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.router = zt.Router(self.endpoint)
         self.raw = zt.client_session(self.endpoint)  # a misbehaving publisher
-        self.radios: list[zt.ZenohRadio] = []
+        self.radios: list[Any] = []
 
     def radio(self, robot: int, position: Point, *, team: str = "swat", run: str = RUN,
               ranged: bool = True) -> Radio:
@@ -93,7 +120,7 @@ class ZenohFabric:
                                        position=position, radio_range=RANGE,
                                        radio="sim" if ranged else "real")
         self.radios.append(r)
-        return r
+        return self.add(robot, r, run, team, ranged)
 
     def settle(self) -> None:
         for r in self.radios:
@@ -114,13 +141,23 @@ class ZenohFabric:
         self.router.close()
 
 
-def gather(fabric: MemoryFabric | ZenohFabric, radio: Radio, n: int) -> list[CoalitionPacket]:
-    """What `radio` receives, polling until `n` packets or the deadline."""
-    out = list(radio.receive())
+def gather(fabric: Fabric, radio: Radio, n: int) -> list[CoalitionPacket]:
+    """The packets `radio` receives, polling until `n` packets or the deadline."""
+    out = [e.payload for e in radio.receive()]
     end = time.monotonic() + DEADLINE
     while fabric.polls and len(out) < n and time.monotonic() < end:
         time.sleep(0.005)
-        out += radio.receive()
+        out += [e.payload for e in radio.receive()]
+    return out
+
+
+def senders(fabric: Fabric, radio: Radio, n: int) -> list[int]:
+    """Who sent what `radio` receives (`Envelope.sender`), polling as `gather`."""
+    out = [e.sender for e in radio.receive()]
+    end = time.monotonic() + DEADLINE
+    while fabric.polls and len(out) < n and time.monotonic() < end:
+        time.sleep(0.005)
+        out += [e.sender for e in radio.receive()]
     return out
 
 
@@ -129,10 +166,9 @@ def _threads() -> set[str]:
 
 
 @pytest.fixture(params=["memory", pytest.param("zenoh", marks=pytest.mark.timeout(60))])
-def fabric(request: pytest.FixtureRequest) -> Iterator[MemoryFabric | ZenohFabric]:
+def fabric(request: pytest.FixtureRequest) -> Iterator[Fabric]:
     before = _threads()
-    f: MemoryFabric | ZenohFabric = MemoryFabric() if request.param == "memory" \
-        else ZenohFabric()
+    f: Fabric = MemoryFabric() if request.param == "memory" else ZenohFabric()
     try:
         yield f
     finally:
@@ -150,68 +186,51 @@ def test_a_packet_reaches_every_robot_in_range_and_only_those(fabric):
     beyond = fabric.radio(5, (70.0, 70.0))  # 28 m, in a neighbouring cell
     far = fabric.radio(6, (95.0, 5.0))  # in no cell around the sender
     fabric.settle()
-    sender.broadcast(packet())
+    send(sender, packet())
     fabric.deliver()
     for r in near:
         got = gather(fabric, r, 1)
         assert len(got) == 1, r.position
         p = got[0]
-        assert (p.run, p.team, p.sender, p.seq) == (RUN, "swat", 0, 0)
-        assert (p.cell, p.position) == ((2, 2), (50.0, 50.0))
         assert (p.key, p.utility, p.best, p.chains, p.round) == (12345, 0.75, (1, -1, 2),
                                                                  CHAINS, 0)
         assert p.ks().chains == CHAINS
         assert r.counters.delivered == 1
     for r in (beyond, far, sender):
         assert r.receive() == []
-    assert sender.counters.packets == 1 and sender.counters.messages == len(CHAINS)
+    # one packet and its messages per neighbour reached, as the paper counts them
+    assert sender.counters.packets == 4 and sender.counters.messages == 4 * len(CHAINS)
+
+
+def test_the_envelope_names_the_sender(fabric):
+    a = fabric.radio(3, (10.0, 10.0))
+    b = fabric.radio(7, (15.0, 10.0))
+    fabric.settle()
+    send(a, packet())
+    fabric.deliver()
+    assert senders(fabric, b, 1) == [3]
 
 
 def test_a_robot_does_not_receive_its_own_packet(fabric):
     me = fabric.radio(0, (10.0, 10.0))
     other = fabric.radio(1, (15.0, 10.0))
     fabric.settle()
-    me.broadcast(packet())
+    send(me, packet())
     fabric.deliver()
     assert len(gather(fabric, other, 1)) == 1
     assert me.receive() == []
     assert me.drops.total == 0  # an echo is not a drop
 
 
-def test_malformed_bytes_on_a_coal_key_are_dropped_and_counted(fabric):
-    rx = fabric.radio(0, (10.0, 10.0))
-    tx = fabric.radio(1, (12.0, 10.0))
+def test_unread_packets_wait_for_the_receiver(fabric):
+    tx = fabric.radio(0, (10.0, 10.0))
+    rx = fabric.radio(1, (12.0, 10.0))
     fabric.settle()
-    info = WorldInfo(RUN, "default", 1, "lockstep", "sim", 100.0, 1.0, 200, 20.0, (0,), (1,),
-                     (2,), "ks2", 0, "{}")
-    for junk in (b"\xc1", b"not msgpack at all", os.urandom(64), encode(info), b""):
-        fabric.inject(junk, (11.0, 11.0))
+    send(tx, packet(0))
     fabric.deliver()
-    tx.broadcast(packet())
+    send(tx, packet(1))
     fabric.deliver()
-    got = gather(fabric, rx, 1)
-    assert [p.sender for p in got] == [1]  # the radio still works
-    assert rx.drops.total == 5 and rx.counters.dropped == 5
-    assert rx.drops["not_coalition"] == 1
-    assert rx.counters.delivered == 1
-
-
-def test_packets_of_another_team_or_run_are_not_delivered(fabric):
-    rx = fabric.radio(0, (10.0, 10.0))
-    scout = fabric.radio(1, (11.0, 10.0), team="scout")
-    stranger = fabric.radio(2, (12.0, 10.0), run="other")
-    mate = fabric.radio(3, (13.0, 10.0))
-    fabric.settle()
-    scout.broadcast(packet())
-    stranger.broadcast(packet())
-    fabric.inject(foreign("other", "swat", (11.0, 11.0)), (11.0, 11.0))  # wrong run, our key
-    fabric.inject(foreign(RUN, "scout", (11.0, 11.0)), (11.0, 11.0))  # wrong team, our key
-    fabric.deliver()
-    mate.broadcast(packet())
-    fabric.deliver()
-    assert [p.sender for p in gather(fabric, rx, 1)] == [3]
-    assert rx.drops["foreign_run"] == 1 and rx.drops["foreign_team"] == 1
-    assert scout.receive() == [] and stranger.receive() == []
+    assert [p.round for p in gather(fabric, rx, 2)] == [0, 1]
 
 
 def test_the_order_of_one_senders_packets_is_preserved(fabric):
@@ -220,13 +239,12 @@ def test_the_order_of_one_senders_packets_is_preserved(fabric):
     rx = fabric.radio(2, (35.0, 35.0))
     fabric.settle()
     for rnd in range(20):
-        tx.broadcast(packet(rnd, best=None))
-        other.broadcast(packet(100 + rnd))
+        send(tx, packet(rnd, best=None))
+        send(other, packet(100 + rnd))
     fabric.deliver()
     got = gather(fabric, rx, 40)
-    assert [p.round for p in got if p.sender == 0] == list(range(20))
-    assert [p.seq for p in got if p.sender == 0] == list(range(20))
-    assert [p.round for p in got if p.sender == 1] == list(range(100, 120))
+    assert [p.round for p in got if p.round < 100] == list(range(20))
+    assert [p.round for p in got if p.round >= 100] == list(range(100, 120))
 
 
 def test_order_is_preserved_when_the_sender_changes_cells(fabric):
@@ -235,12 +253,10 @@ def test_order_is_preserved_when_the_sender_changes_cells(fabric):
     fabric.settle()
     for rnd in range(10):
         if rnd == 5:
-            tx.move((22.0, 10.0))  # cell (1, 0)
-        tx.broadcast(packet(rnd))
+            fabric.move(tx, (22.0, 10.0))  # cell (1, 0)
+        send(tx, packet(rnd))
     fabric.deliver()
-    got = gather(fabric, rx, 10)
-    assert [p.round for p in got] == list(range(10))
-    assert {p.cell for p in got} == {(0, 0), (1, 0)}
+    assert [p.round for p in gather(fabric, rx, 10)] == list(range(10))
 
 
 def test_after_a_move_across_a_cell_border_a_robot_hears_its_new_neighbours(fabric):
@@ -248,19 +264,18 @@ def test_after_a_move_across_a_cell_border_a_robot_hears_its_new_neighbours(fabr
     old = fabric.radio(1, (5.0, 10.0))  # 5 m before the move, 25 m after
     new = fabric.radio(2, (45.0, 10.0))  # cell (2, 0): not heard before the move
     fabric.settle()
-    new.broadcast(packet(0))
+    send(new, packet(0))
     fabric.deliver()
     assert mover.receive() == []
-    mover.move((30.0, 10.0))  # cell (1, 0)
+    fabric.move(mover, (30.0, 10.0))  # cell (1, 0)
     fabric.settle()
-    new.broadcast(packet(1))
-    old.broadcast(packet(2))
-    mover.broadcast(packet(3))
+    send(new, packet(1))
+    send(old, packet(2))
+    send(mover, packet(3))
     fabric.deliver()
-    assert [(p.sender, p.round) for p in gather(fabric, mover, 1)] == [(2, 1)]
-    got = gather(fabric, new, 1)
-    assert [(p.sender, p.cell, p.position) for p in got] == [(0, (1, 0), (30.0, 10.0))]
-    assert [p.round for p in old.receive()] == []
+    assert [p.round for p in gather(fabric, mover, 1)] == [1]
+    assert [p.round for p in gather(fabric, new, 1)] == [3]
+    assert [e.payload.round for e in old.receive()] == []
 
 
 def test_without_the_range_filter_the_whole_team_hears(fabric):
@@ -268,16 +283,78 @@ def test_without_the_range_filter_the_whole_team_hears(fabric):
     b = fabric.radio(1, (99.0, 99.0), ranged=False)
     c = fabric.radio(2, (50.0, 50.0), team="scout", ranged=False)
     fabric.settle()
-    a.broadcast(packet())
+    send(a, packet())
     fabric.deliver()
-    assert [p.sender for p in gather(fabric, b, 1)] == [0]
+    assert senders(fabric, b, 1) == [0]
     assert c.receive() == [] and a.receive() == []
+
+
+# ------------------------------------------------------ a radio over bytes (Zenoh) only
+
+def test_the_radio_stamps_the_header(zenoh_fabric):
+    fabric = zenoh_fabric
+    tx = fabric.radio(0, (50.0, 50.0))
+    rx = fabric.radio(1, (60.0, 50.0))
+    fabric.settle()
+    for rnd in range(3):
+        send(tx, packet(rnd))
+    fabric.deliver()
+    got = gather(fabric, rx, 3)
+    assert [(p.run, p.team, p.sender, p.seq) for p in got] == [(RUN, "swat", 0, s)
+                                                              for s in range(3)]
+    assert {(p.cell, p.position) for p in got} == {((2, 2), (50.0, 50.0))}
+
+
+def test_malformed_bytes_on_a_coal_key_are_dropped_and_counted(zenoh_fabric):
+    fabric = zenoh_fabric
+    rx = fabric.radio(0, (10.0, 10.0))
+    tx = fabric.radio(1, (12.0, 10.0))
+    fabric.settle()
+    info = WorldInfo(RUN, "default", 1, "lockstep", "sim", 100.0, 1.0, 200, 20.0, (0,), (1,),
+                     (2,), "ks2", 0, "{}")
+    for junk in (b"\xc1", b"not msgpack at all", os.urandom(64), encode(info), b""):
+        fabric.inject(junk, (11.0, 11.0))
+    fabric.deliver()
+    send(tx, packet())
+    fabric.deliver()
+    assert senders(fabric, rx, 1) == [1]  # the radio still works
+    assert rx.drops.total == 5 and rx.counters.dropped == 5
+    assert rx.drops["not_coalition"] == 1
+    assert rx.counters.delivered == 1
+
+
+def test_packets_of_another_team_or_run_or_no_neighbour_are_not_delivered(zenoh_fabric):
+    fabric = zenoh_fabric
+    rx = fabric.radio(0, (10.0, 10.0))
+    scout = fabric.radio(1, (11.0, 10.0), team="scout")
+    stranger = fabric.radio(2, (12.0, 10.0), run="other")
+    mate = fabric.radio(3, (13.0, 10.0))
+    fabric.settle()
+    send(scout, packet())
+    send(stranger, packet())
+    fabric.inject(foreign("other", "swat", (11.0, 11.0)), (11.0, 11.0))  # wrong run, our key
+    fabric.inject(foreign(RUN, "scout", (11.0, 11.0)), (11.0, 11.0))  # wrong team, our key
+    fabric.inject(foreign(RUN, "swat", (11.0, 11.0)), (11.0, 11.0))  # robot 99: not linked
+    fabric.deliver()
+    send(mate, packet())
+    fabric.deliver()
+    assert senders(fabric, rx, 1) == [3]
+    assert rx.drops["foreign_run"] == 1 and rx.drops["foreign_team"] == 1
+    assert rx.drops["not_neighbour"] == 1
+    assert scout.receive() == [] and stranger.receive() == []
+
+
+@pytest.fixture
+def zenoh_fabric(fabric: Fabric) -> Fabric:
+    if not isinstance(fabric, ZenohFabric):
+        pytest.skip("a radio over bytes only: the memory medium carries objects")
+    return fabric
 
 
 @pytest.mark.timeout(60)
 def test_zenoh_start_up_errors_are_one_clear_line():
+    from swarm.errors import TransportError
     from swarm.transport import zenoh as zt
-    from swarm.transport.radio import TransportError
 
     before = _threads()
     endpoint = f"tcp/127.0.0.1:{free_port()}"

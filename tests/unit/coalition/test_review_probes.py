@@ -1,4 +1,4 @@
-"""Review probes for KS-COAL (docs/ks_coal.md, DESIGN section 4): adversarial properties and
+"""Review probes for KS-COAL (docs/ks_coal.md): adversarial properties and
 targeted cases for the robot state machine, chain gains, evaluators, consensus and the
 runner.
 

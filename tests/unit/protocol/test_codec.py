@@ -17,9 +17,7 @@ from swarm.protocol.codec import DROPS, MAX_SIZE, SCHEMA, DropCounter, decode, e
 from swarm.protocol.messages import (
     MESSAGE_TYPES,
     CoalitionPacket,
-    Detections,
     EpisodeEnd,
-    RobotObservation,
     RoundDone,
     RoundGo,
     TeamView,
@@ -50,14 +48,10 @@ infos = st.builds(WorldInfo, names, st.text(max_size=20),
                   ints, st.sampled_from(["lockstep", "realtime"]), st.sampled_from(["sim", "real"]),
                   reals, reals, ids, reals, *[st.lists(ids, max_size=5).map(tuple)] * 3, names,
                   ids, st.text(max_size=40))
-observations = st.builds(lambda s, t, r, p, tg, rs: RobotObservation(s, t, r, p, *tg, *rs),
-                         ids, reals, ids, poses, placed(points), placed(points))
 commands = st.builds(VelocityCommand, ids, ids, reals, reals, st.integers(-1, 100))
 states = st.builds(lambda s, t, c, k, p, sc, a, b, c2, r, u, dt: WorldState(
     s, t, c, k, p, sc, *a, *b, *c2, *r, u, *dt), ids, reals, ids, ids, ids, ints, placed(poses),
     placed(poses), placed(poses), placed(points), reals, placed(st.integers(-1, 2000)))
-detections = st.builds(lambda s, r, tg, rs: Detections(s, r, *tg, *rs), ids, ids,
-                       placed(points), placed(points))
 deltas = st.lists(st.tuples(ids, st.integers(-1, 50)), max_size=4).map(tuple)
 chains = st.lists(st.tuples(deltas, st.integers(0, 4), reals), max_size=5).map(tuple)
 packets = st.builds(CoalitionPacket, names, names, ids, ids, ids, ids, ids, reals,
@@ -83,19 +77,16 @@ def _view(n: int, t: int, g: int, k: int) -> TeamView:
 
 views = st.builds(_view, st.integers(0, 6), st.integers(0, 4), st.integers(0, 3),
                   st.integers(0, 3))
-ANY_MESSAGE = st.one_of(infos, observations, commands, states, detections, packets, dones, gos,
-                        ends, views)
+ANY_MESSAGE = st.one_of(infos, commands, states, packets, dones, gos, ends, views)
 
 
 def sample(tag: str):
     return {
         "info": WorldInfo("r1", "default", 7, "lockstep", "sim", 100.0, 1.0, 200, 20.0,
                           (0, 1), (2,), (3, 4), "ks2", 0, '{"name": "default"}'),
-        "obs": RobotObservation(3, 3.0, 1, (1.0, 2.0, 0.5), (3,), ((4.0, 5.0),), (), ()),
         "cmd": VelocityCommand(3, 1, 0.8, -0.2, 2),
         "state": WorldState(3, 3.0, 1, 0, 5, 1, (0,), ((1.0, 1.0, 0.0),), (), (), (), (),
                             (9,), ((5.0, 5.0),), 2.5, (0,), (1002,)),
-        "det": Detections(3, 2, (3,), ((4.0, 5.0),), (9, 10), ((1.0, 1.0), (2.0, 2.0))),
         "coal": CoalitionPacket("r1", "swat", 5, 1, 2, 0, 4, 1.7e9, (2, 3), (45.0, 61.0), 2**62, 0.4,
                                 (1, -1), ((((0, 1),), 2, 0.25),)),
         "view": _view(3, 2, 2, 1),
@@ -122,8 +113,8 @@ def test_round_trip_of_generated_messages(msg):
 
 
 def test_tags_are_unique_and_stable():
-    assert [c.TAG for c in MESSAGE_TYPES] == ["info", "obs", "cmd", "state", "det", "coal",
-                                              "view", "go", "done", "end"]
+    assert [c.TAG for c in MESSAGE_TYPES] == ["info", "cmd", "state", "coal", "view", "go",
+                                              "done", "end"]
 
 
 def test_payload_carries_the_schema_version_and_the_tag():
@@ -141,11 +132,11 @@ def test_coalition_packet_wraps_a_ks_packet():
 
 
 def test_numpy_arrays_become_plain_tuples_at_the_edge():
-    obs = RobotObservation(0, 0.0, 2, as_poses(np.array([[1.0, 2.0, 3.0]]))[0],
-                           as_ints(np.array([5, 6])), as_points(np.array([[1, 2], [3, 4.5]])),
-                           (), ())
-    assert decode(encode(obs)) == obs
-    assert type(obs.target_ids[0]) is int and obs.target_pos[1] == (3.0, 4.5)
+    pose = as_poses(np.array([[1.0, 2.0, 3.0]]))
+    state = WorldState(0, 0.0, 0, 0, 0, 0, (2,), pose, (), (), as_ints(np.array([5, 6])),
+                       pose * 2, (7,), as_points(np.array([[3, 4.5]])), 0.0, (), ())
+    assert decode(encode(state)) == state
+    assert type(state.target_ids[0]) is int and state.resource_pos[0] == (3.0, 4.5)
 
 
 # ---------------------------------------------------------------- malformed input
@@ -246,9 +237,9 @@ def test_values_the_types_cannot_express():
     fields = _fields(sample("info"))
     fields[3] = "fast"
     dropped(_payload(SCHEMA, "info", fields), "values")
-    fields = _fields(sample("det"))
-    fields[2] = [1, 2]  # two target ids, one position
-    dropped(_payload(SCHEMA, "det", fields), "values")
+    fields = _fields(sample("state"))
+    fields[12] = [9, 10]  # two resource ids, one position
+    dropped(_payload(SCHEMA, "state", fields), "values")
 
 
 def test_oversized_payloads_are_dropped_before_unpacking():
@@ -287,7 +278,6 @@ def test_encode_refuses_what_would_not_decode():
 def test_builders_produce_the_documented_keys():
     assert keys.world_info("r1") == "swarm/r1/world/info"
     assert keys.world_state("r1") == "swarm/r1/world/state"
-    assert keys.observation("r1", "swat", 3) == "swarm/r1/obs/swat/3"
     assert keys.command("r1", "scout", 12) == "swarm/r1/cmd/scout/12"
     assert keys.commands("r1") == "swarm/r1/cmd/**"
     assert keys.round_done("r1", "swat", 3) == "swarm/r1/done/swat/3"
@@ -295,14 +285,11 @@ def test_builders_produce_the_documented_keys():
     assert keys.team_view("r1", "scout") == "swarm/r1/view/scout"
     assert keys.round_go("r1", "swat") == "swarm/r1/go/swat"
     assert keys.episode_end("r1") == "swarm/r1/end"
-    assert keys.alive_team("r1", "swat") == "swarm/r1/alive/swat/*"
     assert keys.alive_robot("swarm/r1/alive/swat/3") == ("swat", 3)
     assert keys.alive_robot("swarm/r1/alive/swat/x") is None
     assert keys.alive_robot("swarm/r1/cmd/swat/3") is None
     assert keys.coal("r1", "swat", (2, -1)) == "swarm/r1/coal/swat/2/-1"
     assert keys.coal_team("r1", "swat") == "swarm/r1/coal/swat/**"
-    assert keys.detections("r1", 101) == "swarm/r1/det/101"
-    assert keys.detections_all("r1") == "swarm/r1/det/*"
     assert keys.alive("r1", "swat", 3) == "swarm/r1/alive/swat/3"
     assert keys.alive_all("r1") == "swarm/r1/alive/**"
     assert keys.run_all("r1") == "swarm/r1/**"
@@ -350,7 +337,7 @@ def test_invalid_run_ids_and_team_names_raise(bad):
 def test_invalid_robot_ids_and_cells_raise():
     for bad in (-1, True, 1.5):
         with pytest.raises(ValueError, match="robot id"):
-            keys.observation("r1", "swat", bad)
+            keys.command("r1", "swat", bad)
     with pytest.raises(ValueError, match="cell side"):
         keys.cells_around((0.0, 0.0), 0.0)
     with pytest.raises(ValueError, match="finite"):

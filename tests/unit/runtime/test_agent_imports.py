@@ -1,4 +1,4 @@
-"""An agent process stays light (DESIGN section 6: 170 of them share one machine's memory):
+"""An agent process stays light (docs/runtime.md: 170 of them share one machine's memory):
 no torch, no rerun, no sklearn, no matplotlib."""
 from __future__ import annotations
 

@@ -8,11 +8,12 @@ import pytest
 from swarm.config import load_scenario
 from swarm.model.team import TeamUtility
 from swarm.protocol.codec import decode, encode
-from swarm.protocol.views import from_wire, keep_defenders, tasks_of, to_wire
+from swarm.protocol.views import from_wire, tasks_of, to_wire
 from swarm.tasks.build import problem_from_view
 from swarm.tasks.motion import motion_goal, motion_goals
 from swarm.world.knowledge import Knowledge
 from swarm.world.sim import World
+from swarm.world.view import keep_defenders
 
 FIELDS = ("ids", "is_scout", "pose", "speed", "target_ids", "target_pos", "region_centers",
           "region_uncertainty", "cell_age", "resources", "cluster_means", "cluster_std",

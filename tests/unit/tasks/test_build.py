@@ -11,13 +11,9 @@ from swarm.errors import ConfigError
 from swarm.model.problem import IDLE, problem_from_json, problem_to_json
 from swarm.model.team import TeamUtility
 from swarm.tasks.build import (
-    CAPTURE_BASE,
-    DEFEND_BASE,
-    capture_task_id,
-    defend_task_id,
     problem_from_view,
-    task_ref,
 )
+from swarm.tasks.kinds import task_id, task_ref
 from swarm.world.view import DefenderView
 
 CFG = load_scenario("default")
@@ -69,11 +65,11 @@ def test_one_task_per_region_target_and_cluster_with_stable_ids():
     view = busy_view()
     p = problem_from_view(view, CFG)
     ids = [t.id for t in p.tasks]
-    assert ids == (list(range(9)) + [CAPTURE_BASE + t for t in view.target_ids.tolist()]
-                   + [DEFEND_BASE + k for k in range(3)])
+    assert ids == (list(range(9)) + [1000 + t for t in view.target_ids.tolist()]
+                   + [100 + k for k in range(3)])
     assert [t.kind for t in p.tasks] == ["explore"] * 9 + ["capture"] * 12 + ["defend"] * 3
-    assert task_ref(capture_task_id(301)) == ("capture", 301)
-    assert task_ref(defend_task_id(2)) == ("defend", 2) and task_ref(4) == ("explore", 4)
+    assert task_ref(task_id("capture", 301)) == ("capture", 301)
+    assert task_ref(task_id("defend", 2)) == ("defend", 2) and task_ref(4) == ("explore", 4)
     assert p.meta == {"step": 7, "time": 7.0}
 
 
@@ -129,7 +125,7 @@ def test_initial_keeps_the_previous_assignment_where_still_valid():
     scout, swat = p.robots[0], next(r for r in p.robots if r.team == "swat" and r.tasks)
     gone = next(r for r in p.robots if r.team == "swat" and r.id != swat.id)
     previous = {scout.id: p.tasks[scout.tasks[0]].id, swat.id: p.tasks[swat.tasks[-1]].id,
-                gone.id: CAPTURE_BASE + 999, 10_000: 0, p.robots[1].id: IDLE}
+                gone.id: 1000 + 999, 10_000: 0, p.robots[1].id: IDLE}
     q = problem_from_view(view, CFG, previous)
     got = q.assignment_to_ids(q.initial)
     assert got[scout.id] == previous[scout.id] and got[swat.id] == previous[swat.id]

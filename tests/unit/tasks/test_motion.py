@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from swarm.model.problem import IDLE
-from swarm.tasks.build import capture_task_id, defend_task_id, problem_from_view
+from swarm.tasks.build import problem_from_view
 from swarm.tasks.capture import safe_region_far_point
 from swarm.tasks.defend import ring_radius
+from swarm.tasks.kinds import task_id
 from swarm.tasks.motion import motion_goals
 from swarm.world.kinematics import goto, unicycle_step
 
@@ -56,7 +57,7 @@ def test_three_pursuers_from_three_sides_capture_within_the_bound(evader_rule, p
     bound = capture_bound(dists, CFG.swat.speed, v_e, CFG.swat.turn_rate, CFG.ranges.capture)
     view = make_view(pose, np.zeros(3, bool), target_ids=np.array([7]), target_pos=e[None])
     problem = problem_from_view(view, CFG)
-    assign = assign_all(problem, capture_task_id(7))
+    assign = assign_all(problem, task_id("capture", 7))
     assert (assign != IDLE).all()
     for step in range(1, bound + 1):
         view = make_view(pose, np.zeros(3, bool), target_ids=np.array([7]), target_pos=e[None])
@@ -133,7 +134,7 @@ def test_defenders_reach_an_even_ring(m, seed):
     means, std = c[None], np.array([0.75])
     view = make_view(pose, np.zeros(m, bool), cluster_means=means, cluster_std=std)
     problem = problem_from_view(view, CFG)
-    assign = assign_all(problem, defend_task_id(0))
+    assign = assign_all(problem, task_id("defend", 0))
     vmax, wmax = np.full(m, CFG.swat.speed), np.full(m, CFG.swat.turn_rate)
     for _ in range(60):
         view = make_view(pose, np.zeros(m, bool), cluster_means=means, cluster_std=std)
@@ -166,7 +167,7 @@ def test_pursuer_chases_the_last_known_position_of_a_lost_target():
     seen = make_view(pose, np.array([False]), target_ids=np.array([3]),
                      target_pos=np.array([[50.0, 50.0]]))
     problem = problem_from_view(seen, CFG)
-    assign = assign_all(problem, capture_task_id(3))
+    assign = assign_all(problem, task_id("capture", 3))
     lost = make_view(pose, np.array([False]))
     g_seen, g_lost = (motion_goals(v, problem, assign, CFG) for v in (seen, lost))
     assert np.allclose(g_seen, g_lost) and np.isfinite(g_lost).all()

@@ -1,4 +1,4 @@
-"""The scenario utilities: >= 0, zero when empty, monotone and submodular (DESIGN section 5)."""
+"""The scenario utilities: >= 0, zero when empty, monotone and submodular (docs/tasks.md)."""
 from __future__ import annotations
 
 import numpy as np

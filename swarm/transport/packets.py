@@ -1,0 +1,112 @@
+"""The wire half of a radio over bytes: `Header` stamps and encodes what a robot sends,
+`PacketFilter` decodes what it hears and drops (and counts, by reason) what is malformed,
+of another run or team, its own echo, from a robot its radio graph does not link, or
+(simulated radio) from a sender farther than the radio range. Pure: no socket, no clock
+but the send stamp; `swarm.transport.zenoh.ZenohRadio` puts them on the wire.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Iterable
+
+from swarm.protocol import keys
+from swarm.protocol.codec import DropCounter, coal_header, decode, encode
+from swarm.protocol.messages import Cell, CoalitionPacket, Point
+from swarm.transport.base import Counters
+
+# drop reasons a radio adds to the codec's
+RADIO_REASONS = ("not_coalition", "foreign_run", "foreign_team", "out_of_range",
+                 "not_neighbour", "overflow")
+
+
+def as_point(position: Iterable[float]) -> Point:
+    """The first two coordinates of `position` as a finite (x, y) float pair, metres."""
+    x, y = (float(v) for v in list(position)[:2])
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"position must be finite, got {(x, y)}")
+    return (x, y)
+
+
+class PacketFilter:
+    """The receiving half of a radio over bytes: bytes in, accepted packets out.
+
+    `radio_range` None (or 0) disables the exact range check (team-wide radio, `--radio
+    real`); `neighbours` (world ids, None: anyone) is the radio graph of the trigger."""
+
+    def __init__(self, run: str, team: str, robot: int, radio_range: float | None,
+                 counters: Counters, drops: DropCounter) -> None:
+        self.run, self.team, self.robot = run, team, robot
+        self.radio_range = radio_range or None  # 0 is team-wide, as TeamCfg.comm_range
+        self.counters, self.drops = counters, drops
+        self.echoes = 0  # own packets heard back (Zenoh delivers them); not drops
+        self.neighbours: frozenset[int] | None = None
+
+    def order(self, packets: list[CoalitionPacket]) -> list[CoalitionPacket]:
+        """Accepted packets, counted as delivered, in (sender, seq) order."""
+        packets.sort(key=lambda p: (p.sender, p.seq))
+        self.counters.delivered += len(packets)
+        return packets
+
+    def one(self, data: object, here: Point) -> CoalitionPacket | None:
+        """The packet in `data` if it is accepted, else None (counted).
+
+        With a range, the sender's position is read first (`coal_header`): most of what
+        the cell keys deliver is out of range, and its chains need not be checked."""
+        if self.radio_range is not None:
+            head = coal_header(data)
+            if head is not None and head[0] == self.run and head[1] == self.team \
+                    and head[2] != self.robot \
+                    and not math.dist(head[3:], here) <= self.radio_range:
+                self.drops.add("out_of_range")
+                self.counters.dropped += 1
+                return None
+        msg = decode(data, self.drops)
+        if msg is None:
+            self.counters.dropped += 1
+            return None
+        if isinstance(msg, CoalitionPacket) and msg.sender == self.robot \
+                and msg.run == self.run and msg.team == self.team:
+            self.echoes += 1
+            return None
+        reason = self._refusal(msg, here)
+        if reason is None:
+            assert isinstance(msg, CoalitionPacket)
+            return msg
+        self.drops.add(reason)
+        self.counters.dropped += 1
+        return None
+
+    def _refusal(self, msg: object, here: Point) -> str | None:
+        if not isinstance(msg, CoalitionPacket):
+            return "not_coalition"
+        if msg.run != self.run:
+            return "foreign_run"
+        if msg.team != self.team:
+            return "foreign_team"
+        if self.neighbours is not None and msg.sender not in self.neighbours:
+            return "not_neighbour"
+        if self.radio_range is not None and not math.dist(msg.position, here) <= self.radio_range:
+            return "out_of_range"  # written so that a NaN distance is refused too
+        return None
+
+
+class Header:
+    """The sending half shared by every radio: stamps run, team, sender, seq, cell and
+    position on a packet and encodes it. `cell` None publishes on cell (0, 0)."""
+
+    def __init__(self, run: str, team: str, robot: int, cell: float | None) -> None:
+        self.run, self.team = keys.check_name(run, "run id"), keys.check_name(team, "team")
+        self.robot, self.cell_side = robot, cell or None  # 0: team-wide, one cell
+        self.seq = 0
+
+    def cell(self, position: Point) -> Cell:
+        return (0, 0) if self.cell_side is None else keys.cell_of(position, self.cell_side)
+
+    def stamp(self, packet: CoalitionPacket, position: Point) -> tuple[CoalitionPacket, bytes]:
+        pkt = dataclasses.replace(packet, run=self.run, team=self.team, sender=self.robot,
+                                  seq=self.seq, sent_at=time.time(), cell=self.cell(position),
+                                  position=position)
+        self.seq += 1
+        return pkt, encode(pkt)

@@ -1,0 +1,132 @@
+"""The world server's coordinators of `swarm.episode.Episode`: its two clocks.
+
+- `LockstepClock`: at a trigger the server calls every coalition round (`RoundGo`) and
+  stops as soon as the agents' answers (`RoundDone`) pass the in-process driver's own stop
+  test (`swarm.coalition.rounds.settled`), or after `coordination.rounds`; then it waits
+  for every live agent's `VelocityCommand`. Reproducible: one seed gives the episode of
+  `swarm sim` with that seed (tests/integration/test_swarm_up.py).
+- `RealtimeClock`: the agents pace their rounds on their own wall clocks; the server takes
+  the commands that arrived within the step's period and the tasks they report.
+
+Both publish the step's `TeamView` to the agents and the `WorldState` to the viewer.
+"""
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from swarm.coalition.rounds import settled
+from swarm.episode import Coordination, Episode
+from swarm.model.problem import IDLE, CoalitionProblem
+from swarm.model.team import TeamUtility
+from swarm.protocol.messages import RoundDone, RoundGo, VelocityCommand
+from swarm.world.view import DefenderView
+
+if TYPE_CHECKING:
+    from world_server.server import WorldServer
+
+
+class _Clock:
+    """What both clocks do: who is live, publishing the view and the state, commands."""
+
+    def __init__(self, server: WorldServer) -> None:
+        self.server = server
+        self.tick = 0.0  # monotonic time the step started
+
+    def live(self, step: int) -> np.ndarray | None:
+        self.tick = time.monotonic()
+        s = self.server
+        mask = np.isin(s.ids, sorted(s.live))
+        return None if mask.all() else mask
+
+    def begin(self, step: int, view: DefenderView, problem: CoalitionProblem, trigger: int,
+              previous: dict[int, int]) -> None:
+        self.server.publish_view(view, trigger, previous)
+
+    def end(self, step: int, episode: Episode) -> None:
+        self.server.publish_state(step, episode.tasks_by_id)
+
+    def _command_array(self, cmds: dict[int, VelocityCommand]) -> np.ndarray:
+        """(D, 2) by defender: the commands received, zero (stand still) for the rest."""
+        cmd = np.zeros((len(self.server.ids), 2))
+        for r, c in cmds.items():
+            cmd[r] = (c.v, c.omega)
+        return cmd
+
+
+class LockstepClock(_Clock):
+    def coordinate(self, step: int, trigger: int, problem: CoalitionProblem,
+                   team: TeamUtility) -> Coordination:
+        """The lockstep rounds of one trigger; the executed assignment (problem indices)."""
+        t0 = time.perf_counter()
+        s = self.server
+        index = {r.id: i for i, r in enumerate(problem.robots)}
+        members = set(index)
+        task_index = {t.id: j for j, t in enumerate(problem.tasks)}
+        own = {r.id: int(problem.initial[i]) for i, r in enumerate(problem.robots)}
+
+        def done(rnd: int) -> Any:
+            return lambda m: m.robot if isinstance(m, RoundDone) and m.step == step \
+                and m.trigger == trigger and m.round == rnd else None
+
+        s.go(RoundGo(step, trigger, 0, False, (), ()))
+        s.wait_for(members, done(0), "radio ready")
+        rounds, converged, messages, packets = 0, False, 0, 0
+        senders: tuple[int, ...] = ()
+        for rnd in range(1, s.cfg.coordination.rounds + 1):
+            s.go(RoundGo(step, trigger, rnd, False, (), senders))
+            got = s.wait_for(members, done(rnd), f"round {rnd}")
+            rounds = rnd
+            senders = tuple(sorted(r for r, m in got.items() if m.sent))
+            sent = 0
+            for robot, m in got.items():
+                messages += m.messages
+                packets += m.packets
+                sent += m.packets
+                j = task_index.get(m.task, IDLE)
+                # a task outside the robot's capable set is not a task it can execute
+                own[robot] = j if problem.capable[index[robot], j] else IDLE
+            converged = len(got) == len(members & s.live) and settled(
+                problem, {index[r]: m.key for r, m in got.items()},
+                all(m.idle for m in got.values()), sent)
+            if converged:
+                break
+        assign = np.array([own[r.id] for r in problem.robots], dtype=np.int64)
+        s.go(RoundGo(step, trigger, rounds, True,
+                     tuple(IDLE if a == IDLE else problem.tasks[a].id
+                           for a in assign.tolist()), ()))
+        return Coordination(assign, messages, packets, rounds, converged,
+                            time.perf_counter() - t0)
+
+    def act(self, step: int, view: DefenderView, problem: CoalitionProblem,
+            assign: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cmds = self.server.commands_lockstep(step, {int(i) for i in view.ids})
+        return self._command_array(cmds), assign
+
+
+class RealtimeClock(_Clock):
+    def coordinate(self, step: int, trigger: int, problem: CoalitionProblem,
+                   team: TeamUtility) -> Coordination:
+        """Nothing to call: the agents run the trigger's rounds on their own clocks."""
+        return Coordination(problem.initial)
+
+    def act(self, step: int, view: DefenderView, problem: CoalitionProblem,
+            assign: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cmds = self.server.commands_until(step, {int(i) for i in view.ids},
+                                          self.tick + self.server.cfg.world.dt)
+        return self._command_array(cmds), reported(problem, cmds, assign)
+
+
+def reported(problem: CoalitionProblem, cmds: dict[int, VelocityCommand],
+             fallback: np.ndarray) -> np.ndarray:
+    """The assignment the agents say they execute (realtime: there is no round record)."""
+    by_id = {t.id: j for j, t in enumerate(problem.tasks)}
+    out = fallback.copy()
+    for i, r in enumerate(problem.robots):
+        c = cmds.get(r.id)
+        if c is not None:
+            j = by_id.get(c.task, IDLE)
+            out[i] = j if problem.capable[i, j] else IDLE
+    return out
