@@ -2,13 +2,15 @@
 
 The public API, for scripts and notebooks (examples/ shows each in use):
 
-- problems: `load_problem`, `save_problem`, `CoalitionProblem`, `TeamUtility`,
+- problems: `load_problem`, `problem_from_json`, `save_problem`, `CoalitionProblem`,
+  `TeamUtility`,
   `register_utility` (a utility kind of your own), `Utility`, `RobotTable`;
 - algorithms: `solve` (every algorithm by name, `ALGORITHMS`), `SolveResult`, `is_kss`;
 - episodes: `load_scenario`, `scenario_names`, `run_episode`, `snapshot_problem`,
   `Episode`, `InProcess`, `Coordinator`, `EpisodeResult`;
 - transport: `MemoryNetwork`, `Radio`;
-- errors: `SwarmError` (every error a user can cause).
+- errors: `SwarmError` (every error a user can cause), `ProblemError` (a bad problem
+  file or utility spec; the message names the field).
 
 Names are imported on first use, so `import swarm` stays light (an agent process, which
 must not load the world's estimators, imports only what it uses).
@@ -32,6 +34,8 @@ _EXPORTS = {
     "RobotTable": "swarm.model.utility",
     "register_utility": "swarm.model.utility",
     "load_problem": "swarm.tasks",
+    "problem_from_json": "swarm.tasks",
+    "ProblemError": "swarm.errors",
     "ScenarioCfg": "swarm.config",
     "load_scenario": "swarm.config",
     "scenario_names": "swarm.config",
@@ -54,6 +58,7 @@ __all__ = [
     "EpisodeResult",
     "InProcess",
     "MemoryNetwork",
+    "ProblemError",
     "Radio",
     "RobotTable",
     "ScenarioCfg",
@@ -65,6 +70,7 @@ __all__ = [
     "is_kss",
     "load_problem",
     "load_scenario",
+    "problem_from_json",
     "register_utility",
     "run_episode",
     "save_problem",
@@ -100,10 +106,10 @@ if TYPE_CHECKING:
         run_episode,
         snapshot_problem,
     )
-    from swarm.errors import SwarmError
+    from swarm.errors import ProblemError, SwarmError
     from swarm.model.problem import CoalitionProblem, save_problem
     from swarm.model.team import TeamUtility
     from swarm.model.utility import RobotTable, Utility, register_utility
-    from swarm.tasks import load_problem
+    from swarm.tasks import load_problem, problem_from_json
     from swarm.transport.base import Radio
     from swarm.transport.memory import MemoryNetwork

@@ -139,7 +139,8 @@ class WorldServer:
         if self.session.is_closed():
             return
         try:
-            self._pub_end.put(encode(EpisodeEnd(self.world.step_count, "closed")))
+            if self.episode.step_count < self.steps:  # (a finished episode said so)
+                self._pub_end.put(encode(EpisodeEnd(self.world.step_count, "closed")))
         finally:
             self.session.close()
 

@@ -23,7 +23,7 @@ def solve_exact(problem: CoalitionProblem, team: TeamUtility | None = None,
     size = search_size(problem)
     if size > limit:
         raise SwarmError(f"exact solver refuses this problem: {size:,} assignments to enumerate "
-                         f"(limit {limit:,}); use --algo ks")
+                         f"(limit {limit:,}); use a KS-COAL algorithm (ks, ks2, ...)")
     team = team or TeamUtility(problem)
     best = problem.initial.copy()
     best_u = team.rho(best)

@@ -75,7 +75,8 @@ USER_ENV, PASSWORD_ENV = "SWARM_ZENOH_USER", "SWARM_ZENOH_PASSWORD"
 def client_session(connect: Sequence[str] | str) -> zenoh.Session:
     """A client session of the router(s) at `connect`. With SWARM_ZENOH_USER and
     SWARM_ZENOH_PASSWORD set, it authenticates (a router with access control:
-    deploy/router-acl.json5)."""
+    deploy/router-acl.json5). Close it (`with client_session(...) as session:`): a process
+    that exits with a session open can hang at interpreter exit."""
     eps = [connect] if isinstance(connect, str) else list(connect)
     conf = zenoh_config("client", connect=eps)
     user = os.environ.get(USER_ENV)
@@ -164,6 +165,8 @@ def watch_liveliness(session: zenoh.Session, key: str,
 
 
 def declare_token(session: zenoh.Session, key: str) -> Any:
+    """A liveliness token on `key`, alive while the returned handle is: keep a reference
+    (a dropped handle is undeclared at once), undeclare it or close the session to end it."""
     return session.liveliness().declare_token(key)
 
 
