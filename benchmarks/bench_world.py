@@ -38,6 +38,7 @@ from swarm.errors import SwarmError
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.tasks.build import problem_from_view
+from swarm.tasks.kinds import task_ref
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 KINDS = ("explore", "capture", "defend")
@@ -158,7 +159,7 @@ def pick_coalition(problem: CoalitionProblem, kind: str) -> tuple[int, np.ndarra
     """(task index, members, source) for one task of `kind`: its largest actual coalition in
     the problem's initial assignment (one of positive value if any), else the first CAPABLE_COALITION capable robots of
     the kind's task with the most capable robots."""
-    idx = [m for m, t in enumerate(problem.tasks) if t.kind == kind]
+    idx = [m for m, t in enumerate(problem.tasks) if task_ref(t.id)[0] == kind]
     if not idx:
         return None
     init = problem.initial

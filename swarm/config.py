@@ -40,6 +40,7 @@ class TeamCfg:
 class RangesCfg:
     capture: float = 3.0  # a SWAT captures a TARGET within this distance, metres
     take: float = 2.0  # a TARGET takes a resource within this distance, metres
+    threat: float = 7.5  # a TARGET evades only SWATs within this distance that chase it, metres
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,8 @@ class TasksCfg:
     defend_reach: float = 60.0  # a SWAT considers clusters within this distance, metres
     stale: float = 30.0  # a coverage cell is uncertain once unseen this long, seconds
     horizon: float = 20.0  # travel-time discount horizon, seconds
+    # the capture utility: "time" (the time to capture, docs/tasks.md) or "safe_region"
+    capture_utility: str = "time"
 
 
 @dataclass(frozen=True)
@@ -110,6 +113,8 @@ def _coerce(value: Any, typ: Any, key: str) -> Any:
     raise ConfigError(f"{key}: expected {typ.__name__}, got {value!r}")
 
 
+# keys that take one of a few words
+CHOICES = {"tasks.capture_utility": ("time", "safe_region")}
 # keys of older scenario files, and their names now
 RENAMED = {"coordination.chain_budget": "coordination.chains_per_round"}
 
@@ -133,6 +138,11 @@ def _build(cls: Any, data: Any, prefix: str) -> Any:
             raise ConfigError(f"{key}: missing required key")
     cfg = cls(**kwargs)
     _check_positive(cfg, prefix)
+    for f in fields(cls):
+        key = f"{prefix + '.' if prefix else ''}{f.name}"
+        if key in CHOICES and getattr(cfg, f.name) not in CHOICES[key]:
+            raise ConfigError(f"{key}: must be one of {', '.join(CHOICES[key])}, "
+                              f"got {getattr(cfg, f.name)!r}")
     return cfg
 
 

@@ -2,39 +2,153 @@
 (the four novel cases, paper Table I): whole episodes per algorithm, mean and std."""
 from __future__ import annotations
 
+import gc
 import os
-from collections.abc import Sequence
+import re
+from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from swarm.bench.harness import machine, markdown_table, mean_std, pyplot, write_outputs
+from swarm.bench.harness import (
+    cluster_facts,
+    machine,
+    markdown_table,
+    mean_std,
+    progress,
+    pyplot,
+    source_digest,
+    write_outputs,
+)
 from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import run_episode
+from swarm.errors import SwarmError
 
 METRICS = ("score", "captures", "taken", "preserved", "utility", "messages", "coord_wall_s")
+# The episode fields a clock measures (they differ run to run, and from machine to machine).
+WALL_CLOCK = ("wall_s", "coord_wall_s")
+CLUSTER_EXTRA = '--scheduler needs the cluster extra: pip install -e ".[cluster]"'
+CONNECT_TIMEOUT_S = 10.0  # to reach the scheduler
+WORKER_WAIT_S = 60.0  # for a first worker to join it
+
+# The code this process runs, taken when it imports this module: a Dask worker does when it
+# first unpickles `_job`, and keeps that code until it restarts, whatever the files say later.
+CODE = source_digest()
+
+Job = tuple[ScenarioCfg, str, int, int]
+Episodes = dict[str, dict[str, list[dict[str, Any]]]]
 
 
-def _job(args: tuple[ScenarioCfg, str, int, int]) -> dict[str, Any]:
+def _job(args: Job) -> dict[str, Any]:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     cfg, algo, seed, steps = args
     return run_episode(cfg, algo, seed, steps=steps).as_dict()
 
 
 def run_episodes(cfgs: Sequence[ScenarioCfg], algos: Sequence[str], seeds: Sequence[int],
-                 steps: int | None, jobs: int) -> dict[str, dict[str, list[dict[str, Any]]]]:
-    """{scenario: {algo: [episode dicts by seed]}}, episodes spread over `jobs` processes."""
+                 steps: int | None, jobs: int, scheduler: str | None = None,
+                 cluster: dict[str, Any] | None = None) -> Episodes:
+    """{scenario: {algo: [episode dicts by seed]}}, episodes spread over `jobs` local processes,
+    or, given `scheduler` (a Dask address, tcp://HOST:8786), one task per (case, algo, seed) on
+    that cluster's workers (`jobs` is then unused); `cluster`, if given, receives
+    `cluster_facts` of the workers. The same episodes either way, but for `WALL_CLOCK`."""
     work = [(cfg, algo, seed, steps or cfg.world.steps)
             for cfg in cfgs for algo in algos for seed in seeds]
-    if jobs <= 1:
-        done = [_job(w) for w in work]
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            done = list(pool.map(_job, work))
-    out: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    bar = progress(len(work), "episodes")
+    try:
+        if scheduler:
+            done = _on_cluster(work, scheduler, bar, cluster)
+        elif jobs <= 1:
+            done = list(_ticked(map(_job, work), bar))
+        else:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                done = list(_ticked(pool.map(_job, work), bar))
+    finally:
+        if bar is not None:
+            bar.close()
+    out: Episodes = {}
     for (cfg, algo, _, _), ep in zip(work, done):
         out.setdefault(cfg.name, {}).setdefault(algo, []).append(ep)
     return out
+
+
+def _ticked(results: Iterable[dict[str, Any]], bar: Any) -> Iterable[dict[str, Any]]:
+    for ep in results:
+        if bar is not None:
+            bar.update(1)
+        yield ep
+
+
+def _code() -> str:
+    return CODE
+
+
+def _on_cluster(work: list[Job], address: str, bar: Any,
+                cluster: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """The episodes of `work`, in its order, run as Dask tasks by the scheduler at `address`."""
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise SwarmError(CLUSTER_EXTRA) from None
+    failed = ""
+    try:
+        client = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s", set_as_default=False)
+    except ValueError as e:  # a malformed address
+        failed = f"bad Dask scheduler address {address!r}: {e}"
+    except OSError:  # refused, unknown host, no answer: distributed retries, then times out
+        failed = (f"cannot reach the Dask scheduler at {address} within {CONNECT_TIMEOUT_S:g} s "
+                  "(is `dask scheduler` running there, its port open?)")
+    if failed:
+        # The half-made Client sits in the error's traceback cycle; collected at exit, after
+        # its event loop stopped, it would wait 2 x the timeout and print a traceback.
+        gc.collect()
+        raise SwarmError(failed)
+    with client:
+        try:
+            client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+        except TimeoutError:
+            raise SwarmError(f"no Dask worker joined the scheduler at {address} within "
+                             f"{WORKER_WAIT_S:g} s (start `dask worker {address}` on the lab "
+                             "machines)") from None
+        try:
+            done = _submit(client, as_completed, work, address, bar, cluster)
+        except OSError as e:  # the scheduler went away mid-sweep
+            raise SwarmError(f"lost the Dask scheduler at {address}: {e}") from None
+        except Exception as e:
+            # A worker without swarm (or an extra) fails to unpickle the task; `client.run`
+            # brings that back as a bare Exception whose text names the module.
+            missing = re.search(r"No module named '([^']+)'", str(e))
+            if missing is None and not isinstance(e, ModuleNotFoundError):
+                raise
+            name = missing.group(1) if missing else getattr(e, "name", "?")
+            raise SwarmError(f"a Dask worker cannot import {name}: install swarm there as here "
+                             '(pip install -e ".[cluster]" and the extras this run needs), '
+                             "then restart its worker") from None
+    return done
+
+
+def _submit(client: Any, as_completed: Any, work: list[Job], address: str, bar: Any,
+            cluster: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """Check that every worker runs this checkout's code, then one task per episode."""
+    codes: dict[str, str] = client.run(_code)
+    other = sorted(w for w, c in codes.items() if c != CODE)
+    if other:
+        raise SwarmError(f"{len(other)} of {len(codes)} Dask workers ({other[0]}"
+                         f"{', ...' if len(other) > 1 else ''}) run other swarm code than this "
+                         f"checkout ({CODE}): update theirs and restart `dask worker` (it keeps "
+                         "the code it first imported)")
+    if cluster is not None:
+        try:
+            info = client.scheduler_info(n_workers=-1)
+        except TypeError:  # distributed before the n_workers argument lists all workers
+            info = client.scheduler_info()
+        cluster.update(cluster_facts(address, dict(info), CODE))
+    futures = [client.submit(_job, w, pure=False) for w in work]
+    for _ in as_completed(futures, loop=client.loop):
+        if bar is not None:
+            bar.update(1)
+    done: list[dict[str, Any]] = client.gather(futures)
+    return done
 
 
 def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
@@ -46,13 +160,16 @@ def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def run_dynamic(algos: Sequence[str], seeds: Sequence[int], steps: int | None, jobs: int,
-                quick: bool = False, out_dir: Path = Path("results")) -> dict[str, Any]:
+                quick: bool = False, out_dir: Path = Path("results"),
+                scheduler: str | None = None) -> dict[str, Any]:
     cfg = load_scenario("default")
     if quick:
         cfg = cfg.scaled(24)
-    eps = run_episodes([cfg], algos, seeds, steps, jobs)[cfg.name]
+    cluster: dict[str, Any] = {}
+    eps = run_episodes([cfg], algos, seeds, steps, jobs, scheduler, cluster)[cfg.name]
     summary = {a: summarise(e) for a, e in eps.items()}
-    data = {"kind": "dynamic", "machine": machine(), "scenario": cfg.name,
+    data = {"kind": "dynamic", "machine": machine(), **_where(cluster),
+            "scenario": cfg.name,
             "robots": {"swat": cfg.swat.count, "scout": cfg.scout.count,
                        "target": cfg.target.count},
             "seeds": list(seeds), "steps": steps or cfg.world.steps, "summary": summary,
@@ -70,14 +187,16 @@ def run_dynamic(algos: Sequence[str], seeds: Sequence[int], steps: int | None, j
 
 
 def run_novel(algos: Sequence[str], seeds: Sequence[int], steps: int | None, jobs: int,
-              quick: bool = False, out_dir: Path = Path("results")) -> dict[str, Any]:
+              quick: bool = False, out_dir: Path = Path("results"),
+              scheduler: str | None = None) -> dict[str, Any]:
     cases = [load_scenario(f"case{i}") for i in range(1, 5)]
     if quick:
         cases = [c.with_counts(max(4, c.swat.count // 10), 2, max(2, c.target.count // 10))
                  for c in cases]
-    eps = run_episodes(cases, algos, seeds, steps, jobs)
+    cluster: dict[str, Any] = {}
+    eps = run_episodes(cases, algos, seeds, steps, jobs, scheduler, cluster)
     summary = {case: {a: summarise(e) for a, e in by_algo.items()} for case, by_algo in eps.items()}
-    data = {"kind": "novel", "machine": machine(), "seeds": list(seeds),
+    data = {"kind": "novel", "machine": machine(), **_where(cluster), "seeds": list(seeds),
             "steps": steps or cases[0].world.steps,
             "cases": {c.name: {"swat": c.swat.count, "scout": c.scout.count,
                                "target": c.target.count} for c in cases},
@@ -87,6 +206,11 @@ def run_novel(algos: Sequence[str], seeds: Sequence[int], steps: int | None, job
     rows = [[a] + [_pm(summary[c.name][a]["utility"]) for c in cases] for a in algos]
     write_outputs("novel", data, markdown_table(header, rows), out_dir)
     return data
+
+
+def _where(cluster: dict[str, Any]) -> dict[str, Any]:
+    """On a cluster, its workers' summary beside `machine` (which describes the head only)."""
+    return {"cluster": cluster} if cluster else {}
 
 
 def _pm(s: dict[str, float]) -> str:

@@ -1,6 +1,7 @@
 """Shared pieces of the experiment harness: machine facts, output files, tables, plots."""
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import platform
@@ -14,7 +15,7 @@ from typing import Any
 import numpy as np
 
 RESULTS = Path("results")
-NON_LEARNED = ("ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum")
+NON_LEARNED = ("ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum", "idle")
 
 
 def machine() -> dict[str, Any]:
@@ -39,6 +40,37 @@ def machine() -> dict[str, Any]:
     except OSError:
         pass
     return info
+
+
+def source_digest(root: Path | None = None) -> str:
+    """12 hex digits over the Python files of the `swarm` package (or `root`) as they are on disk
+    now: two processes that computed it when they imported the same code agree."""
+    root = root or Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*.py")):
+        h.update(p.relative_to(root).as_posix().encode() + b"\0" + p.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def progress(total: int, desc: str, unit: str = "episode") -> Any:
+    """A tqdm bar on stderr when it is a terminal (as `swarm sim` shows), else None."""
+    if not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit=unit, leave=False)
+
+
+def cluster_facts(address: str, info: dict[str, Any], code: str) -> dict[str, Any]:
+    """Where a `--scheduler` sweep ran, from `Client.scheduler_info()`: the scheduler, the
+    workers' hosts and threads when the sweep started (`machine()` describes the head only),
+    and the `source_digest` they all ran."""
+    workers = info.get("workers", {})
+    hosts = sorted({str(w.get("host") or addr.split("://")[-1].rsplit(":", 1)[0])
+                    for addr, w in workers.items()})
+    return {"scheduler": address, "workers": len(workers),
+            "threads": sum(int(w.get("nthreads", 0)) for w in workers.values()),
+            "hosts": hosts, "code": code}
 
 
 def write_outputs(name: str, data: dict[str, Any], table: str, out_dir: Path,

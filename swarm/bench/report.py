@@ -8,6 +8,7 @@ from typing import Any
 TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "dynamic": "Long-term performance over dynamic scenes (paper Fig. 6)",
           "novel": "Novel scenarios (paper Table I)",
+          "kpays": "Where k pays: KS1, KS2, KS3 against the exact optimum",
           "bench_ks_coal": "KS-COAL to convergence on the default snapshot",
           "bench_world": "Cost of a simulated step and of a utility evaluation"}
 

@@ -1,7 +1,8 @@
-"""`swarm bench static`: every algorithm on one snapshot, utility against rounds and time.
+"""`swarm bench static`: every algorithm on fixed problems, utility against rounds and time.
 
 The paper's Fig. 5: all methods get the same communication rounds on the same static
-problem, a snapshot of the dynamic scene.
+problem, a snapshot of the dynamic scene; here on several snapshots (`SNAPSHOTS`, the rule
+below), reported as mean and std over them.
 """
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm.bench.harness import machine, markdown_table, pyplot, write_outputs
+from swarm.bench.harness import machine, markdown_table, mean_std, pyplot, write_outputs
 from swarm.coalition.algorithms import solve
 from swarm.config import load_scenario
 from swarm.episode import snapshot_problem
@@ -36,55 +37,108 @@ def static_problem(quick: bool, problem_file: str | None, seed: int, step: int,
             cfg, step = cfg.scaled(40), min(step, 20)
         meta = {"scenario": cfg.name, "robots": cfg.swat.count + cfg.scout.count,
                 "seed": seed, "step": step}
-        problem = snapshot_problem(cfg, seed, step)
+        problem = snapshot_problem(cfg, seed, step, algo=SNAPSHOT_ALGO)
     meta["start"] = start
     if start == "idle":
         problem = dataclasses.replace(problem, initial=np.full(problem.n_robots, IDLE))
     return problem, meta
 
 
+# The snapshots of the static bench: different seeds and moments of the dynamic episode of
+# the default scene (driven by `SNAPSHOT_ALGO` up to the step), one per seed, later
+# moments for later seeds, so that the set spans the start of an episode (few known
+# targets, clusters not yet estimated) to its busy middle and end.
+SNAPSHOTS = ((1, 30), (2, 60), (3, 90), (4, 120), (5, 150))
+SNAPSHOT_ALGO = "greedy_ne"
+
+
+def static_problems(quick: bool, problem_file: str | None, snapshots: Sequence[tuple[int, int]],
+                    start: str) -> list[tuple[CoalitionProblem, dict[str, Any]]]:
+    """The fixed problems: one file, or the default scene's snapshots."""
+    if problem_file:
+        return [static_problem(quick, problem_file, 0, 0, start)]
+    return [static_problem(quick, None, seed, step, start) for seed, step in snapshots]
+
+
 def run_static(algos: Sequence[str], rounds: int, budget: int, quick: bool = False,
-               problem_file: str | None = None, seed: int = 0, step: int = 50,
-               out_dir: Path = Path("results"), start: str = "idle") -> dict[str, Any]:
-    problem, meta = static_problem(quick, problem_file, seed, step, start)
-    start_u = TeamUtility(problem).rho(problem.initial)
-    runs: dict[str, Any] = {}
-    for algo in algos:
-        res = solve(problem, algo, rounds=rounds, seed=seed, budget=budget)
-        runs[algo] = {"utility": res.utility, "converged": res.converged,
-                      "consensus": res.consensus, "rounds": res.rounds,
-                      "messages": res.messages, "packets": res.packets, "wall_s": res.wall_s,
-                      "history": res.history}
-    data = {"kind": "static", "machine": machine(), "problem": meta,
-            "n_robots": problem.n_robots, "n_tasks": problem.n_tasks,
-            "initial_utility": start_u, "rounds": rounds, "budget": budget, "runs": runs}
-    rows = [[a, r["utility"], r["rounds"], r["converged"], r["messages"], r["packets"],
-             round(r["wall_s"], 3)] for a, r in runs.items()]
-    table = markdown_table(["algo", "utility", "rounds", "converged", "messages", "packets",
-                            "wall s"], rows)
-    write_outputs("static", data, table, out_dir, _plot(runs, start_u))
+               problem_file: str | None = None,
+               snapshots: Sequence[tuple[int, int]] = SNAPSHOTS,
+               out_dir: Path = Path("results"), start: str = "idle",
+               command: str = "") -> dict[str, Any]:
+    """Every algorithm on every fixed problem with the same round budget; per method the
+    mean and std over the problems of utility (and of utility over the best method's on
+    the same problem), messages, packets, rounds and wall time, and the curves."""
+    problems = static_problems(quick, problem_file, snapshots, start)
+    per: list[dict[str, Any]] = []
+    for problem, meta in problems:
+        start_u = TeamUtility(problem).rho(problem.initial)
+        runs: dict[str, Any] = {}
+        for algo in algos:
+            res = solve(problem, algo, rounds=rounds, seed=int(meta.get("seed", 0)),
+                        budget=budget)
+            runs[algo] = {"utility": res.utility, "converged": res.converged,
+                          "consensus": res.consensus, "rounds": res.rounds,
+                          "messages": res.messages, "packets": res.packets,
+                          "wall_s": res.wall_s, "history": res.history}
+        per.append({"problem": meta, "n_robots": problem.n_robots, "n_tasks": problem.n_tasks,
+                    "initial_utility": start_u, "runs": runs})
+    summary = {algo: _summary(algo, per) for algo in algos}
+    data = {"kind": "static", "machine": machine(), "command": command,
+            "snapshot_rule": "default scene, (seed, step) in " + str(list(snapshots))
+                             + f", driven by {SNAPSHOT_ALGO}; start {start}",
+            "rounds": rounds, "budget": budget, "problems": per, "summary": summary}
+    rows = [[a, _pm(v["utility"]), _pm(v["relative"], ".3f"), f"{v['converged']}/{len(per)}",
+             _pm(v["rounds"], ".1f"), _pm(v["messages"], ".0f"), _pm(v["packets"], ".0f"),
+             _pm(v["wall_s"], ".2f")] for a, v in summary.items()]
+    table = markdown_table(["algo", "utility", "utility / best", "converged", "rounds",
+                            "messages", "packets", "wall s"], rows)
+    write_outputs("static", data, table, out_dir, _plot(per, algos))
     return data
 
 
-def _plot(runs: dict[str, Any], start_u: float) -> Any:
+def _pm(ms: tuple[float, float], fmt: str = ".4g") -> str:
+    return f"{ms[0]:{fmt}} ± {ms[1]:{fmt}}"
+
+
+def _summary(algo: str, per: list[dict[str, Any]]) -> dict[str, Any]:
+    runs = [p["runs"][algo] for p in per]
+    best = [max(r["utility"] for r in p["runs"].values()) for p in per]
+    return {key: mean_std([r[key] for r in runs])
+            for key in ("utility", "messages", "packets", "rounds", "wall_s")} | {
+        "relative": mean_std([r["utility"] / b if b > 0 else 1.0 for r, b in zip(runs, best)]),
+        "converged": sum(bool(r["converged"]) for r in runs)}
+
+
+def _curve(h: list[dict[str, float]], start: float, rounds: int, key: str) -> np.ndarray:
+    """A run's `key` after each round 0..rounds, held after it stopped."""
+    vals = [start] + [x[key] for x in h]
+    vals += [vals[-1]] * (rounds + 1 - len(vals))
+    return np.asarray(vals[:rounds + 1], dtype=float)
+
+
+def _plot(per: list[dict[str, Any]], algos: Sequence[str]) -> Any:
+    """Mean over the problems of utility / best against rounds and against wall time,
+    and messages per method."""
     plt = pyplot()
     fig, ax = plt.subplots(1, 3, figsize=(15, 4))
-    for algo, r in runs.items():
-        h = r["history"]
-        rounds = [0] + [x["round"] for x in h]
-        util = [start_u] + [x["utility"] for x in h]
-        wall = [0.0] + [x["wall_s"] for x in h]
-        best = [start_u] + [x.get("best", x["utility"]) for x in h]
-        line, = ax[0].plot(rounds, util, label=algo)
-        ax[0].plot(rounds, best, ls=":", color=line.get_color())
+    rounds = max(len(p["runs"][a]["history"]) for p in per for a in algos)
+    for algo in algos:
+        util = np.mean([_curve(p["runs"][algo]["history"], p["initial_utility"], rounds,
+                               "utility") / max(max(r["utility"] for r in p["runs"].values()),
+                                                1e-12) for p in per], axis=0)
+        wall = np.mean([_curve(p["runs"][algo]["history"], 0.0, rounds, "wall_s")
+                        for p in per], axis=0)
+        line, = ax[0].plot(np.arange(rounds + 1), util, label=algo)
         ax[1].plot(wall, util, label=algo, color=line.get_color())
-    ax[0].set(xlabel="communication round", ylabel="team utility rho",
-              title="utility vs rounds (dotted: best held by any robot)")
-    ax[1].set(xlabel="wall time (s)", ylabel="team utility rho", title="utility vs time")
+    ax[0].set(xlabel="communication round", ylabel="team utility / best method's",
+              title=f"utility vs rounds (mean over {len(per)} problems)")
+    ax[1].set(xlabel="wall time (s)", ylabel="team utility / best method's",
+              title="utility vs time")
     ax[1].set_xscale("symlog", linthresh=0.01)
-    names = list(runs)
-    ax[2].bar(names, [max(runs[a]["messages"], 1) for a in names])
-    ax[2].set(yscale="log", ylabel="messages", title="messages per method")
+    names = list(algos)
+    msgs = [max(float(np.mean([p["runs"][a]["messages"] for p in per])), 1.0) for a in names]
+    ax[2].bar(names, msgs)
+    ax[2].set(yscale="log", ylabel="messages (mean)", title="messages per method")
     ax[2].tick_params(axis="x", rotation=45)
     ax[0].legend(fontsize=8)
     fig.tight_layout()

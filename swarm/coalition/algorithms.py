@@ -18,8 +18,11 @@ from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.transport.memory import MemoryNetwork
 
-KS_FAMILY = ("ks", "ks2", "ks3", "ks4", "random_k")  # what agent processes run (`swarm up`)
-ALGORITHMS = ("ks", "ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum", "exact")
+KS_FAMILY = ("ks", "ks1", "ks2", "ks3", "ks4", "random_k")  # what agent processes run (`swarm up`)
+ALGORITHMS = ("ks", "ks1", "ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum",
+              "exact", "idle")
+# max-sum's message damping as `solve` runs it: its best of 0, 0.5, 0.9 (docs/baselines.md)
+FMS_DAMPING = 0.5
 # the learned methods of the paper (section V.B); not in ALGORITHMS, so the CLI rejects them
 LEARNED = ("nac", "nack", "nacinit", "hgan", "rl")
 
@@ -40,6 +43,9 @@ def solve(problem: CoalitionProblem, algo: str, *, k: int | None = None, rounds:
     if k is not None and k < 1:
         raise SwarmError(f"--k must be >= 1, got {k}")
     team = team or TeamUtility(problem)
+    if algo == "idle":  # the floor: every robot idle, nothing said
+        assign = np.full(problem.n_robots, -1, dtype=np.int64)
+        return SolveResult("idle", assign, team.rho(assign), 0, 0, 0, True, True, 0.0)
     if algo == "exact":
         t0 = time.perf_counter()
         assign, u = solve_exact(problem, team)
@@ -47,7 +53,7 @@ def solve(problem: CoalitionProblem, algo: str, *, k: int | None = None, rounds:
     if algo == "greedy_ne":
         return run_greedy_ne(problem, rounds, initial, network, team)
     if algo == "fast_max_sum":
-        return run_fast_max_sum(problem, rounds, seed, network, team)
+        return run_fast_max_sum(problem, rounds, seed, network, team, damping=FMS_DAMPING)
     ks = chain_budgets(problem, algo, k, seed)
     return run_ks_coal(problem, ks, rounds, initial, network, team, refresh, algo=algo,
                        budget=budget)

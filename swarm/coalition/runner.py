@@ -20,7 +20,7 @@ from swarm.model.team import TeamUtility
 from swarm.transport.memory import MemoryNetwork
 
 DEFAULT_K = 2
-KS_FIXED = {"ks2": 2, "ks3": 3, "ks4": 4}
+KS_FIXED = {"ks1": 1, "ks2": 2, "ks3": 3, "ks4": 4}
 
 
 def chain_budgets(problem: CoalitionProblem, algo: str, k: int | None, seed: int) -> np.ndarray:

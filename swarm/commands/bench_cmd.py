@@ -1,4 +1,5 @@
-"""`swarm bench static|dynamic|novel|report`: the paper's experiments, in-process."""
+"""`swarm bench static|dynamic|novel|report`: the paper's experiments, in-process (dynamic and
+novel also on a Dask cluster: `--scheduler`, docs/sweeps.md)."""
 from __future__ import annotations
 
 import argparse
@@ -13,6 +14,12 @@ from swarm.commands.common import nonneg, positive
 from swarm.commands.sim_cmd import parse_seeds
 from swarm.errors import SwarmError
 
+SCHEDULER_HELP = (
+    "run the (case, algo, seed) episodes on a Dask distributed cluster instead of local "
+    "processes (results equal the local run's but for wall-clock fields). On every lab "
+    "machine: pip install -e \".[cluster]\"; on one: dask scheduler; on each: dask worker "
+    "tcp://HOST:8786 --nworkers 2 --nthreads 1. See docs/sweeps.md")
+
 
 def _algos(text: str) -> list[str]:
     from swarm.coalition.algorithms import ALGORITHMS
@@ -22,6 +29,26 @@ def _algos(text: str) -> list[str]:
     if bad or not names:
         raise argparse.ArgumentTypeError(f"unknown algorithm(s) {', '.join(bad) or text!r}")
     return names
+
+
+def _ints(text: str) -> list[int]:
+    try:
+        values = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        values = []
+    if not values or min(values) < 0:
+        raise argparse.ArgumentTypeError(f"expected comma-separated steps, got {text!r}")
+    return values
+
+
+def _snapshots(text: str) -> list[tuple[int, int]]:
+    try:
+        pairs = [tuple(int(x) for x in item.split(":")) for item in text.split(",") if item]
+    except ValueError:
+        pairs = []
+    if not pairs or any(len(p) != 2 or min(p) < 0 for p in pairs):
+        raise argparse.ArgumentTypeError(f"expected SEED:STEP,..., got {text!r}")
+    return [(p[0], p[1]) for p in pairs]
 
 
 def register(sub: Any) -> dict[str, Any]:
@@ -34,18 +61,36 @@ def register(sub: Any) -> dict[str, Any]:
         p.add_argument("--out", default="results", help="output folder")
         if kind == "static":
             p.add_argument("--rounds", type=positive, default=20)
-            p.add_argument("--per-round", "--budget", dest="budget", type=nonneg, default=0,
+            p.add_argument("--per-round", "--budget", dest="budget", metavar="B", type=nonneg,
+                           default=0,
                            help="KS-COAL: received chains a robot extends per round, first "
                                 "in first out (0 = all)")
             p.add_argument("--problem", default=None, help="a problem file instead of the snapshot")
-            p.add_argument("--seed", type=nonneg, default=0)
-            p.add_argument("--step", type=nonneg, default=50)
+            p.add_argument("--snapshots", type=_snapshots, default=None,
+                           help="SEED:STEP,... of the default scene (default: "
+                                "1:30,2:60,3:90,4:120,5:150; --quick: the first two)")
             p.add_argument("--start", choices=("idle", "previous"), default="idle",
                            help="start from all idle, or from the snapshot's previous solution")
         else:
             p.add_argument("--seeds", type=parse_seeds, default=None, help="default 0-9")
             p.add_argument("--steps", type=positive, default=None)
-            p.add_argument("--jobs", type=positive, default=os.cpu_count() or 1)
+            where = p.add_mutually_exclusive_group()
+            where.add_argument("--jobs", type=positive, default=None,
+                               help="local worker processes (default: one per CPU, "
+                                    f"{os.cpu_count() or 1} here)")
+            where.add_argument("--scheduler", metavar="tcp://HOST:8786", default=None,
+                               help=SCHEDULER_HELP)
+    k = kinds.add_parser("kpays", help="where a longer chain budget k pays: KS1..KS3 "
+                                       "against the exact optimum on small cut problems")
+    k.add_argument("--seeds", type=parse_seeds, default=list(range(5)))
+    k.add_argument("--steps", type=_ints, default=[30, 60, 90, 120, 150],
+                   help="snapshot steps of each seed (comma-separated)")
+    k.add_argument("--per-snapshot", type=positive, default=9)
+    k.add_argument("--max-robots", type=positive, default=8)
+    k.add_argument("--max-assignments", type=positive, default=20_000,
+                   help="the exhaustive search's size bound per problem")
+    k.add_argument("--rounds", type=positive, default=400, help="enough to converge")
+    k.add_argument("--out", default="results", help="output folder")
     r = kinds.add_parser("report", help="write docs/results.md from the bench files")
     r.add_argument("--dir", default="results")
     r.add_argument("-o", "--output", default="docs/results.md")
@@ -63,15 +108,24 @@ def cmd_bench(args: argparse.Namespace) -> int:
         return 0
     out = Path(args.out)
     command = "swarm " + " ".join(shlex.quote(a) for a in args.argv)
+    if args.bench == "kpays":
+        from swarm.bench import kpays
+
+        kpays.run_kpays(args.seeds, args.steps, args.per_snapshot, args.max_robots,
+                        args.max_assignments, args.rounds, out, command)
+        print(f"wrote {out / 'kpays.json'} and kpays.md")
+        return 0
     if args.bench == "static":
+        snaps = args.snapshots or (static.SNAPSHOTS[:2] if args.quick else static.SNAPSHOTS)
         data = static.run_static(args.algos, args.rounds, args.budget, args.quick, args.problem,
-                                 args.seed, args.step, out, args.start)
+                                 snaps, out, args.start, command)
     else:
         seeds = args.seeds if args.seeds is not None else ([0, 1] if args.quick else
                                                             list(range(10)))
         steps = args.steps or (20 if args.quick else None)
         run = dynamic.run_dynamic if args.bench == "dynamic" else dynamic.run_novel
-        data = run(args.algos, seeds, steps, args.jobs, args.quick, out)
+        jobs = args.jobs or os.cpu_count() or 1
+        data = run(args.algos, seeds, steps, jobs, args.quick, out, args.scheduler)
     data["command"] = command
     js = out / f"{args.bench}.json"
     js.write_text(json.dumps(data, indent=1) + "\n")

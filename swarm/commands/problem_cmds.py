@@ -22,7 +22,8 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--k", type=positive, default=None, help="chain budget for every robot")
     p.add_argument("--rounds", type=positive, default=200, help="communication rounds at most")
     p.add_argument("--seed", type=nonneg, default=0)
-    p.add_argument("--per-round", "--budget", dest="budget", type=nonneg, default=0,
+    p.add_argument("--per-round", "--budget", dest="budget", metavar="B", type=nonneg,
+                   default=0,
                    help="KS-COAL: received chains a robot extends per round, first in first "
                         "out (0 = all)")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -220,6 +220,114 @@ class Capture:
                 "evader_speed": self.evader_speed, "size": self.size, "rays": self.rays}
 
 
+@dataclass(frozen=True, eq=False)
+class CaptureTime:
+    """f(C) = value * exp(-T(C) / tau): the value of a capture, discounted by the time T(C)
+    the coalition needs to make it (docs/tasks.md, "capture: the time to capture").
+
+    T(C) is the time the evader needs to reach the farthest point of its safe region, the
+    intersection of the coalition's Apollonius discs with the workspace, over the sampled
+    escape rays: T(C) = max_u min(t_ws(u), min_i t_i(u)) / v_e. Under parallel pursuit the
+    safe region only shrinks, so capture comes no later (Petrosjan). Each pursuer's disc is
+    taken from the point `capture_range` metres in front of it, towards the evader (it
+    captures from there); a pursuer already that close gives T = 0. In the bounded
+    workspace a strictly faster pursuer always encloses the evader against the walls;
+    pursuers from different sides enclose it far sooner, so they are worth more together
+    than apart: monotone, not submodular."""
+
+    kind: ClassVar[str] = "capture_time"
+    v: float  # value of capturing this target
+    evader: tuple[float, float]  # target position, metres
+    evader_speed: float  # m/s
+    size: float  # workspace side, metres
+    capture_range: float  # metres
+    tau: float  # seconds: a capture T seconds away is worth exp(-T / tau) of one now
+    rays: int  # sampled escape directions
+    pos: np.ndarray = field(repr=False)  # (N, 2) robot positions (the RobotTable's)
+    speed: np.ndarray = field(repr=False)  # (N,) robot speeds
+    # (N, n) per-robot exit distance along each live ray (inf: no bound), 0 rows for a
+    # robot within capture range; row r computed when robot r is first evaluated
+    _exit: np.ndarray = field(init=False, repr=False)
+    _known: np.ndarray = field(init=False, repr=False)
+    _dirs: np.ndarray = field(init=False, repr=False)
+    _t_ws: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        e = np.asarray(self.evader, dtype=float)
+        dirs = escape_directions(self.rays)
+        t_ws = workspace_exit(e, dirs, self.size)
+        live = t_ws > _EPS  # rays that point straight out of the workspace do not count
+        object.__setattr__(self, "_dirs", dirs[live])
+        object.__setattr__(self, "_t_ws", t_ws[live])
+        object.__setattr__(self, "_exit", np.full((len(self.pos), int(live.sum())), np.inf))
+        object.__setattr__(self, "_known", np.zeros(len(self.pos), dtype=bool))
+
+    def exits(self, members: np.ndarray) -> np.ndarray:
+        """(len(members), n) how far the evader runs along each ray before member i's disc
+        (taken from its capture front) stops it, metres."""
+        m = np.asarray(members, dtype=np.int64)
+        todo = m[~self._known[m]]
+        if len(todo):
+            todo = np.unique(todo)
+            e = np.asarray(self.evader, dtype=float)
+            pos = self.pos[todo]
+            gap = np.hypot(*(e - pos).T)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                front = pos + (self.capture_range / gap)[:, None] * (e - pos)
+            t = disc_exit(e, self.evader_speed, front, self.speed[todo], self._dirs)
+            caught = (gap <= self.capture_range) & np.isfinite(
+                pursuer_ratio(self.speed[todo], self.evader_speed))
+            t[caught] = 0.0
+            self._exit[todo] = t
+            self._known[todo] = True
+        return self._exit[m]
+
+    def time_to_capture(self, members: np.ndarray) -> float:
+        """T(C) in seconds (inf when no member is faster than the evader)."""
+        if len(members) == 0 or len(self._dirs) == 0:
+            return math.inf
+        t = np.min(self.exits(members), axis=0)
+        if not np.isfinite(t).any():
+            return math.inf
+        return float(np.max(np.minimum(t, self._t_ws))) / self.evader_speed
+
+    def value(self, members: np.ndarray) -> float:
+        if len(members) == 0:
+            return 0.0
+        t = self.time_to_capture(members)
+        return 0.0 if not math.isfinite(t) else self.v * math.exp(-t / self.tau)
+
+    def to_json(self, robots: RobotTable) -> dict[str, Any]:
+        return {"kind": self.kind, "value": self.v, "evader": list(self.evader),
+                "evader_speed": self.evader_speed, "size": self.size,
+                "capture_range": self.capture_range, "tau": self.tau, "rays": self.rays}
+
+
+def make_capture_time(value: float, evader: tuple[float, float], evader_speed: float,
+                      size: float, capture_range: float, tau: float, robots: RobotTable,
+                      rays: int = 32) -> CaptureTime:
+    """A CaptureTime utility over the robot table's positions and speeds."""
+    return CaptureTime(float(value), (float(evader[0]), float(evader[1])),
+                       float(evader_speed), float(size), float(capture_range), float(tau),
+                       int(rays), robots.pos, robots.speed)
+
+
+@register("capture_time")
+def _parse_capture_time(spec: dict[str, Any], robots: RobotTable, where: str) -> Utility:
+    reject_unknown(spec, {"kind", "value", "evader", "evader_speed", "size", "capture_range",
+                          "tau", "rays"}, where)
+    v = as_float(need(spec, "value", where), f"{where}.value", minimum=0.0)
+    size = positive_field(spec, "size", where)
+    ex, ey = as_point(need(spec, "evader", where), f"{where}.evader")
+    if not (0.0 <= ex <= size and 0.0 <= ey <= size):
+        raise ProblemError(f"{where}.evader", f"must lie in the workspace [0, {size}]^2")
+    ve = as_float(need(spec, "evader_speed", where), f"{where}.evader_speed", minimum=0.0)
+    rc = as_float(need(spec, "capture_range", where), f"{where}.capture_range", minimum=0.0)
+    tau = positive_field(spec, "tau", where)
+    rays = as_int(need(spec, "rays", where), f"{where}.rays", minimum=MIN_RAYS)
+    return make_capture_time(v, (ex, ey), ve, size, rc, tau, robots, rays)
+
+
 def make_capture(value: float, evader: tuple[float, float], evader_speed: float, size: float,
                  robots: RobotTable, rays: int = 32) -> Capture:
     """A Capture utility over the robot table's positions and speeds."""
@@ -280,11 +388,19 @@ def _refs(view: DefenderView) -> list[int]:
 
 
 def _utilities(view: DefenderView, cfg: ScenarioCfg, table: RobotTable) -> list[Utility]:
+    """One utility per seen target: `tasks.capture_utility` "time" (`CaptureTime`, the
+    default) or "safe_region" (`Capture`, the submodular mean over escape rays)."""
     out: list[Utility] = []
     for tp in view.target_pos:
         e = np.clip(tp, 0.0, view.size)
         v = capture_value(e, view.resources, view.target_speed, cfg.tasks.horizon)
-        out.append(make_capture(v, tuple(e), view.target_speed, view.size, table, CAPTURE_RAYS))
+        if cfg.tasks.capture_utility == "safe_region":
+            out.append(make_capture(v, tuple(e), view.target_speed, view.size, table,
+                                    CAPTURE_RAYS))
+        else:
+            out.append(make_capture_time(v, tuple(e), view.target_speed, view.size,
+                                         cfg.ranges.capture, cfg.tasks.horizon, table,
+                                         CAPTURE_RAYS))
     return out
 
 
@@ -298,7 +414,7 @@ def _goals(view: DefenderView, ref: int, members: np.ndarray, cfg: ScenarioCfg,
     hit = np.flatnonzero(view.target_ids == ref)
     if len(hit):
         e = view.target_pos[hit[0]]
-    elif isinstance(utility, Capture):  # out of sight now: its last known position
+    elif isinstance(utility, (Capture, CaptureTime)):  # out of sight: its last known place
         e = np.asarray(utility.evader)
     else:
         return None

@@ -16,6 +16,8 @@ import numpy as np
 from swarm.config import ScenarioCfg
 from swarm.world import targets as tg
 from swarm.world.kinematics import clip_commands, unicycle_step
+
+CLOSE_MARGIN = 1.0  # a TARGET evades any SWAT within capture range + this, metres
 from swarm.world.resources import (
     ResourceMixture,
     ResourcePool,
@@ -195,7 +197,7 @@ class World:
         h = self.cfg.world.dt / self.cfg.world.physics_hz
         caught: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         taken = 0
-        goal = self._target_goals()
+        goal = self._target_goals(full[:self.n_swat, 0])
         for _ in range(self.cfg.world.physics_hz):
             full[d:] = tg.target_commands(self.pose[d:], goal, self.speed[d:],
                                           self.turn_rate[d:], h)
@@ -207,12 +209,17 @@ class World:
         ids, by, spawned = (np.concatenate(x) for x in zip(*caught))
         return StepEvents(ids, by, spawned, taken, new)
 
-    def _target_goals(self) -> np.ndarray:
-        """(T, 2) steering points for this step (waypoints redrawn or moved as needed)."""
+    def _target_goals(self, swat_v: np.ndarray) -> np.ndarray:
+        """(T, 2) steering points for this step (waypoints redrawn or moved as needed);
+        `swat_v` (S,) the SWATs' speeds this step, which the targets see."""
         pos, size = self.pose[self.n_defenders:, :2], self.cfg.world.size
         self.waypoints = tg.refresh_waypoints(pos, self.waypoints, size, self._rng_tgt)
-        goal, self.waypoints = tg.target_goals(pos, self.waypoints, self.pose[:self.n_swat, :2],
-                                               self.pool.pos, self.cfg.target.sensing, size)
+        r = self.cfg.ranges
+        swats = tg.Swats(self.pose[:self.n_swat, :2], self.pose[:self.n_swat, 2], swat_v)
+        goal, self.waypoints = tg.target_goals(pos, self.waypoints, swats, self.pool.pos,
+                                               self.cfg.target.sensing, size,
+                                               min(r.threat, self.cfg.target.sensing),
+                                               r.capture + CLOSE_MARGIN)
         return goal
 
     def _capture(self, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -2,17 +2,24 @@
 
 A TARGET explores by random waypoints; when it senses an available resource it heads for
 the nearest one by the straight line (the workspace is free, so that is the shortest
-path); it flees the SWATs it senses. The rule that blends the two (see docs/world.md):
+path) and takes it within the take range. It evades only the SWATs that threaten it, not
+every SWAT in sight (docs/world.md, "TARGET behaviour"): a SWAT threatens it when it is
+within the threat radius r (`ranges.threat`, 7.5 m: its sensing) and drives towards it (moving, heading
+within 60 degrees of the target), or when it is closer than `close` (the capture range
+plus a metre) whatever it does. So a standing SWAT is slipped past at a little more than
+capture range, and a resource that no SWAT guards closely is lost. The rule that blends
+pull and evasion:
 
     h = u_res + sum_j k_flee * (1 - d_j / r) * (p - s_j) / d_j
 
-over the SWATs j seen within the target's sensing radius r, with u_res the unit vector to
-the nearest seen resource (zero when none is seen). With no SWAT in sight the target
-drives straight to the resource (or its waypoint); otherwise it drives along h. With
-k_flee = 3, one SWAT closer than 2r/3 outweighs the pull of a resource. Units: metres,
-seconds, radians.
+over the threatening SWATs j, with u_res the unit vector to the nearest seen resource
+(zero when none is seen). With no threat the target drives straight to the resource (or
+its waypoint); otherwise it drives along h. With k_flee = 3, one SWAT closer than 2r/3
+outweighs the pull of a resource. Units: metres, seconds, radians.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -22,6 +29,19 @@ from swarm.world.kinematics import goto
 K_FLEE = 3.0  # weight of the repulsion from one SWAT at zero distance
 WAYPOINT_TOL = 1.0  # a waypoint this close is reached and redrawn, metres
 FLEE_LOOKAHEAD = 2.0  # distance of the steering point along h while fleeing, metres
+
+
+CHASE_COS = 0.5  # a moving SWAT heading within 60 degrees of a target chases it
+MOVING = 0.05  # m/s: a SWAT slower than this stands
+
+
+@dataclass(frozen=True)
+class Swats:
+    """What a target sees of the SWATs: positions (S, 2), headings (S,), speeds (S,)."""
+
+    xy: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
 
 
 BRUTE_PAIRS = 20_000  # below this many point pairs a dense distance matrix beats a k-d tree
@@ -96,20 +116,26 @@ def refresh_waypoints(pos: np.ndarray, waypoints: np.ndarray, size: float,
     return out
 
 
-def repulsion(pos: np.ndarray, swat_xy: np.ndarray, sensing: float) -> np.ndarray:
-    """(T, 2) sum over the SWATs each target senses of k_flee (1 - d/r) (p - s)/d."""
-    t, s, d = pairs_within(pos, swat_xy, np.full(len(pos), sensing))
-    away = (pos[t] - swat_xy[s]) / np.maximum(d, 1e-9)[:, None]
-    w = K_FLEE * (1.0 - d / sensing)
+def repulsion(pos: np.ndarray, swats: Swats, threat: float, close: float) -> np.ndarray:
+    """(T, 2) sum over the SWATs that threaten each target of k_flee (1 - d/r) (p - s)/d:
+    those within `close` metres, and those within `threat` metres that chase it."""
+    t, s, d = pairs_within(pos, swats.xy, np.full(len(pos), max(threat, close)))
+    away = (pos[t] - swats.xy[s]) / np.maximum(d, 1e-9)[:, None]
+    facing = np.cos(swats.heading[s]) * away[:, 0] + np.sin(swats.heading[s]) * away[:, 1]
+    chases = (d <= threat) & (swats.speed[s] > MOVING) & (facing >= CHASE_COS)
+    keep = (d <= close) | chases
+    t, d, away = t[keep], d[keep], away[keep]
+    w = K_FLEE * np.clip(1.0 - d / max(threat, close), 0.0, None)
     rep = np.zeros_like(pos)
     np.add.at(rep, t, w[:, None] * away)
     return rep
 
 
-def target_goals(pos: np.ndarray, waypoints: np.ndarray, swat_xy: np.ndarray,
-                 res_xy: np.ndarray, sensing: float,
-                 size: float) -> tuple[np.ndarray, np.ndarray]:
+def target_goals(pos: np.ndarray, waypoints: np.ndarray, swats: Swats, res_xy: np.ndarray,
+                 sensing: float, size: float, threat: float,
+                 close: float) -> tuple[np.ndarray, np.ndarray]:
     """Steering points (T, 2) for the targets, and their waypoints updated for fleeing.
+    Resources are seen within `sensing` metres; threatening SWATs (`repulsion`) evaded.
 
     A target that flees while exploring moves its waypoint far along its flight, so that
     it does not turn back towards the SWAT once out of sight.
@@ -118,16 +144,16 @@ def target_goals(pos: np.ndarray, waypoints: np.ndarray, swat_xy: np.ndarray,
     sees_res = near >= 0
     res_goal = res_xy[np.maximum(near, 0)] if len(res_xy) else pos
     goal = np.where(sees_res[:, None], res_goal, waypoints)
-    rep = repulsion(pos, swat_xy, sensing)
-    threat = np.hypot(*rep.T) > 0.0
-    if not threat.any():
+    rep = repulsion(pos, swats, threat, close)
+    threatened = np.hypot(*rep.T) > 0.0
+    if not threatened.any():
         return goal, waypoints
     u_res = np.where(sees_res[:, None], (res_goal - pos) / np.maximum(dist, 1e-9)[:, None], 0.0)
     h = u_res + rep
     h_unit = h / np.maximum(np.hypot(*h.T), 1e-9)[:, None]
     flee_goal = np.clip(pos + FLEE_LOOKAHEAD * h_unit, 0.0, size)
-    goal = np.where(threat[:, None], flee_goal, goal)
-    moved = threat & ~sees_res
+    goal = np.where(threatened[:, None], flee_goal, goal)
+    moved = threatened & ~sees_res
     waypoints = waypoints.copy()
     waypoints[moved] = np.clip(pos[moved] + 0.25 * size * h_unit[moved], 0.0, size)
     return goal, waypoints

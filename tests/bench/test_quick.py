@@ -16,16 +16,24 @@ def out(tmp_path_factory):
 def test_static_quick(out, capsys):
     assert main(["bench", "static", "--quick", "--out", str(out)]) == 0
     data = json.loads((out / "static.json").read_text())
-    runs = data["runs"]
-    assert set(runs) == {"ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum"}
+    algos = {"ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum", "idle"}
+    assert len(data["problems"]) == 2  # --quick: the first two snapshots
+    assert set(data["summary"]) == algos
     assert (out / "static.png").stat().st_size > 1000
     assert "| ks2 |" in (out / "static.md").read_text()
-    # longer chains never end below shorter ones when all converge, and cost more messages
-    if runs["ks2"]["converged"] and runs["ks3"]["converged"]:
-        assert runs["ks3"]["utility"] >= runs["ks2"]["utility"] - 1e-9
-    assert runs["ks3"]["messages"] >= runs["ks2"]["messages"]
-    for r in runs.values():
-        assert r["history"] and r["history"][-1]["round"] == r["rounds"]
+    for p in data["problems"]:
+        runs = p["runs"]
+        assert set(runs) == algos
+        # longer chains never end below shorter ones when all converge, and cost more
+        if runs["ks2"]["converged"] and runs["ks3"]["converged"]:
+            assert runs["ks3"]["utility"] >= runs["ks2"]["utility"] - 1e-9
+        assert runs["ks3"]["messages"] >= runs["ks2"]["messages"]
+        assert runs["idle"]["utility"] == 0.0 and runs["idle"]["messages"] == 0  # the floor
+        for algo, r in runs.items():
+            if algo != "idle":
+                assert r["history"] and r["history"][-1]["round"] == r["rounds"]
+    for v in data["summary"].values():  # mean and std over the problems
+        assert v["converged"] <= 2 and v["relative"][0] <= 1.0 + 1e-12
     assert data["command"].startswith("swarm bench static")
 
 

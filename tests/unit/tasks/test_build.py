@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -67,7 +68,9 @@ def test_one_task_per_region_target_and_cluster_with_stable_ids():
     ids = [t.id for t in p.tasks]
     assert ids == (list(range(9)) + [1000 + t for t in view.target_ids.tolist()]
                    + [100 + k for k in range(3)])
-    assert [t.kind for t in p.tasks] == ["explore"] * 9 + ["capture"] * 12 + ["defend"] * 3
+    assert [t.kind for t in p.tasks] == ["explore"] * 9 + ["capture_time"] * 12 + ["defend"] * 3
+    old = replace(CFG, tasks=replace(CFG.tasks, capture_utility="safe_region"))
+    assert [t.kind for t in problem_from_view(view, old).tasks][9:21] == ["capture"] * 12
     assert task_ref(task_id("capture", 301)) == ("capture", 301)
     assert task_ref(task_id("defend", 2)) == ("defend", 2) and task_ref(4) == ("explore", 4)
     assert p.meta == {"step": 7, "time": 7.0}
@@ -96,7 +99,7 @@ def test_capable_sets_are_bounded_and_nearest_first():
         assert "explore" not in kinds
         dt = np.hypot(*(view.target_pos - xy).T)
         want = [j for j in np.argsort(dt, kind="stable")[:t.max_capture] if dt[j] <= t.capture_reach]
-        assert sorted(m - 9 for m in r.tasks if p.tasks[m].kind == "capture") == sorted(want)
+        assert sorted(m - 9 for m in r.tasks if task_ref(p.tasks[m].id)[0] == "capture") == sorted(want)
         dc = np.hypot(*(view.cluster_means - xy).T)
         want = [k for k in np.argsort(dc, kind="stable")[:t.max_defend] if dc[k] <= t.defend_reach]
         assert sorted(m - 21 for m in r.tasks if p.tasks[m].kind == "defend") == sorted(want)

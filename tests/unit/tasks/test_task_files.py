@@ -15,6 +15,9 @@ SPECS = {
                 "half": 16.5, "rate": 0.42, "horizon": 20.0},
     "capture": {"kind": "capture", "value": 1.4, "evader": [50.0, 48.0], "evader_speed": 0.9,
                 "size": 100.0, "rays": 32},
+    "capture_time": {"kind": "capture_time", "value": 1.4, "evader": [50.0, 48.0],
+                     "evader_speed": 0.9, "size": 100.0, "capture_range": 3.0, "tau": 20.0,
+                     "rays": 32},
     "defend": {"kind": "defend", "value": 5.0, "center": [30.0, 70.0], "radius": 6.0,
                "arc": 6.0, "horizon": 20.0},
 }
@@ -53,6 +56,9 @@ def _cases():
     yield "explore", ("set", "rate", -0.1), "rate"
     yield "explore", ("set", "half", 0.0), "half"
     yield "explore", ("set", "weight", "big"), "weight"
+    yield "capture_time", ("set", "evader", [150.0, 10.0]), "evader"
+    yield "capture_time", ("set", "capture_range", -1.0), "capture_range"
+    yield "capture_time", ("set", "tau", 0.0), "tau"
     yield "capture", ("set", "rays", 3.5), "rays"
     yield "capture", ("set", "rays", 2), "rays"
     yield "capture", ("set", "evader", [150.0, 10.0]), "evader"

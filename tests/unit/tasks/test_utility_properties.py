@@ -1,4 +1,5 @@
-"""The scenario utilities: >= 0, zero when empty, monotone and submodular (docs/tasks.md)."""
+"""The scenario utilities: >= 0, zero when empty, monotone; explore, defend and the
+safe-region capture are submodular, the time-to-capture one is not (docs/tasks.md)."""
 from __future__ import annotations
 
 import numpy as np
@@ -13,6 +14,7 @@ from swarm.tasks.capture import (
     disc_exit,
     escape_directions,
     make_capture,
+    make_capture_time,
     safe_extent,
     safe_region_far_point,
 )
@@ -80,6 +82,48 @@ def test_nonnegative_zero_empty_monotone_submodular(ui, data):
     assert min(fa, fb, fai, fbi) >= 0.0
     assert fa <= fb + TOL and fb <= fbi + TOL  # monotone
     assert fai - fa >= fbi - fb - TOL  # diminishing returns
+
+
+@st.composite
+def capture_times(draw):
+    tab = draw(robots())
+    u = make_capture_time(draw(st.floats(0.0, 3.0)), draw(points), draw(st.floats(0.1, 1.5)),
+                          SIZE, draw(st.floats(0.0, 5.0)), draw(st.floats(1.0, 60.0)), tab)
+    return u, len(tab.ids)
+
+
+@settings(max_examples=300, deadline=None)
+@given(capture_times(), st.data())
+def test_capture_time_is_nonnegative_zero_empty_monotone(ui, data):
+    u, n = ui
+    a, b, i = data.draw(nested(n))
+    assert u.value(np.empty(0, dtype=np.int64)) == 0.0
+    fa, fb, fbi = (u.value(x) for x in (a, b, _with(b, i)))
+    assert min(fa, fb, fbi) >= 0.0
+    assert fa <= fb + TOL and fb <= fbi + TOL  # monotone
+    assert fbi <= u.v + TOL  # at most the value of a capture now
+
+
+def test_capture_time_rewards_enclosure_more_than_the_sum_of_its_parts():
+    """Two pursuers on opposite sides enclose the target: together they are worth more
+    than the two alone added up (complementarity; the safe-region utility is submodular and
+    cannot say this)."""
+    e = (50.0, 50.0)
+    pos = np.array([[50.0, 40.0], [50.0, 60.0]])
+    u = make_capture_time(1.0, e, 0.9, SIZE, 3.0, 20.0, table(pos, np.ones(2)))
+    one, other, both = (u.value(np.array(m)) for m in ([0], [1], [0, 1]))
+    assert both > one + other + 0.1
+    assert u.time_to_capture(np.array([0, 1])) < 0.5 * u.time_to_capture(np.array([0]))
+    s = make_capture(1.0, e, 0.9, SIZE, table(pos, np.ones(2)), 32)
+    assert s.value(np.array([0, 1])) <= s.value(np.array([0])) + s.value(np.array([1]))
+
+
+def test_capture_time_is_zero_seconds_within_capture_range_and_inf_without_speed():
+    pos = np.array([[52.0, 50.0], [70.0, 50.0]])
+    u = make_capture_time(1.5, (50.0, 50.0), 0.9, SIZE, 3.0, 20.0,
+                          table(pos, np.array([1.0, 0.8])))
+    assert u.time_to_capture(np.array([0])) == 0.0 and u.value(np.array([0])) == 1.5
+    assert u.time_to_capture(np.array([1])) == np.inf and u.value(np.array([1])) == 0.0
 
 
 @settings(max_examples=100, deadline=None)

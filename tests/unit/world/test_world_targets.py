@@ -20,15 +20,32 @@ def lone_target(seed: int = 0) -> World:
     return w
 
 
-def test_target_flees_a_swat_it_sees() -> None:
+def test_target_flees_a_swat_that_chases_it() -> None:
     w = lone_target()
-    w.pose[0] = [56.0, 50.0, np.pi]  # 6 m ahead, in the way of its waypoint
-    gaps = [6.0]
+    w.pose[0] = [56.0, 50.0, np.pi]  # 6 m ahead, in the way of its waypoint, facing it
     for _ in range(8):
+        w.step(np.array([[1.0, 0.0], [0.0, 0.0]]))  # the SWAT drives at it at 1 m/s
+    assert w.pose[2, 0] < 50.0  # it turned back west
+    assert w.captures == 0  # 0.9 m/s against 1 m/s: 8 s do not close 3 m
+
+
+def test_target_passes_a_standing_swat_it_does_not_come_close_to() -> None:
+    w = lone_target()
+    w.pose[0] = [60.0, 55.0, np.pi]  # standing 5 m beside the target's way east
+    for _ in range(9):  # before the resources that appear draw it off its way
         w.step(np.zeros((2, 2)))
-        gaps.append(float(np.hypot(*(w.pose[2, :2] - w.pose[0, :2]))))
-    assert all(b >= a - 1e-9 for a, b in itertools.pairwise(gaps))
-    assert gaps[-1] > gaps[0] + 3.0 and w.captures == 0
+    assert w.captures == 0 and w.pose[2, 0] > 58.0 and abs(w.pose[2, 1] - 50.0) < 1e-6
+    np.testing.assert_array_equal(w.waypoints, [[90.0, 50.0]])  # it did not flee
+
+
+def test_target_turns_from_a_standing_swat_in_its_way() -> None:
+    w = lone_target()
+    w.pose[0] = [56.0, 50.0, np.pi]  # standing right in its way
+    closest = np.inf
+    for _ in range(20):
+        w.step(np.zeros((2, 2)))
+        closest = min(closest, float(np.hypot(*(w.pose[2, :2] - w.pose[0, :2]))))
+    assert w.captures == 0 and closest > 3.0
 
 
 def test_target_heads_for_a_seen_resource_and_takes_it() -> None:
@@ -44,20 +61,48 @@ def test_target_heads_for_a_seen_resource_and_takes_it() -> None:
     assert all(b <= a + 1e-9 for a, b in itertools.pairwise(gaps))
 
 
+def swats(xy: list[list[float]], heading: list[float] | None = None,
+          speed: list[float] | None = None) -> tg.Swats:
+    n = len(xy)
+    return tg.Swats(np.array(xy, dtype=float).reshape(-1, 2),
+                    np.array(heading if heading is not None else [0.0] * n, dtype=float),
+                    np.array(speed if speed is not None else [0.0] * n, dtype=float))
+
+
+def goals(pos: np.ndarray, sw: tg.Swats, res: np.ndarray) -> np.ndarray:
+    return tg.target_goals(pos, pos.copy(), sw, res, 7.5, 100.0, 7.5, 4.0)[0]
+
+
 def test_target_ignores_a_resource_out_of_sensing_range() -> None:
     pos = np.array([[50.0, 50.0]])
-    goal, _ = tg.target_goals(pos, np.array([[90.0, 50.0]]), np.empty((0, 2)),
-                              np.array([[50.0, 60.0]]), 7.5, 100.0)
+    goal, _ = tg.target_goals(pos, np.array([[90.0, 50.0]]), swats([]),
+                              np.array([[50.0, 60.0]]), 7.5, 100.0, 7.5, 4.0)
     np.testing.assert_array_equal(goal, [[90.0, 50.0]])
 
 
-def test_close_swat_outweighs_the_resource() -> None:
+def test_a_swat_closer_than_capture_range_plus_a_margin_outweighs_the_resource() -> None:
     pos = np.array([[50.0, 50.0]])
     res = np.array([[55.0, 50.0]])
-    goal, _ = tg.target_goals(pos, pos.copy(), np.array([[52.0, 50.0]]), res, 7.5, 100.0)
+    goal = goals(pos, swats([[52.0, 50.0]]), res)  # standing, 2 m away: too close
     assert goal[0, 0] < 50.0  # flees west, away from the SWAT between it and the resource
-    goal, _ = tg.target_goals(pos, pos.copy(), np.array([[50.0, 57.0]]), res, 7.5, 100.0)
-    assert goal[0, 0] > 50.0 and goal[0, 1] < 50.0  # far SWAT: still goes, veering away
+
+
+def test_a_standing_swat_out_of_capture_reach_is_no_threat() -> None:
+    """Only SWATs that threaten a target make it evade (paper section II.B): one standing
+    5 m away, or one 5 m away driving the other way, does not turn it from a resource."""
+    pos = np.array([[50.0, 50.0]])
+    res = np.array([[55.0, 50.0]])
+    for sw in (swats([[50.0, 55.0]]), swats([[50.0, 55.0]], [np.pi / 2], [1.0])):
+        np.testing.assert_array_equal(goals(pos, sw, res), res)
+
+
+def test_a_swat_that_chases_within_the_threat_radius_is_evaded() -> None:
+    pos = np.array([[50.0, 50.0]])
+    res = np.array([[55.0, 50.0]])
+    goal = goals(pos, swats([[50.0, 55.0]], [-np.pi / 2], [1.0]), res)  # drives south at it
+    assert goal[0, 0] > 50.0 and goal[0, 1] < 50.0  # still goes, veering away
+    far = goals(pos, swats([[50.0, 58.0]], [-np.pi / 2], [1.0]), res)  # 8 m: beyond 7.5 m
+    np.testing.assert_array_equal(far, res)
 
 
 def test_boundary_poses_enter_from_the_border() -> None:
