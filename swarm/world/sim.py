@@ -18,6 +18,7 @@ from swarm.world import targets as tg
 from swarm.world.kinematics import clip_commands, unicycle_step
 
 CLOSE_MARGIN = 1.0  # a TARGET evades any SWAT within capture range + this, metres
+ENTRY_CANDIDATES = 8  # a respawned TARGET enters at the best of this many boundary points
 from swarm.world.resources import (
     ResourceMixture,
     ResourcePool,
@@ -232,7 +233,8 @@ class World:
         if len(hit) == 0:
             return _NONE, _NONE, _NONE
         old = self.target_ids[hit].copy()
-        poses, wps = tg.boundary_poses(len(hit), self.cfg.world.size, self._rng_tgt)
+        poses, wps = tg.entry_poses(len(hit), self.cfg.world.size, self._rng_tgt,
+                                    self.pose[:self.n_swat, :2], ENTRY_CANDIDATES)
         new = np.arange(self.next_target_id, self.next_target_id + len(hit), dtype=np.int64)
         self.next_target_id += len(hit)
         self.pose[d + hit], self.waypoints[hit], self.target_ids[hit] = poses, wps, new

@@ -106,6 +106,18 @@ def boundary_poses(n: int, size: float,
     return np.stack([x, y, heading], axis=1), waypoints
 
 
+def entry_poses(n: int, size: float, rng: np.random.Generator, swat_xy: np.ndarray,
+                candidates: int) -> tuple[np.ndarray, np.ndarray]:
+    """Like `boundary_poses`, but each target picks, among `candidates` uniform boundary
+    points, the one farthest from every SWAT: an intruder enters where nobody guards."""
+    if candidates <= 1 or len(swat_xy) == 0:
+        return boundary_poses(n, size, rng)
+    poses, wps = boundary_poses(n * candidates, size, rng)
+    gap = _dense(poses[:, :2], swat_xy).min(axis=1).reshape(n, candidates)
+    pick = np.argmax(gap, axis=1) + candidates * np.arange(n)
+    return poses[pick], wps[pick]
+
+
 def refresh_waypoints(pos: np.ndarray, waypoints: np.ndarray, size: float,
                       rng: np.random.Generator) -> np.ndarray:
     """Waypoints with those reached (within WAYPOINT_TOL) redrawn uniformly in the workspace."""

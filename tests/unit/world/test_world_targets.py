@@ -105,6 +105,19 @@ def test_a_swat_that_chases_within_the_threat_radius_is_evaded() -> None:
     np.testing.assert_array_equal(far, res)
 
 
+def test_a_respawned_target_enters_where_no_swat_guards() -> None:
+    rng = np.random.default_rng(4)
+    swat = np.array([[0.0, 50.0], [50.0, 0.0], [100.0, 50.0]])  # three walls guarded
+    poses, wps = tg.entry_poses(20, 100.0, rng, swat, 8)
+    assert poses.shape == (20, 3) and wps.shape == (20, 2)
+    assert np.isclose(np.minimum.reduce([poses[:, 0], poses[:, 1], 100 - poses[:, 0],
+                                         100 - poses[:, 1]]), 0.0).all()  # on the border
+    gap = np.hypot(*(poses[:, None, :2] - swat[None]).transpose(2, 0, 1)).min(axis=1)
+    plain, _ = tg.boundary_poses(20, 100.0, np.random.default_rng(4))
+    plain_gap = np.hypot(*(plain[:, None, :2] - swat[None]).transpose(2, 0, 1)).min(axis=1)
+    assert gap.mean() > plain_gap.mean() + 10.0 and gap.min() > 15.0
+
+
 def test_boundary_poses_enter_from_the_border() -> None:
     poses, wps = tg.boundary_poses(200, 100.0, np.random.default_rng(0))
     x, y = poses[:, 0], poses[:, 1]
