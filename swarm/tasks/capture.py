@@ -12,9 +12,12 @@ The evader's safe region is the intersection of its pursuers' discs with the wor
     c = u . (p - e)
 
 (the positive root of |t u|^2 = lam^2 |e + t u - p|^2 in its cancellation-free
-form), and the workspace at t_ws(u). The utility (docs/tasks.md) is the facility-location
-form  f(C) = value * mean_u max_{i in C} (1 - min(t_i, t_ws) / t_ws), hence monotone and
-submodular; a pursuer not faster than the evader covers nothing. Metres, seconds.
+form), and the workspace at t_ws(u). Two utilities are built on it (docs/tasks.md):
+`CaptureTime` (the default), value * exp(-T(C) / tau) with T(C) the time the evader needs
+to reach the farthest point of its safe region, monotone but not submodular; and
+`Capture`, the facility-location form f(C) = value * mean_u max_{i in C} (1 - min(t_i,
+t_ws) / t_ws), monotone and submodular. A pursuer not faster than the evader bounds
+nothing. Metres, seconds.
 """
 from __future__ import annotations
 
@@ -275,9 +278,8 @@ class CaptureTime:
             with np.errstate(divide="ignore", invalid="ignore"):
                 front = pos + (self.capture_range / gap)[:, None] * (e - pos)
             t = disc_exit(e, self.evader_speed, front, self.speed[todo], self._dirs)
-            caught = (gap <= self.capture_range) & np.isfinite(
-                pursuer_ratio(self.speed[todo], self.evader_speed))
-            t[caught] = 0.0
+            t[gap <= self.capture_range] = 0.0  # within capture range: caught now
+
             self._exit[todo] = t
             self._known[todo] = True
         return self._exit[m]
