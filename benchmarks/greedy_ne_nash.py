@@ -26,7 +26,7 @@ def main() -> int:
             for algo in ("greedy_ne", "ks2"):
                 r = solve(p, algo, rounds=20, seed=seed)
                 print(f"({seed},{step}) {start:8s} {algo:9s} rounds {r.rounds:2d} "
-                      f"converged {str(r.converged):5s} nash {str(is_kss(p, r.assignment, ones)):5s} "
+                      f"converged {r.converged!s:5s} nash {is_kss(p, r.assignment, ones)!s:5s} "
                       f"utility {r.utility:.4f} messages {r.messages} wall {r.wall_s:.2f} s")
     return 0
 
