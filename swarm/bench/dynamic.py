@@ -174,6 +174,14 @@ def run_dynamic(algos: Sequence[str], seeds: Sequence[int], steps: int | None, j
                        "target": cfg.target.count},
             "seeds": list(seeds), "steps": steps or cfg.world.steps, "summary": summary,
             "episodes": eps}
+    write_dynamic(data, out_dir)
+    return data
+
+
+def write_dynamic(data: dict[str, Any], out_dir: Path) -> None:
+    """dynamic.json, .md (the table) and .png (the bars) from a dynamic run's data (also
+    after episodes of several runs were put together, each method's from one run)."""
+    summary = data["summary"]
     base = summary.get("greedy_ne", {}).get("utility", {}).get("mean")
     rows = []
     for a, s in summary.items():
@@ -183,7 +191,6 @@ def run_dynamic(algos: Sequence[str], seeds: Sequence[int], steps: int | None, j
     table = markdown_table(["algo", "utility (mean ± std)", "vs GreedyNE", "score", "captures",
                             "taken", "coordination s"], rows)
     write_outputs("dynamic", data, table, out_dir, _bars(summary, "dynamic scenes"))
-    return data
 
 
 def run_novel(algos: Sequence[str], seeds: Sequence[int], steps: int | None, jobs: int,
