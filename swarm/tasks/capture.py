@@ -61,6 +61,16 @@ def apollonius_disc(p: np.ndarray, v_p: float, e: np.ndarray,
     return (e - lam * lam * p) / k, lam * float(np.hypot(*(p - e))) / k
 
 
+def live_rays(evader: tuple[float, float], rays: int,
+              size: float) -> tuple[np.ndarray, np.ndarray]:
+    """(directions (n, 2), workspace exit distances (n,)) of the `rays` sampled escape
+    directions, less those that point straight out of the workspace (they do not count)."""
+    dirs = escape_directions(rays)
+    t_ws = workspace_exit(np.asarray(evader, dtype=float), dirs, size)
+    live = t_ws > _EPS
+    return dirs[live], t_ws[live]
+
+
 def pursuer_ratio(speed: np.ndarray, v_e: float) -> np.ndarray:
     """(P,) lam = v_e / v_p, NaN where the pursuer is not strictly faster (or unknown)."""
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -186,13 +196,10 @@ class Capture:
     _t_ws: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        e = np.asarray(self.evader, dtype=float)
-        dirs = escape_directions(self.rays)
-        t_ws = workspace_exit(e, dirs, self.size)
-        live = t_ws > _EPS  # rays that point straight out of the workspace do not count
-        object.__setattr__(self, "_dirs", dirs[live])
-        object.__setattr__(self, "_t_ws", t_ws[live])
-        object.__setattr__(self, "_cover", np.zeros((len(self.pos), int(live.sum()))))
+        dirs, t_ws = live_rays(self.evader, self.rays, self.size)
+        object.__setattr__(self, "_dirs", dirs)
+        object.__setattr__(self, "_t_ws", t_ws)
+        object.__setattr__(self, "_cover", np.zeros((len(self.pos), len(dirs))))
         object.__setattr__(self, "_known", np.zeros(len(self.pos), dtype=bool))
 
     def cover(self, members: np.ndarray) -> np.ndarray:
@@ -256,13 +263,10 @@ class CaptureTime:
     _t_ws: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        e = np.asarray(self.evader, dtype=float)
-        dirs = escape_directions(self.rays)
-        t_ws = workspace_exit(e, dirs, self.size)
-        live = t_ws > _EPS  # rays that point straight out of the workspace do not count
-        object.__setattr__(self, "_dirs", dirs[live])
-        object.__setattr__(self, "_t_ws", t_ws[live])
-        object.__setattr__(self, "_exit", np.full((len(self.pos), int(live.sum())), np.inf))
+        dirs, t_ws = live_rays(self.evader, self.rays, self.size)
+        object.__setattr__(self, "_dirs", dirs)
+        object.__setattr__(self, "_t_ws", t_ws)
+        object.__setattr__(self, "_exit", np.full((len(self.pos), len(dirs)), np.inf))
         object.__setattr__(self, "_known", np.zeros(len(self.pos), dtype=bool))
 
     def exits(self, members: np.ndarray) -> np.ndarray:
@@ -279,7 +283,6 @@ class CaptureTime:
                 front = pos + (self.capture_range / gap)[:, None] * (e - pos)
             t = disc_exit(e, self.evader_speed, front, self.speed[todo], self._dirs)
             t[gap <= self.capture_range] = 0.0  # within capture range: caught now
-
             self._exit[todo] = t
             self._known[todo] = True
         return self._exit[m]

@@ -4,7 +4,6 @@ the wall-clock fields; a bad or unreachable scheduler ends with one line, not a 
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
 import sys
 import time
@@ -20,6 +19,7 @@ from swarm.bench import dynamic
 from swarm.cli import main
 from swarm.config import load_scenario
 from swarm.errors import SwarmError
+from tests.integration.procs import free_port
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -107,11 +107,6 @@ def test_scheduler_and_jobs_exclude_each_other(capsys: pytest.CaptureFixture[str
     assert "not allowed with argument" in capsys.readouterr().err
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
 
 def _swarm(*argv: str, cwd: Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "swarm.cli", *argv], cwd=cwd, check=False,
@@ -119,7 +114,7 @@ def _swarm(*argv: str, cwd: Path) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.mark.parametrize("address,says", [
-    (f"tcp://127.0.0.1:{_free_port()}", "cannot reach the Dask scheduler at tcp://127.0.0.1:"),
+    (f"tcp://127.0.0.1:{free_port()}", "cannot reach the Dask scheduler at tcp://127.0.0.1:"),
     ("tcp://127.0.0.1:notaport", "bad Dask scheduler address"),
 ])
 def test_bad_scheduler_is_one_line(tmp_path: Path, address: str, says: str) -> None:

@@ -13,7 +13,6 @@ import os
 import queue
 import re
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -25,6 +24,7 @@ import pytest
 
 from swarm.config import load_scenario
 from swarm.episode import run_episode
+from tests.integration.procs import free_port, group_alive
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
@@ -35,20 +35,6 @@ ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 NUMBER = r"-?\d+(?:\.\d+)?"
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _group_alive(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def _kill_group(pgid: int) -> None:
@@ -163,9 +149,9 @@ def child_pids(out: str) -> list[int]:
 
 def assert_gone(pids: list[int], timeout: float = 10.0) -> None:
     end = time.monotonic() + timeout
-    while any(_group_alive(p) for p in pids) and time.monotonic() < end:
+    while any(group_alive(p) for p in pids) and time.monotonic() < end:
         time.sleep(0.1)
-    left = [p for p in pids if _group_alive(p)]
+    left = [p for p in pids if group_alive(p)]
     for p in left:
         _kill_group(p)
     assert not left, f"process groups left running: {left}"

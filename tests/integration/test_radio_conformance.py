@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 import os
-import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -25,8 +24,9 @@ import pytest
 from swarm.protocol import keys
 from swarm.protocol.codec import encode
 from swarm.protocol.messages import CoalitionPacket, Point, WorldInfo
-from swarm.transport.base import Radio
+from swarm.transport.base import Envelope, Radio
 from swarm.transport.memory import MemoryNetwork
+from tests.integration.procs import free_port
 
 RUN = "conf"
 RANGE = 20.0  # metres; also the cell side
@@ -95,11 +95,6 @@ class MemoryFabric(Fabric):
         pass
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
 
 class ZenohFabric(Fabric):
     polls = True
@@ -141,24 +136,24 @@ class ZenohFabric(Fabric):
         self.router.close()
 
 
-def gather(fabric: Fabric, radio: Radio, n: int) -> list[CoalitionPacket]:
-    """The packets `radio` receives, polling until `n` packets or the deadline."""
-    out = [e.payload for e in radio.receive()]
+def envelopes(fabric: Fabric, radio: Radio, n: int) -> list[Envelope]:
+    """What `radio` receives, polling until `n` envelopes or the deadline."""
+    out = radio.receive()
     end = time.monotonic() + DEADLINE
     while fabric.polls and len(out) < n and time.monotonic() < end:
         time.sleep(0.005)
-        out += [e.payload for e in radio.receive()]
+        out += radio.receive()
     return out
+
+
+def gather(fabric: Fabric, radio: Radio, n: int) -> list[CoalitionPacket]:
+    """The packets `radio` receives (`envelopes`)."""
+    return [e.payload for e in envelopes(fabric, radio, n)]
 
 
 def senders(fabric: Fabric, radio: Radio, n: int) -> list[int]:
-    """Who sent what `radio` receives (`Envelope.sender`), polling as `gather`."""
-    out = [e.sender for e in radio.receive()]
-    end = time.monotonic() + DEADLINE
-    while fabric.polls and len(out) < n and time.monotonic() < end:
-        time.sleep(0.005)
-        out += [e.sender for e in radio.receive()]
-    return out
+    """Who sent what `radio` receives (`Envelope.sender`)."""
+    return [e.sender for e in envelopes(fabric, radio, n)]
 
 
 def _threads() -> set[str]:

@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -20,6 +19,7 @@ import pytest
 
 from swarm.config import load_scenario
 from swarm.episode import run_episode
+from tests.integration.procs import free_port, group_alive
 
 SWARM = [sys.executable, "-m", "swarm.cli"]
 RERUN = Path(sys.executable).parent / "rerun"
@@ -27,18 +27,6 @@ ROBOTS = 12  # default scenario scaled: 7 SWAT + 1 SCOUT agents, 4 TARGET simula
 AGENTS = 8
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _group_alive(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 class Up:
@@ -69,7 +57,7 @@ class Up:
         return json.loads(out.strip().splitlines()[-1])
 
     def kill(self) -> None:
-        if _group_alive(self.proc.pid):
+        if group_alive(self.proc.pid):
             os.killpg(self.proc.pid, signal.SIGKILL)
         if self.proc.poll() is None:
             self.proc.wait(timeout=10)
@@ -85,9 +73,9 @@ def up(tmp_path: Path) -> Iterator[list[Up]]:
 
 def _assert_nothing_left(run: Up) -> None:
     end = time.monotonic() + 10
-    while _group_alive(run.proc.pid) and time.monotonic() < end:
+    while group_alive(run.proc.pid) and time.monotonic() < end:
         time.sleep(0.1)
-    assert not _group_alive(run.proc.pid), "swarm up left processes behind"
+    assert not group_alive(run.proc.pid), "swarm up left processes behind"
 
 
 @pytest.mark.timeout(300)
