@@ -16,6 +16,7 @@ from swarm.model.team import TeamUtility
 from swarm.protocol.coalition import Delta
 
 EMPTY: Delta = ()
+_UNTOUCHED: dict[int, frozenset[int]] = {}  # `GainEvaluator.after` of the empty delta
 
 
 def assignment_key(assign: np.ndarray) -> int:
@@ -53,9 +54,11 @@ class GainEvaluator:
         else:
             self._derive(parent)
         self.rho = sum(self._values) / team.m
-        self._fs_memo: dict[tuple[int, frozenset[int]], float] = {}
         self._memo: dict[Delta, float] = {}
         self._task_memo: dict[tuple[int, frozenset[int], frozenset[int]], float] = {}
+        self._after: dict[Delta, dict[int, frozenset[int]]] = {}
+        self._solo: dict[tuple[int, int, bool], float] = {}
+        self._joins: dict[int, dict[int, float]] = {}
 
     def _derive(self, parent: GainEvaluator) -> None:
         """Coalitions and task values from a parent base, redoing only the changed tasks."""
@@ -106,35 +109,57 @@ class GainEvaluator:
         return g
 
 
-    def task_change(self, delta: Delta, m: int, robot: int, add: bool) -> float:
-        """Change of f_m / M when `robot` joins (add) or leaves task m after `delta`."""
+    def after(self, delta: Delta) -> dict[int, frozenset[int]]:
+        """The members, once `delta` is applied, of each task that it touches (memoised:
+        a chain broadcast to a robot's neighbours is extended by each of them)."""
+        got = self._after.get(delta)
+        if got is not None:
+            return got
         base = self.base_list
-        coal = self.coalitions[m]
-        touched = [(r, t) for r, t in delta if t == m or base[r] == m]
-        if touched:
-            members = set(coal)
-            for r, t in touched:
-                if t == m:
-                    members.add(r)
-                else:
-                    members.discard(r)
-            before = self._f(m, frozenset(members))
-            if add:
-                members.add(robot)
-            else:
-                members.discard(robot)
-            after = self._f(m, frozenset(members))
-        else:
-            before = self._values[m]
-            after = self._f(m, coal | {robot} if add else coal - {robot})
-        return (after - before) / self.team.m
+        coalitions = self.coalitions
+        work: dict[int, set[int]] = {}
+        for r, t in delta:
+            if t != IDLE:
+                members = work.get(t)
+                if members is None:
+                    members = work[t] = set(coalitions[t])
+                members.add(r)
+            old = base[r]
+            if old != IDLE and old != t:
+                members = work.get(old)
+                if members is None:
+                    members = work[old] = set(coalitions[old])
+                members.discard(r)
+        got = self._after[delta] = {m: frozenset(c) for m, c in work.items()}
+        return got
+
+    def joins(self, robot: int, options: tuple[int, ...]) -> dict[int, float]:
+        """Change of f_m / M when `robot` joins task m of its options as it stands in the
+        base (what joining m adds on any chain that leaves m alone); memoised per robot."""
+        got = self._joins.get(robot)
+        if got is None:
+            got = self._joins[robot] = {
+                m: self.task_change(_UNTOUCHED, m, robot, True) for m in options if m != IDLE}
+        return got
+
+    def task_change(self, after: dict[int, frozenset[int]], m: int, robot: int,
+                    add: bool) -> float:
+        """Change of f_m / M when `robot` joins (add) or leaves task m, on top of a delta
+        whose touched tasks' members are `after` (see `after`)."""
+        members = after.get(m)
+        if members is None:  # a task the delta leaves alone: the same on every chain
+            key = (m, robot, add)
+            got = self._solo.get(key)
+            if got is None:
+                coal = self.coalitions[m]
+                changed = coal | {robot} if add else coal - {robot}
+                got = self._solo[key] = (self._f(m, changed) - self._values[m]) / self.team.m
+            return got
+        changed = members | {robot} if add else members - {robot}
+        return (self._f(m, changed) - self._f(m, members)) / self.team.m
 
     def _f(self, m: int, members: frozenset[int]) -> float:
-        key = (m, members)
-        v = self._fs_memo.get(key)
-        if v is None:
-            v = self._fs_memo[key] = self.team.f(m, tuple(sorted(members)))
-        return v
+        return self.team.f_set(m, members)
 
 
 class BaseCache:

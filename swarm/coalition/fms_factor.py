@@ -34,10 +34,19 @@ class TaskFactor:
         self.utility = utility
         self.exact = len(self.scope) <= exact_scope
         self.evaluations = 0
+        self._memo: dict[tuple[int, ...], float] = {}
 
     def _f(self, members: np.ndarray) -> float:
+        """f_m(members); `evaluations` counts the calls (the factor's work), a memo keeps
+        the values, since the prefixes of one round mostly recur in the next."""
         self.evaluations += 1
-        return float(self.utility.value(np.sort(members))) if len(members) else 0.0
+        if not len(members):
+            return 0.0
+        key = tuple(sorted(members.tolist()))
+        v = self._memo.get(key)
+        if v is None:
+            v = self._memo[key] = float(self.utility.value(np.array(key, dtype=np.int64)))
+        return v
 
     def messages(self, delta: np.ndarray) -> np.ndarray:
         """r_i for every robot of the scope, given each one's delta (same order)."""

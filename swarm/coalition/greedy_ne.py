@@ -45,6 +45,19 @@ Move = tuple[int, int, int]  # (robot, old task, new task)
 Entry = tuple[int, int, int, int]  # (robot, old task, new task, round it takes effect)
 
 
+def _share(team: TeamUtility, m: int, before: tuple[int, ...], after: tuple[int, ...]) -> float:
+    """Task m's share of a switch's rise of rho: the change of f_m, over M. A switch's rise
+    is the share of the task it leaves plus that of the task it joins (0.0 for idle), and
+    robots and arbiters compute both, and add them, the same way: a rise is compared with
+    rises computed elsewhere (EPS, the floor, a split switch's two shares), and on the same
+    coalitions they must agree bit for bit. Else two options of equal value (e.g. two tasks
+    on which a robot's partner adds nothing) compare one rounding apart, the arbiter
+    refuses an exact copy's best response for falling short of its floor, and the robot
+    asks for it again forever. IEEE addition commutes, so two shares added in either order
+    give the same rise."""
+    return (team.f(m, after) - team.f(m, before)) / team.m
+
+
 # ------------------------------------------------------------------ records
 
 @dataclass(frozen=True)
@@ -421,8 +434,8 @@ class Arbiter:
 
     def _rises(self, m: int, robot: int, joins: bool) -> tuple[float, float]:
         """The least and the largest rise of rho that `robot` joining (leaving) task m
-        brings, over the coalitions m may have: members[m] with any subset of the open
-        switches applied."""
+        brings (task m's `_share`), over the coalitions m may have: members[m] with any
+        subset of the open switches applied."""
         bases = [self.members[m]]
         for other, _seq, other_joins in self.opens[m]:
             more = []
@@ -431,11 +444,10 @@ class Arbiter:
                 _apply(b, other, other_joins)
                 more.append(b)
             bases += more
-        f = self.team.f
         rises = []
         for base in bases:
             after = base | {robot} if joins else base - {robot}
-            rises.append((f(m, tuple(sorted(after))) - f(m, tuple(sorted(base)))) / self.team.m)
+            rises.append(_share(self.team, m, tuple(sorted(base)), tuple(sorted(after))))
         return min(rises), max(rises)
 
 
@@ -487,6 +499,7 @@ class GreedyNeRobot:
                         if plan.parts.get(index) else None)
         self._pending: _Pending | None = None
         self._move: tuple[int, int] | None = None  # (round it takes effect, new task)
+        self._asked = 0  # the round of our last request
         self._seen: set[tuple[int, int]] = set()
         self.owned = any(index in who for who in plan.owned.values())
 
@@ -496,27 +509,32 @@ class GreedyNeRobot:
 
     @property
     def busy(self) -> bool:
-        """Anything left to do: an open request, a switch to take, an arbiter's work."""
+        """Anything left to do: an open request, a switch to take, an arbiter's work, or a
+        rise found this round. A robot that is its own request's arbiter can be asked and
+        refused within one round without a message on air; it asks again next round, so
+        the round is not quiet (converged must mean that no asking robot found a rise)."""
         return (self._pending is not None or self._move is not None
+                or self._asked == self.round
                 or (self.arbiter is not None and self.arbiter.busy))
 
     # ------------------------------------------------------------ best response
     def gains(self) -> list[tuple[int, float]]:
-        """(option, rise of rho on this robot's view) for every option but its own task."""
-        cur, f = self.own_task, self.team.f
+        """(option, rise of rho on this robot's view) for every option but its own task:
+        the two tasks' `_share`s, added as an arbiter adds them."""
+        cur = self.own_task
         leave = 0.0
         if cur != IDLE:
             members = self._coalition(cur)
-            leave = f(cur, tuple(r for r in members if r != self.i)) - f(cur, members)
+            leave = _share(self.team, cur, members, tuple(r for r in members if r != self.i))
         out = []
         for m in self.options:
             if m == cur:
                 continue
-            g = leave
+            join = 0.0
             if m != IDLE:
                 members = self._coalition(m)
-                g += f(m, tuple(sorted(members + (self.i,)))) - f(m, members)
-            out.append((m, g / self.team.m))
+                join = _share(self.team, m, members, tuple(sorted(members + (self.i,))))
+            out.append((m, leave + join))
         return out
 
     def best_response(self) -> tuple[int, float]:
@@ -607,6 +625,7 @@ class GreedyNeRobot:
         floor = max((g for m, g in self.gains() if m != target and m not in held
                      and not (m == IDLE and len(dests) == 1)), default=-np.inf)
         self.requests += 1
+        self._asked = self.round
         self._pending = _Pending(self.requests, old, target, exec_round, dests, gain, floor)
         self._request(dests[0], out)
 
@@ -654,10 +673,10 @@ class GreedyNeRobot:
                 p.asked_hi = True
                 self._request(hi, out)
             return
-        shares = [p.shares.get(lo), p.shares.get(hi)]
-        ok = all(s is not None for s in shares)
-        if ok:
-            rise = float(sum(s for s in shares if s is not None))
+        s_lo, s_hi = p.shares.get(lo), p.shares.get(hi)
+        ok = s_lo is not None and s_hi is not None
+        if s_lo is not None and s_hi is not None:
+            rise = s_lo + s_hi  # as our gain was: leave + join, and addition commutes
             ok = rise > EPS and rise >= self._floor(p.old, p.new)
         for dest in p.dests:
             if p.shares.get(dest) is not None:

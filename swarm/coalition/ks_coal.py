@@ -18,6 +18,7 @@ keeps the K-serial guarantee is written in docs/ks_coal.md.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from collections import deque
 from typing import Any
 
@@ -41,7 +42,9 @@ class KsCoalRobot:
     `budget` > 0 bounds the received chains it extends per round (the paper's "selected
     message"): the rest wait in a first-in first-out queue, so a round's work is bounded;
     nothing is dropped, so the search is still complete when the queue drains, and the
-    robot is not idle before. (A gain-ordered queue gave the same utility after 20 rounds
+    robot is not idle before. A chain state (delta, switches left) that this robot has
+    already extended on its present best is skipped when it comes up again, without
+    spending the budget: extending it again would add nothing. (A gain-ordered queue gave the same utility after 20 rounds
     on the default snapshot and cost 25-45% more time, so FIFO it is.)
     """
 
@@ -62,7 +65,11 @@ class KsCoalRobot:
         self.bases = bases or BaseCache(team)
         self.refresh = refresh
         self.budget = budget
-        self.queue: deque[tuple[Delta, int, float]] = deque()
+        # received chains waiting, as [packet's chains, index of the next one]: a packet
+        # is queued whole and read lazily, since a new best empties the queue and most
+        # queued chains are never taken
+        self.queue: deque[list[Any]] = deque()
+        self.extended: set[tuple[Delta, int]] = set()
         self.round = 0
         self.changes = 0  # how often the best changed (own improvement or adoption)
         self.improvements = 0  # how often this robot's own chains improved the best
@@ -81,7 +88,7 @@ class KsCoalRobot:
         self.announce = True
         self.pending: list[tuple[Delta, int, float]] = []
         self.queue = deque()
-        self.queued: set[tuple[Delta, int]] = set()
+        self.extended = set()
         self._reroot()
 
     def _reroot(self) -> None:
@@ -96,30 +103,42 @@ class KsCoalRobot:
         keep the best resulting assignment (eq. 8), queue the chains that may still grow.
 
         Leaving our current task costs the same whichever task we switch to, so it is
-        computed once; a dominated chain state is skipped before its gain is computed."""
+        computed once; joining a task the delta leaves alone gains the same on every chain
+        (`GainEvaluator.joins`); a dominated chain state is skipped before its gain is
+        computed. Deltas are sorted by robot with one entry each (`_well_formed`), so ours
+        is spliced in at its place."""
         left = remaining - 1
         seen = self.seen
         ev = self.evaluator
         i = self.i
-        cur = ev.base_list[i]
-        rest = []
-        for r, t in delta:
+        base_task = ev.base_list[i]
+        cur = base_task
+        rest = delta
+        for pos, (r, t) in enumerate(delta):
             if r == i:
                 cur = t
-            else:
-                rest.append((r, t))
-        leave = ev.task_change(delta, cur, i, False) if cur != IDLE else 0.0
-        base_task = ev.base_list[i]
+                rest = delta[:pos] + delta[pos + 1:]
+                break
+        pos = bisect_left(rest, (i, IDLE - 1))
+        lo, hi = rest[:pos], rest[pos:]
+        after = ev.after(delta)
+        leave = ev.task_change(after, cur, i, False) if cur != IDLE else 0.0
+        joins = ev.joins(i, self.options)
         for m in self.options:
             if m == cur:
                 d2, g2 = delta, gain
                 if seen.get(d2, -1) >= left:
                     continue
             else:
-                d2 = tuple(sorted(rest + [(i, m)])) if m != base_task else tuple(rest)
+                d2 = lo + ((i, m),) + hi if m != base_task else rest
                 if seen.get(d2, -1) >= left:
                     continue
-                g2 = gain + leave + (ev.task_change(delta, m, i, True) if m != IDLE else 0.0)
+                if m == IDLE:
+                    g2 = gain + leave + 0.0
+                elif m in after:
+                    g2 = gain + leave + ev.task_change(after, m, i, True)
+                else:
+                    g2 = gain + leave + joins[m]
             seen[d2] = left
             if g2 > self.cand_gain:
                 self.cand, self.cand_gain = d2, g2
@@ -147,17 +166,16 @@ class KsCoalRobot:
             if pkt.key != self.key:
                 self.stale += len(pkt.chains)
                 continue
+            if self.budget:
+                self._enqueue(pkt.chains)
+                continue
             for chain in pkt.chains:
-                if not self._well_formed(chain):
-                    self.rejected += 1
-                elif self.budget:
-                    self._enqueue(chain)
-                else:
+                if self._well_formed(chain):
                     self._extend(*chain)
-        for _ in range(min(self.budget, len(self.queue))):
-            chain = self.queue.popleft()
-            self.queued.discard(chain[:2])
-            self._extend(*chain)
+                else:
+                    self.rejected += 1
+        if self.budget:
+            self._take(self.budget)
         while self.cand_gain > EPS:
             new = apply(self.cand, self.best)
             key = assignment_key(new)
@@ -177,26 +195,56 @@ class KsCoalRobot:
             self.announce = True
         return self._emit()
 
-    def _enqueue(self, chain: tuple[Delta, int, float]) -> None:
-        """Queue a chain unless the same one (delta and switches left) already waits: the
-        queue then holds distinct chain states only, so it stays bounded and drains."""
-        state = (chain[0], chain[1])
-        if state not in self.queued:
-            self.queued.add(state)
-            self.queue.append(chain)
+    def _enqueue(self, chains: Any) -> None:
+        """Queue a packet's chains (a tuple of chains; anything else is dropped and counted)."""
+        if type(chains) is not tuple:
+            self.rejected += 1
+        elif chains:
+            self.queue.append([chains, 0])
+
+    def _take(self, budget: int) -> None:
+        """Extend up to `budget` queued chains, first in first out. A chain is checked when
+        it is taken (a malformed one is dropped, counted, and spends the budget); one whose
+        state this robot already extended on its present best is skipped for free."""
+        queue, extended = self.queue, self.extended
+        while budget > 0 and queue:
+            head = queue[0]
+            chains, pos = head
+            chain = chains[pos]
+            if pos + 1 < len(chains):
+                head[1] = pos + 1
+            else:
+                queue.popleft()
+            if not self._well_formed(chain):
+                self.rejected += 1
+                budget -= 1
+                continue
+            state = (chain[0], chain[1])
+            if state in extended:
+                continue
+            extended.add(state)
+            budget -= 1
+            self._extend(*chain)
 
     def _well_formed(self, chain: Any) -> bool:
-        """A received chain names real robots on options they have, a sane budget and a
-        finite gain; anything else is dropped and counted (never a crash)."""
+        """A received chain names real robots on options they have, in robot order and
+        each once (as `_extend` builds them), with a sane budget and a finite gain;
+        anything else is dropped and counted (never a crash)."""
         try:
             delta, remaining, gain = chain
-            if not (isinstance(remaining, int) and 0 < remaining <= MAX_CHAIN
-                    and isinstance(gain, float) and math.isfinite(gain)):
+            if not (type(remaining) is int and 0 < remaining <= MAX_CHAIN
+                    and type(gain) is float and math.isfinite(gain)):
                 return False
-            cap = self.problem.capable
-            n, m = self.problem.n_robots, self.problem.n_tasks
-            return all(isinstance(r, int) and isinstance(t, int) and 0 <= r < n
-                       and IDLE <= t < m and bool(cap[r, t]) for r, t in delta)
+            switches = self.problem.switches
+            last = -1
+            for pair in delta:
+                if pair not in switches:  # (an unhashable pair raises TypeError)
+                    return False
+                r, t = pair
+                if type(r) is not int or type(t) is not int or r <= last:
+                    return False  # (1.0 == 1 in the set); robots sorted, each once
+                last = r
+            return type(delta) is tuple
         except (TypeError, ValueError):
             return False
 

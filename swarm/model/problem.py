@@ -120,6 +120,11 @@ class CoalitionProblem:
             cap[i, list(r.tasks)] = True
         return cap
 
+    @cached_property
+    def switches(self) -> frozenset[tuple[int, int]]:
+        """Every (robot, task) pair a switch may name: a capable task or idle."""
+        return frozenset((i, m) for i in range(self.n_robots) for m in self.options(i))
+
 
 def build_problem(robots: list[Robot], tasks: list[Task], table: RobotTable,
                   edges: list[tuple[int, int]] | None, initial: np.ndarray | None = None,

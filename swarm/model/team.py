@@ -18,6 +18,7 @@ class TeamUtility:
         self.m = max(problem.n_tasks, 1)
         self._fs = [t.utility for t in problem.tasks]
         self._cache: dict[tuple[int, tuple[int, ...]], float] = {}
+        self._set_cache: dict[tuple[int, frozenset[int]], float] = {}
         self.evaluations = 0
 
     def f(self, m: int, members: tuple[int, ...]) -> float:
@@ -28,6 +29,14 @@ class TeamUtility:
             self.evaluations += 1
             v = float(self._fs[m].value(np.asarray(members, dtype=np.int64)))
             self._cache[key] = v
+        return v
+
+    def f_set(self, m: int, members: frozenset[int]) -> float:
+        """f_m(C) for a frozenset of robot indices (memoised apart: no sort on a hit)."""
+        key = (m, members)
+        v = self._set_cache.get(key)
+        if v is None:
+            v = self._set_cache[key] = self.f(m, tuple(sorted(members)))
         return v
 
     def coalitions(self, assign: np.ndarray) -> list[tuple[int, ...]]:

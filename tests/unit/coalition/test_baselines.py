@@ -176,6 +176,53 @@ def test_greedy_ne_switch_between_two_arbiters():
         assert _nash(problem, res.assignment)
 
 
+def _tied(task: int, value: float, cap: float, weight: float,
+          other: dict[str, object]) -> CoalitionProblem:
+    """Two robots (complete graph). Robot 0 is capable of `task` only (0 or 1) and starts
+    there; robot 1 is capable of tasks 0, 1 and 2 and starts on task 2 (utility `other`).
+    Tasks 0 and 1 are the same capped sum, robot 0 weighs 0 in it, so for robot 1 joining
+    either pays the same, and per task the two are held by different arbiters."""
+    tied = {"kind": "weighted_cap", "value": value, "cap": cap, "w": {"0": 0.0, "1": weight}}
+    return problem_from_json({
+        "format": "coalition-problem/1",
+        "robots": [{"id": 0, "tasks": [task]}, {"id": 1, "tasks": [0, 1, 2]}],
+        "tasks": [{"id": 0, "utility": tied}, {"id": 1, "utility": tied},
+                  {"id": 2, "utility": other}],
+        "initial": {"0": task, "1": 2}})
+
+
+TIED = {  # the two examples hypothesis found, and rho at the end (robot 1 joins a tie)
+    "own arbiter": (_tied(1, 3.5, 2.0, 1.25, {"kind": "size_table", "table": [0.0, 1.5]}),
+                    3.5 * 1.25 / 2.0 / 3),
+    "split": (_tied(0, 1.0, 1.0, 1.0, {"kind": "probabilistic", "value": 1.5,
+                                        "p": {"0": 0.0, "1": 0.5}}), 1.0 / 3),
+}
+
+
+@pytest.mark.parametrize("variant", VARIANTS, ids=str)
+@pytest.mark.parametrize("case", sorted(TIED))
+def test_greedy_ne_a_best_response_tied_with_an_option_held_elsewhere(variant, case):
+    """Found by hypothesis (task mode). Robot 1's best response, task 0, ties with task 1,
+    held by another arbiter, which is therefore its floor. The robot used to add the two
+    tasks' changes of f before dividing by M, the arbiters after, so the rise came out one
+    rounding below the floor and the switch was refused on an exact copy. "own arbiter"
+    (robot 1 holds tasks 0 and 2): refused in the very round it asked, nothing on air, and
+    the run said converged after 1 round, not Nash-stable. "split" (task 0 is robot 0's):
+    the two shares fell short of the floor, asked again and again for all 2000 rounds."""
+    problem, rho = TIED[case]
+    team = TeamUtility(problem)
+    robot = GreedyNeRobot(1, problem, team, problem.initial,
+                          Plan(problem, Topology(problem.neighbors), variant["mode"]))
+    gains = dict(robot.gains())
+    assert gains[0] == gains[1]  # the tie: robot 1's floor is its best rise
+    res = run_greedy_ne(problem, rounds=2000, **variant)
+    assert res.converged and res.consensus
+    assert res.extra["switches"] == 1 and res.rounds <= 10
+    assert _nash(problem, res.assignment)
+    assert res.utility == pytest.approx(rho)
+    assert res.utility == pytest.approx(team.rho(problem.initial) + gains[0])
+
+
 @pytest.mark.parametrize("mode", MODES)
 def test_greedy_ne_copies_keep_the_newest_news_of_a_robot(mode):
     """Found by a stress run (then shrunk): robot 6 (chain 6-0-11-2-12) switches twice in a

@@ -624,19 +624,37 @@ def test_refresh_with_budget_is_refused():
         run_ks_coal(problem, np.full(5, 3), rounds=50, budget=2, refresh=5)
 
 
-def test_budget_queue_holds_distinct_chains_only():
+def test_budget_extends_each_chain_state_once_per_best(monkeypatch):
+    """Under a budget a chain state (delta, switches left) received twice on one best is
+    extended once: the second copy is skipped without spending the budget, and the robots
+    still converge with drained queues."""
     problem = _flat_two_tasks(5)
     team = TeamUtility(problem)
     net = MemoryNetwork(problem.neighbors)
+    extended: list[tuple[int, int, Any, int]] = []
+    original = KsCoalRobot._extend
+
+    def recording(self: KsCoalRobot, delta: Any, remaining: int, gain: float) -> None:
+        if delta or remaining != self.k:  # not the robot's own root
+            extended.append((self.i, self.key, delta, remaining))
+        original(self, delta, remaining, gain)
+
+    monkeypatch.setattr(KsCoalRobot, "_extend", recording)
     robots = [KsCoalRobot(i, problem, team, 3, problem.initial, 0, None, 2) for i in range(5)]
-    for _ in range(30):
+    duplicates_offered = 0
+    for _ in range(200):
         for i, rb in enumerate(robots):
-            pkt = rb.step(net.inbox(i))
+            inbox = net.inbox(i)
+            for env in inbox:  # every packet arrives twice
+                if isinstance(env.payload, KsPacket) and env.payload.chains:
+                    duplicates_offered += len(env.payload.chains)
+            pkt = rb.step(inbox + inbox)
             if pkt is not None:
                 net.broadcast(i, pkt, message_count(pkt))
-            states = [c[:2] for c in rb.queue]
-            assert len(states) == len(set(states)) == len(rb.queued)
         net.advance()
+    assert duplicates_offered > 0 and extended
+    assert len(extended) == len(set(extended))
+    assert all(rb.idle for rb in robots) and len({rb.key for rb in robots}) == 1
 
 
 def test_every_packet_says_something_under_budget():
