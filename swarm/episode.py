@@ -109,8 +109,9 @@ class InProcess:
     """Every defender in this process: `algo` over the in-memory network at a trigger,
     each robot's motion strategy from the executed assignment."""
 
-    def __init__(self, cfg: ScenarioCfg, algo: str, seed: int, k: int | None = None) -> None:
-        self.cfg, self.algo, self.seed, self.k = cfg, algo, seed, k
+    def __init__(self, cfg: ScenarioCfg, algo: str, seed: int, k: int | None = None,
+                 model: str | None = None) -> None:
+        self.cfg, self.algo, self.seed, self.k, self.model = cfg, algo, seed, k, model
 
     def live(self, step: int) -> np.ndarray | None:
         return None
@@ -123,7 +124,7 @@ class InProcess:
                    team: TeamUtility) -> Coordination:
         out = solve(problem, self.algo, k=self.k, rounds=self.cfg.coordination.rounds,
                     seed=trigger_seed(self.seed, step), team=team,
-                    budget=self.cfg.coordination.chains_per_round)
+                    budget=self.cfg.coordination.chains_per_round, model=self.model)
         return Coordination(out.assignment, out.messages, out.packets, out.rounds,
                             out.converged, out.wall_s)
 
@@ -240,10 +241,12 @@ def run_episode(cfg: ScenarioCfg, algo: str, seed: int, steps: int | None = None
                 k: int | None = None,
                 on_problem: Callable[[int, CoalitionProblem], None] | None = None,
                 on_step: Callable[[int], None] | None = None,
-                on_assign: Callable[[int, dict[int, int]], None] | None = None) -> EpisodeResult:
-    """Run one in-process episode; same (cfg, algo, seed, steps, k), same result.
-    `on_assign(step, tasks)` sees what every defender executes (robot id -> task id)."""
-    return Episode(cfg, seed, InProcess(cfg, algo, seed, k), algo=algo, steps=steps,
+                on_assign: Callable[[int, dict[int, int]], None] | None = None,
+                model: str | None = None) -> EpisodeResult:
+    """Run one in-process episode; same (cfg, algo, seed, steps, k, model), same result.
+    `on_assign(step, tasks)` sees what every defender executes (robot id -> task id);
+    `model` is the NAC family's network file (default: the shipped one)."""
+    return Episode(cfg, seed, InProcess(cfg, algo, seed, k, model), algo=algo, steps=steps,
                    on_problem=on_problem, on_assign=on_assign, on_step=on_step).run()
 
 

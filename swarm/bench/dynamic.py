@@ -35,24 +35,24 @@ WORKER_WAIT_S = 60.0  # for a first worker to join it
 # first unpickles `_job`, and keeps that code until it restarts, whatever the files say later.
 CODE = source_digest()
 
-Job = tuple[ScenarioCfg, str, int, int]
+Job = tuple[ScenarioCfg, str, int, int, str | None]  # (case, algo, seed, steps, NAC model)
 Episodes = dict[str, dict[str, list[dict[str, Any]]]]
 
 
 def _job(args: Job) -> dict[str, Any]:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    cfg, algo, seed, steps = args
-    return run_episode(cfg, algo, seed, steps=steps).as_dict()
+    cfg, algo, seed, steps, model = args
+    return run_episode(cfg, algo, seed, steps=steps, model=model).as_dict()
 
 
 def run_episodes(cfgs: Sequence[ScenarioCfg], algos: Sequence[str], seeds: Sequence[int],
                  steps: int | None, jobs: int, scheduler: str | None = None,
-                 cluster: dict[str, Any] | None = None) -> Episodes:
+                 cluster: dict[str, Any] | None = None, model: str | None = None) -> Episodes:
     """{scenario: {algo: [episode dicts by seed]}}, episodes spread over `jobs` local processes,
     or, given `scheduler` (a Dask address, tcp://HOST:8786), one task per (case, algo, seed) on
     that cluster's workers (`jobs` is then unused); `cluster`, if given, receives
     `cluster_facts` of the workers. The same episodes either way, but for `WALL_CLOCK`."""
-    work = [(cfg, algo, seed, steps or cfg.world.steps)
+    work = [(cfg, algo, seed, steps or cfg.world.steps, model)
             for cfg in cfgs for algo in algos for seed in seeds]
     bar = progress(len(work), "episodes")
     try:
@@ -67,7 +67,7 @@ def run_episodes(cfgs: Sequence[ScenarioCfg], algos: Sequence[str], seeds: Seque
         if bar is not None:
             bar.close()
     out: Episodes = {}
-    for (cfg, algo, _, _), ep in zip(work, done):
+    for (cfg, algo, _, _, _), ep in zip(work, done):
         out.setdefault(cfg.name, {}).setdefault(algo, []).append(ep)
     return out
 
@@ -161,12 +161,12 @@ def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
 
 def run_dynamic(algos: Sequence[str], seeds: Sequence[int], steps: int | None, jobs: int,
                 quick: bool = False, out_dir: Path = Path("results"),
-                scheduler: str | None = None) -> dict[str, Any]:
+                scheduler: str | None = None, model: str | None = None) -> dict[str, Any]:
     cfg = load_scenario("default")
     if quick:
         cfg = cfg.scaled(24)
     cluster: dict[str, Any] = {}
-    eps = run_episodes([cfg], algos, seeds, steps, jobs, scheduler, cluster)[cfg.name]
+    eps = run_episodes([cfg], algos, seeds, steps, jobs, scheduler, cluster, model)[cfg.name]
     summary = {a: summarise(e) for a, e in eps.items()}
     data = {"kind": "dynamic", "machine": machine(), **_where(cluster),
             "scenario": cfg.name,
@@ -195,13 +195,13 @@ def write_dynamic(data: dict[str, Any], out_dir: Path) -> None:
 
 def run_novel(algos: Sequence[str], seeds: Sequence[int], steps: int | None, jobs: int,
               quick: bool = False, out_dir: Path = Path("results"),
-              scheduler: str | None = None) -> dict[str, Any]:
+              scheduler: str | None = None, model: str | None = None) -> dict[str, Any]:
     cases = [load_scenario(f"case{i}") for i in range(1, 5)]
     if quick:
         cases = [c.with_counts(max(4, c.swat.count // 10), 2, max(2, c.target.count // 10))
                  for c in cases]
     cluster: dict[str, Any] = {}
-    eps = run_episodes(cases, algos, seeds, steps, jobs, scheduler, cluster)
+    eps = run_episodes(cases, algos, seeds, steps, jobs, scheduler, cluster, model)
     summary = {case: {a: summarise(e) for a, e in by_algo.items()} for case, by_algo in eps.items()}
     data = {"kind": "novel", "machine": machine(), **_where(cluster), "seeds": list(seeds),
             "steps": steps or cases[0].world.steps,

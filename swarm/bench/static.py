@@ -64,7 +64,7 @@ def run_static(algos: Sequence[str], rounds: int, budget: int, quick: bool = Fal
                problem_file: str | None = None,
                snapshots: Sequence[tuple[int, int]] = SNAPSHOTS,
                out_dir: Path = Path("results"), start: str = "idle",
-               command: str = "") -> dict[str, Any]:
+               command: str = "", model: str | None = None) -> dict[str, Any]:
     """Every algorithm on every fixed problem with the same round budget; per method the
     mean and std over the problems of utility (and of utility over the best method's on
     the same problem), messages, packets, rounds and wall time, and the curves."""
@@ -75,7 +75,7 @@ def run_static(algos: Sequence[str], rounds: int, budget: int, quick: bool = Fal
         runs: dict[str, Any] = {}
         for algo in algos:
             res = solve(problem, algo, rounds=rounds, seed=int(meta.get("seed", 0)),
-                        budget=budget)
+                        budget=budget, model=model)
             runs[algo] = {"utility": res.utility, "converged": res.converged,
                           "consensus": res.consensus, "rounds": res.rounds,
                           "messages": res.messages, "packets": res.packets,

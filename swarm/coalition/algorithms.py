@@ -5,6 +5,7 @@ Baselines: docs/baselines.md; KS-COAL: docs/ks_coal.md.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -19,25 +20,30 @@ from swarm.model.team import TeamUtility
 from swarm.transport.memory import MemoryNetwork
 
 KS_FAMILY = ("ks", "ks1", "ks2", "ks3", "ks4", "random_k")  # what agent processes run (`swarm up`)
+# NAC (docs/nac.md): KS-COAL with the network's k_i and nu_0; NACK its k_i from the previous
+# solution; NACInit its nu_0 with random k_i; HGAN the network's nu_0 as it is, no KS-COAL
+NAC_FAMILY = ("nac", "nack", "nacinit", "hgan")
 ALGORITHMS = ("ks", "ks1", "ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum",
-              "exact", "idle")
+              "exact", "idle") + NAC_FAMILY
 # max-sum's message damping as `solve` runs it: its best of 0, 0.5, 0.9 (docs/baselines.md)
 FMS_DAMPING = 0.5
 # the learned methods of the paper (section V.B); not in ALGORITHMS, so the CLI rejects them
-LEARNED = ("nac", "nack", "nacinit", "hgan", "rl")
+LEARNED = ("rl",)
 
 
 def solve(problem: CoalitionProblem, algo: str, *, k: int | None = None, rounds: int = 200,
           seed: int = 0, initial: np.ndarray | None = None, team: TeamUtility | None = None,
-          network: MemoryNetwork | None = None, refresh: int = 0, budget: int = 0) -> SolveResult:
+          network: MemoryNetwork | None = None, refresh: int = 0, budget: int = 0,
+          model: str | Path | None = None) -> SolveResult:
     """Run `algo` on `problem`; the one entry point of the CLI, sim and benches.
 
     `k`, `refresh` and `budget` (chains extended per robot and round, 0: all) concern the KS
     family only; `seed` draws Random-K's budgets and
-    FastMaxSum's tie-breaking preferences; max-sum ignores `initial`.
+    FastMaxSum's tie-breaking preferences; max-sum ignores `initial`. `model` is the NAC
+    family's network file (default: the shipped one).
     """
     if algo in LEARNED:
-        raise SwarmError(f"algorithm {algo!r} is not implemented yet: needs the NAC issue")
+        raise SwarmError(f"algorithm {algo!r} is not implemented yet")
     if algo not in ALGORITHMS:
         raise SwarmError(f"unknown algorithm {algo!r} (known: {', '.join(ALGORITHMS)})")
     if k is not None and k < 1:
@@ -54,6 +60,42 @@ def solve(problem: CoalitionProblem, algo: str, *, k: int | None = None, rounds:
         return run_greedy_ne(problem, rounds, initial, network, team)
     if algo == "fast_max_sum":
         return run_fast_max_sum(problem, rounds, seed, network, team, damping=FMS_DAMPING)
+    if algo in NAC_FAMILY:
+        return _nac(problem, algo, k, rounds, seed, initial, team, network, refresh, budget,
+                    model)
     ks = chain_budgets(problem, algo, k, seed)
     return run_ks_coal(problem, ks, rounds, initial, network, team, refresh, algo=algo,
                        budget=budget)
+
+
+def _nac(problem: CoalitionProblem, algo: str, k: int | None, rounds: int, seed: int,
+         initial: np.ndarray | None, team: TeamUtility, network: MemoryNetwork | None,
+         refresh: int, budget: int, model: str | Path | None) -> SolveResult:
+    """The NAC family: the network's plan (k_i, nu_0), then KS-COAL from it (HGAN: none)."""
+    from swarm.nac.infer import load_model, plan
+
+    t0 = time.perf_counter()
+    try:
+        net = load_model(model)
+    except (OSError, ValueError, KeyError) as e:
+        raise SwarmError(f"cannot load the NAC model: {e}") from None
+    k_net, nu0 = plan(problem, net, team)
+    think = time.perf_counter() - t0
+    if algo == "hgan":
+        res = SolveResult("hgan", nu0, team.rho(nu0), 0, 0, 0, True, True, think)
+    else:
+        ks = k_net if algo in ("nac", "nack") else chain_budgets(problem, "random_k", k, seed)
+        if k is not None and algo != "nacinit":
+            ks = np.full(problem.n_robots, k, dtype=np.int64)  # --k overrides the network
+        start = nu0 if algo in ("nac", "nacinit") else initial
+        res = run_ks_coal(problem, ks, rounds, start, network, team, refresh, algo=algo,
+                          budget=budget)
+        res.wall_s += think
+        k_net = ks
+    ids = [r.id for r in problem.robots]
+    res.extra["k"] = {str(i): int(v) for i, v in zip(ids, k_net)}
+    start_ids = problem.assignment_to_ids(nu0 if algo != "nack" else
+                                          (problem.initial if initial is None else initial))
+    res.extra["initial"] = {str(i): int(t) for i, t in start_ids.items()}
+    res.extra["inference_s"] = think
+    return res

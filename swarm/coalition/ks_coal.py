@@ -75,6 +75,8 @@ class KsCoalRobot:
         self.improvements = 0  # how often this robot's own chains improved the best
         self.stale = 0  # received chains dropped because they were built on another best
         self.rejected = 0  # received bests dropped as invalid
+        # robot -> switches of it in the improvements this robot found (NAC's J*)
+        self.raised: dict[int, int] = {}
         self._adopt(np.asarray(initial, dtype=np.int64).copy(), None)
 
     # ------------------------------------------------------------ state
@@ -187,6 +189,8 @@ class KsCoalRobot:
                 break
             self.improvements += 1
             self.changes += 1
+            for r, _ in self.cand:  # the robots whose switches made this improvement
+                self.raised[r] = self.raised.get(r, 0) + 1
             self._adopt(new, key)
         if self.refresh and self.round - self.rooted_round >= self.refresh:
             # the chains just extended for our neighbours (pending) are kept: only our

@@ -109,7 +109,13 @@ def _result(algo: str, problem: CoalitionProblem, robots: list[KsCoalRobot], tea
             net: MemoryNetwork, rounds: int, converged: bool, wall: float,
             history: list[dict[str, float]]) -> SolveResult:
     assign = executed(robots)
+    raised = np.zeros(problem.n_robots, dtype=np.int64)
+    for rb in robots:
+        for r, n in rb.raised.items():
+            raised[r] += n
     extra = {"stale_chains": sum(rb.stale for rb in robots),
+             # per robot, its switches that were part of an improvement of the best (J*)
+             "raising_switches": raised.tolist(),
              "rejected": sum(rb.rejected for rb in robots),
              "dropped_packets": net.counters.dropped,
              "k": [rb.k for rb in robots] if len({rb.k for rb in robots}) > 1 else

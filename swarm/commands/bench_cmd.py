@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from swarm.bench.harness import NON_LEARNED
-from swarm.commands.common import nonneg, positive
+from swarm.commands.common import MODEL_HELP, nonneg, positive
 from swarm.commands.sim_cmd import parse_seeds
 from swarm.errors import SwarmError
 
@@ -59,6 +59,7 @@ def register(sub: Any) -> dict[str, Any]:
         p.add_argument("--algos", type=_algos, default=list(NON_LEARNED))
         p.add_argument("--quick", action="store_true", help="reduced size (the test suite's)")
         p.add_argument("--out", default="results", help="output folder")
+        p.add_argument("--model", default=None, help=MODEL_HELP)
         if kind == "static":
             p.add_argument("--rounds", type=positive, default=20)
             p.add_argument("--per-round", "--budget", dest="budget", metavar="B", type=nonneg,
@@ -118,14 +119,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.bench == "static":
         snaps = args.snapshots or (static.SNAPSHOTS[:2] if args.quick else static.SNAPSHOTS)
         data = static.run_static(args.algos, args.rounds, args.budget, args.quick, args.problem,
-                                 snaps, out, args.start, command)
+                                 snaps, out, args.start, command, args.model)
     else:
         seeds = args.seeds if args.seeds is not None else ([0, 1] if args.quick else
                                                             list(range(10)))
         steps = args.steps or (20 if args.quick else None)
         run = dynamic.run_dynamic if args.bench == "dynamic" else dynamic.run_novel
         jobs = args.jobs or os.cpu_count() or 1
-        data = run(args.algos, seeds, steps, jobs, args.quick, out, args.scheduler)
+        data = run(args.algos, seeds, steps, jobs, args.quick, out, args.scheduler, args.model)
     data["command"] = command
     js = out / f"{args.bench}.json"
     js.write_text(json.dumps(data, indent=1) + "\n")

@@ -24,6 +24,7 @@ def at_least(minimum: int) -> Callable[[str], int]:
 
 positive = at_least(1)
 nonneg = at_least(0)
+MODEL_HELP = "the NAC family's model file (default: the one shipped in the package)"
 
 
 def format_totals(d: dict[str, Any]) -> str:

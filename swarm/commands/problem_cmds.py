@@ -7,7 +7,7 @@ from collections import Counter
 from typing import Any
 
 from swarm.coalition.algorithms import ALGORITHMS, solve
-from swarm.commands.common import nonneg, positive
+from swarm.commands.common import MODEL_HELP, nonneg, positive
 from swarm.config import load_scenario, scenario_names
 from swarm.errors import SwarmError
 from swarm.model.problem import IDLE, CoalitionProblem
@@ -27,6 +27,7 @@ def register(sub: Any) -> dict[str, Any]:
                    help="KS-COAL: received chains a robot extends per round, first in first "
                         "out (0 = all)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--model", default=None, help=MODEL_HELP)
     c = sub.add_parser("check", help="validate a coalition-problem file and summarise it")
     c.add_argument("file")
     s = sub.add_parser("scenarios", help="list the shipped scenarios")
@@ -37,7 +38,7 @@ def register(sub: Any) -> dict[str, Any]:
 def cmd_solve(args: argparse.Namespace) -> int:
     problem = load_problem(args.file)
     res = solve(problem, args.algo, k=args.k, rounds=args.rounds, seed=args.seed,
-                budget=args.budget)
+                budget=args.budget, model=args.model)
     out = res.to_json(problem)
     if args.json:
         print(json.dumps(out))

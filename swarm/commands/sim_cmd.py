@@ -8,7 +8,7 @@ from collections.abc import Callable
 from typing import Any
 
 from swarm.coalition.algorithms import ALGORITHMS
-from swarm.commands.common import format_totals, nonneg, positive, print_episode
+from swarm.commands.common import MODEL_HELP, format_totals, nonneg, positive, print_episode
 from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import EpisodeResult, run_episode, snapshot_problem
 from swarm.errors import SwarmError
@@ -56,6 +56,7 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--robots", type=positive, default=None,
                    help="scale the scenario's team mix to this many robots in all")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--model", default=None, help=MODEL_HELP)
     s = sub.add_parser("snapshot", help="write the coalition problem of a simulation step")
     s.add_argument("--scenario", default="default")
     s.add_argument("--seed", type=nonneg, default=0)
@@ -88,7 +89,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     results: list[EpisodeResult] = []
     for seed in args.seeds:
         bar = _progress(steps, f"{cfg.name} seed {seed}")
-        res = run_episode(cfg, args.algo, seed, steps=steps, k=args.k,
+        res = run_episode(cfg, args.algo, seed, steps=steps, k=args.k, model=args.model,
                           on_step=None if bar is None else _ticker(bar))
         if bar:
             bar.close()

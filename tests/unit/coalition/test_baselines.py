@@ -372,7 +372,7 @@ def test_registry_names():
 
 @pytest.mark.parametrize("algo", LEARNED)
 def test_learned_algorithms_are_a_clear_error(algo):
-    with pytest.raises(SwarmError, match="not implemented yet: needs the NAC issue"):
+    with pytest.raises(SwarmError, match="not implemented yet"):
         solve(trap_problem(), algo)
 
 

@@ -1,0 +1,99 @@
+"""`swarm nac data|train|eval`: NAC's training data, training and held-out metrics
+(docs/nac.md). Training needs the `nac` extra (torch, torch-geometric); nothing else does."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+from pathlib import Path
+from typing import Any
+
+from swarm.commands.common import positive
+from swarm.commands.sim_cmd import parse_seeds
+from swarm.errors import SwarmError
+
+NAC_EXTRA = 'swarm nac train needs the nac extra: pip install -e ".[nac]"'
+
+
+def register(sub: Any) -> dict[str, Any]:
+    n = sub.add_parser("nac", help="NAC: training data, training, evaluation")
+    kinds = n.add_subparsers(dest="nac", metavar="STEP", required=True)
+    d = kinds.add_parser("data", help="labelled snapshots of random-K episodes")
+    d.add_argument("--scenario", default="default")
+    d.add_argument("--episodes", type=positive, default=None,
+                   help="episodes with seeds 0..E-1 (or give --seeds)")
+    d.add_argument("--seeds", type=parse_seeds, default=None)
+    d.add_argument("--steps", type=positive, default=None)
+    d.add_argument("--jobs", type=positive, default=None,
+                   help=f"worker processes (default: one per CPU, {os.cpu_count() or 1} here)")
+    d.add_argument("--quick", action="store_true", help="the scenario scaled down (tests)")
+    d.add_argument("--out", required=True, help="output folder")
+    t = kinds.add_parser("train", help="train HGAN-K and HGAN-Init on a data folder")
+    t.add_argument("data", help="a folder `swarm nac data` wrote")
+    t.add_argument("-o", "--output", required=True, help="the model file (.npz)")
+    t.add_argument("--epochs", type=positive, default=60)
+    t.add_argument("--patience", type=positive, default=8,
+                   help="epochs without a better validation loss before stopping")
+    t.add_argument("--hidden", type=positive, default=32)
+    t.add_argument("--heads", type=positive, default=2)
+    t.add_argument("--batch", type=positive, default=16, help="graphs per batch")
+    t.add_argument("--lr", type=float, default=3e-3)
+    t.add_argument("--val", type=float, default=0.2, help="share of episode seeds held out")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--threads", type=positive, default=None, help="torch threads")
+    e = kinds.add_parser("eval", help="K and Init metrics of a model on a data folder")
+    e.add_argument("model")
+    e.add_argument("data")
+    e.add_argument("--json", action="store_true")
+    return {"nac": cmd_nac}
+
+
+def cmd_nac(args: argparse.Namespace) -> int:
+    command = "swarm " + " ".join(shlex.quote(a) for a in args.argv)
+    if args.nac == "data":
+        return _data(args, command)
+    if args.nac == "train":
+        try:
+            from swarm.learn import train
+        except ImportError as e:
+            raise SwarmError(f"{NAC_EXTRA} ({e})") from None
+        report = train.train_model(Path(args.data), Path(args.output), epochs=args.epochs,
+                                   patience=args.patience, hidden=args.hidden,
+                                   heads=args.heads, batch=args.batch, lr=args.lr,
+                                   val_share=args.val, seed=args.seed, threads=args.threads,
+                                   command=command)
+        print(f"wrote {args.output} and {report['curve_png']}: "
+              + _metrics_line(report["metrics"]["validation"]))
+        return 0
+    from swarm.learn.evaluate import evaluate
+    from swarm.nac.infer import NacModel
+
+    model = NacModel.load(Path(args.model))
+    metrics = evaluate(model, Path(args.data))
+    print(json.dumps(metrics, indent=1) if args.json else _metrics_line(metrics))
+    return 0
+
+
+def _data(args: argparse.Namespace, command: str) -> int:
+    from swarm.bench.harness import progress
+    from swarm.learn.data import make_data, scenario
+
+    if args.seeds is None and args.episodes is None:
+        raise SwarmError("give --episodes E or --seeds LIST")
+    seeds = args.seeds if args.seeds is not None else list(range(args.episodes))
+    cfg = scenario(args.scenario, args.quick)
+    bar = progress(len(seeds), "episodes")
+    try:
+        meta = make_data(cfg, seeds, args.steps, Path(args.out), args.jobs or os.cpu_count() or 1,
+                         command, bar)
+    finally:
+        if bar is not None:
+            bar.close()
+    print(f"wrote {sum(meta['samples'].values())} samples of {len(seeds)} episodes to {args.out}")
+    return 0
+
+
+def _metrics_line(m: dict[str, Any]) -> str:
+    return (f"K accuracy {m['k_accuracy']:.3f}  K MSE {m['k_mse']:.3f}  "
+            f"Init top-1 {m['init_top1']:.3f}  ({m['samples']} graphs, {m['robots']} robots)")

@@ -1,0 +1,188 @@
+"""`swarm nac train`: HGAN-K and HGAN-Init trained together, supervised (paper section III.C).
+
+- Split by episode seed: the last `val_share` of the data folder's seeds (at least one) are
+  held out, so no trigger of a validation episode is seen in training (consecutive triggers
+  of one episode are nearly the same problem).
+- Losses: HGAN-K a weighted MSE between the predicted k and k*, each robot weighted by the
+  inverse frequency of its k* level in the training set (most robots are k* = 1); HGAN-Init
+  a cross entropy per robot over its task edges and idle, against nu*'s task. The total is
+  their sum; the curves show both.
+- Adam, mini-batches of graphs, early stopping on the validation total with `patience`; the
+  best epoch's weights are exported (`swarm.nac.model.export_npz`) with the metadata the
+  shipped model carries (data seeds, metrics, the feature fingerprint, the command).
+- Reproducible from `seed` (torch and the batch order), single process.
+"""
+from __future__ import annotations
+
+import copy
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch_geometric.data import Batch
+
+from swarm.bench.harness import machine, progress, pyplot
+from swarm.errors import SwarmError
+from swarm.learn.data import K_LEVELS, Sample, fingerprint, load_dir
+from swarm.learn.evaluate import metrics
+from swarm.nac.infer import NacModel
+from swarm.nac.model import NacNet, export_npz, to_heterodata
+
+
+def split_seeds(seeds: list[int], val_share: float) -> tuple[list[int], list[int]]:
+    """(train, validation) episode seeds: the last `val_share` of them, at least one, held out."""
+    if len(seeds) < 2:
+        raise SwarmError("training needs the data of at least 2 episodes (one is held out)")
+    n_val = min(len(seeds) - 1, max(1, round(val_share * len(seeds))))
+    ordered = sorted(seeds)
+    return ordered[:-n_val], ordered[-n_val:]
+
+
+def _tensors(samples: list[Sample]) -> list[Any]:
+    out = []
+    for s in samples:
+        d = to_heterodata(s.graph)
+        d["robot"].k_label = torch.as_tensor(s.k, dtype=torch.float32)
+        d["robot"].task_label = torch.as_tensor(s.task, dtype=torch.long)
+        out.append(d)
+    return out
+
+
+def _init_loss(batch: Any, edge_score: torch.Tensor, idle_score: torch.Tensor) -> torch.Tensor:
+    """Mean over robots of the cross entropy over (its task edges, idle) against nu*."""
+    er, et = batch["robot", "can", "task"].edge_index
+    n = idle_score.shape[0]
+    # log-sum-exp per robot over its edges and idle, stable: shift by the per-robot max
+    top = idle_score.detach().clone()
+    top = top.scatter_reduce(0, er, edge_score.detach(), reduce="amax")
+    denom = torch.exp(idle_score - top)
+    denom = denom.index_add(0, er, torch.exp(edge_score - top[er]))
+    log_z = top + torch.log(denom)
+    label = batch["robot"].task_label
+    # the label's score: idle, or the edge of that robot to the label's task vertex
+    picked = idle_score.clone()
+    task_offset = batch["task"].ptr[batch["robot"].batch] if hasattr(batch["task"], "ptr") \
+        else torch.zeros(n, dtype=torch.long)
+    want = torch.where(label >= 0, label + task_offset, torch.full_like(label, -1))
+    hit = want[er] == et
+    picked = picked.index_put((er[hit],), edge_score[hit])
+    return (log_z - picked).mean()
+
+
+def _k_loss(k: torch.Tensor, label: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    w = weights[label.long() - K_LEVELS[0]]
+    return (w * (k - label) ** 2).sum() / w.sum()
+
+
+def _epoch(net: NacNet, data: list[Any], weights: torch.Tensor, batch_size: int,
+           opt: torch.optim.Optimizer | None, rng: np.random.Generator | None) -> dict[str, float]:
+    order = rng.permutation(len(data)) if rng is not None else np.arange(len(data))
+    tot_k = tot_init = 0.0
+    count = 0
+    net.train(opt is not None)
+    for start in range(0, len(data), batch_size):
+        batch = Batch.from_data_list([data[j] for j in order[start:start + batch_size]])
+        with torch.set_grad_enabled(opt is not None):
+            k, edge_score, idle_score = net(batch)
+            lk = _k_loss(k, batch["robot"].k_label, weights)
+            li = _init_loss(batch, edge_score, idle_score)
+            if opt is not None:
+                opt.zero_grad()
+                (lk + li).backward()
+                opt.step()
+        n = batch["robot"].num_nodes
+        tot_k += float(lk.detach()) * n
+        tot_init += float(li.detach()) * n
+        count += n
+    return {"k": tot_k / max(count, 1), "init": tot_init / max(count, 1)}
+
+
+def train_model(data_dir: Path, out: Path, *, epochs: int = 60, patience: int = 8,
+                hidden: int = 32, heads: int = 2, batch: int = 16, lr: float = 3e-3,
+                val_share: float = 0.2, seed: int = 0, threads: int | None = None,
+                command: str = "") -> dict[str, Any]:
+    """Train, export the best epoch to `out` (.npz) and its curves beside it (.png)."""
+    if hidden % heads:
+        raise SwarmError(f"--hidden ({hidden}) must be a multiple of --heads ({heads})")
+    if threads:
+        torch.set_num_threads(threads)
+    meta, by_seed = load_dir(data_dir)
+    if meta.get("fingerprint") != fingerprint():
+        raise SwarmError(f"{data_dir} was made by other feature code (fingerprint "
+                         f"{meta.get('fingerprint')}, now {fingerprint()}): run swarm nac data again")
+    train_seeds, val_seeds = split_seeds(sorted(by_seed), val_share)
+    train_s = [s for sd in train_seeds for s in by_seed[sd]]
+    val_s = [s for sd in val_seeds for s in by_seed[sd]]
+    if not train_s or not val_s:
+        raise SwarmError(f"{data_dir}: no samples in the training or validation episodes")
+    counts = np.bincount(np.concatenate([s.k for s in train_s]) - K_LEVELS[0],
+                         minlength=len(K_LEVELS)).astype(float)
+    weights = torch.as_tensor(counts.sum() / (len(K_LEVELS) * np.maximum(counts, 1.0)),
+                              dtype=torch.float32)
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    net = NacNet(hidden=hidden, heads=heads, seed=seed)
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    train_d, val_d = _tensors(train_s), _tensors(val_s)
+    curve: list[dict[str, float]] = []
+    best, best_state, best_epoch, since = float("inf"), copy.deepcopy(net.state_dict()), 0, 0
+    start = time.perf_counter()
+    bar = progress(epochs, "epochs", unit="epoch")
+    try:
+        for epoch in range(1, epochs + 1):
+            tr = _epoch(net, train_d, weights, batch, opt, rng)
+            va = _epoch(net, val_d, weights, batch, None, None)
+            curve.append({"epoch": epoch, "train_k": tr["k"], "train_init": tr["init"],
+                          "val_k": va["k"], "val_init": va["init"]})
+            if bar is not None:
+                bar.set_postfix(val_k=f"{va['k']:.3f}", val_init=f"{va['init']:.3f}")
+                bar.update(1)
+            total = va["k"] + va["init"]
+            if total < best - 1e-6:
+                best, best_state, best_epoch, since = total, copy.deepcopy(net.state_dict()), epoch, 0
+            else:
+                since += 1
+                if since >= patience:
+                    break
+    finally:
+        if bar is not None:
+            bar.close()
+    net.load_state_dict(best_state)
+    wall = time.perf_counter() - start
+    report: dict[str, Any] = {
+        "data": {"dir": str(data_dir), "scenario": meta["scenario"], "train_seeds": train_seeds,
+                 "val_seeds": val_seeds, "train_graphs": len(train_s),
+                 "val_graphs": len(val_s), "data_command": meta.get("command", "")},
+        "training": {"epochs_run": len(curve), "best_epoch": best_epoch, "seed": seed,
+                     "hidden": hidden, "heads": heads, "batch": batch, "lr": lr,
+                     "patience": patience, "k_weights": weights.tolist(), "wall_s": wall,
+                     "threads": torch.get_num_threads(), "command": command},
+        "fingerprint": fingerprint(), "machine": machine(), "curve": curve,
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    export_npz(net, out, report)
+    model = NacModel.load(out)
+    report["metrics"] = {"train": metrics(model, train_s), "validation": metrics(model, val_s)}
+    export_npz(net, out, report)  # again, now with the exported model's own metrics
+    report["curve_png"] = str(_plot(curve, best_epoch, out.with_suffix(".png")))
+    return report
+
+
+def _plot(curve: list[dict[str, float]], best_epoch: int, path: Path) -> Path:
+    """The paper's Fig. 7 (left and middle): training and validation loss of both heads."""
+    plt = pyplot()
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
+    ep = [c["epoch"] for c in curve]
+    for axis, head, title in ((ax[0], "k", "HGAN-K (weighted MSE)"),
+                              (ax[1], "init", "HGAN-Init (cross entropy)")):
+        axis.plot(ep, [c[f"train_{head}"] for c in curve], label="training")
+        axis.plot(ep, [c[f"val_{head}"] for c in curve], label="validation")
+        axis.axvline(best_epoch, color="grey", linestyle=":", label=f"best epoch {best_epoch}")
+        axis.set(title=title, xlabel="epoch", ylabel="loss")
+        axis.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

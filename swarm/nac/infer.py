@@ -1,0 +1,164 @@
+"""NAC inference in numpy: the exported network run on one `NacGraph`, by the agents.
+
+Agents must not pay for torch (docs/conventions.md, rule 7), so this module reproduces
+`swarm.nac.model.NacNet.forward` from the arrays `swarm.nac.model.export_npz` writes (their
+names are listed in that module's docstring), with PyG's GATv2Conv semantics: per head,
+``score = att . leaky_relu(lin_l(x_src) + lin_r(x_dst) + lin_edge(e), 0.2)``, softmax over
+the edges into each destination vertex, sum of ``alpha * lin_l(x_src)``, heads
+concatenated, bias added; a vertex with no incoming edge aggregates zero. Edge-level work
+is vectorised with scatter ufuncs (``np.maximum.at`` / ``np.add.at``).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarm.model.problem import IDLE, CoalitionProblem
+from swarm.model.team import TeamUtility
+from swarm.nac.graph import NacGraph, team_graph
+
+FORMAT = "nac-npz/1"
+K_MIN, K_MAX = 1, 3  # the k a robot may be given
+NEGATIVE_SLOPE = 0.2  # GATv2Conv's leaky_relu
+SOFTMAX_EPS = 1e-16  # torch_geometric.utils.softmax adds it to the denominator
+
+
+class NacModel:
+    """The exported NAC network: `forward` gives the raw outputs, `predict` the decisions."""
+
+    def __init__(self, params: dict[str, np.ndarray], architecture: dict[str, int],
+                 meta: dict[str, Any]) -> None:
+        self.params = {k: np.asarray(v, dtype=np.float32) for k, v in params.items()}
+        self.heads = int(architecture["heads"])
+        self.layers = int(architecture["layers"])
+        self.architecture = architecture
+        self.meta = meta
+
+    @classmethod
+    def load(cls, path: str | Path) -> NacModel:
+        """Read a .npz written by `swarm.nac.model.export_npz`."""
+        with np.load(path, allow_pickle=False) as f:
+            arrays = {k: f[k] for k in f.files}
+        doc = json.loads(str(arrays.pop("meta_json")))
+        if doc.get("format") != FORMAT:
+            raise ValueError(f"{path}: not a {FORMAT} file (format {doc.get('format')!r})")
+        return cls(arrays, doc["architecture"], doc["meta"])
+
+    def forward(self, graph: NacGraph) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(k (R,), edge_score (E,), idle_score (R,)), float32, as the torch network."""
+        p = self.params
+        er = graph.edge_robot.astype(np.intp, copy=False)
+        et = graph.edge_task.astype(np.intp, copy=False)
+        attr = np.asarray(graph.edge_attr, dtype=np.float32)
+        k_robot, _ = self._middle(_linear(p, "k_robot", graph.robot_onehot()),
+                                  _linear(p, "k_task", graph.task_onehot()), er, et, attr)
+        init_robot, init_task = self._middle(_linear(p, "init_robot", graph.robot_init),
+                                             _linear(p, "init_task", graph.task_init),
+                                             er, et, np.zeros_like(attr))
+        pair = np.concatenate([init_robot[er], init_task[et], attr], axis=1)
+        return (_mlp(p, "k_head", k_robot)[:, 0], _mlp(p, "edge_head", pair)[:, 0],
+                _linear(p, "idle", init_robot)[:, 0])
+
+    def predict(self, graph: NacGraph) -> tuple[np.ndarray, np.ndarray]:
+        """(k (R,) in {1, 2, 3}, choice (R,)): each robot's k and the task vertex of its
+        best-scored edge (ties to the lowest task vertex), or -1 where its idle score is
+        strictly higher than every edge's (or it has no edge)."""
+        k, score, idle = self.forward(graph)
+        k_int = np.clip(np.rint(k), K_MIN, K_MAX).astype(np.int64)
+        er = graph.edge_robot.astype(np.intp, copy=False)
+        et = graph.edge_task.astype(np.int64, copy=False)
+        best = np.full(graph.n_robots, -np.inf, dtype=np.float32)
+        np.maximum.at(best, er, score)
+        top = score == best[er]
+        first = np.full(graph.n_robots, graph.n_tasks, dtype=np.int64)
+        np.minimum.at(first, er[top], et[top])
+        choice = np.where((first < graph.n_tasks) & (best >= idle), first, -1)
+        return k_int, choice
+
+    def _middle(self, h_robot: np.ndarray, h_task: np.ndarray, er: np.ndarray,
+                et: np.ndarray, attr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The shared layers: ``h = h + elu(conv(h))`` on both vertex types."""
+        for i in range(self.layers):
+            to_task = _gatv2(self.params, f"layer{i}.can", self.heads, h_robot, h_task,
+                             er, et, attr)
+            to_robot = _gatv2(self.params, f"layer{i}.rev_can", self.heads, h_task, h_robot,
+                              et, er, attr)
+            h_robot, h_task = h_robot + _elu(to_robot), h_task + _elu(to_task)
+        return h_robot, h_task
+
+
+def _gatv2(p: dict[str, np.ndarray], name: str, heads: int, x_src: np.ndarray,
+           x_dst: np.ndarray, src: np.ndarray, dst: np.ndarray,
+           attr: np.ndarray) -> np.ndarray:
+    """GATv2Conv(add_self_loops=False, concat=True) from the `src` to the `dst` vertices."""
+    n_dst = len(x_dst)
+    x_l = _linear(p, f"{name}.lin_l", x_src).reshape(len(x_src), heads, -1)
+    x_r = _linear(p, f"{name}.lin_r", x_dst).reshape(n_dst, heads, -1)
+    msg = x_l[src]
+    z = msg + x_r[dst] + (attr @ p[f"{name}.lin_edge.weight"].T).reshape(msg.shape)
+    z = np.where(z > 0, z, NEGATIVE_SLOPE * z)
+    alpha = _segment_softmax((z * p[f"{name}.att"]).sum(axis=-1), dst, n_dst)
+    out = np.zeros_like(x_r)
+    np.add.at(out, dst, msg * alpha[..., None])
+    return out.reshape(n_dst, -1) + p[f"{name}.bias"]
+
+
+def _segment_softmax(score: np.ndarray, index: np.ndarray, n: int) -> np.ndarray:
+    """Softmax of `score` (E, heads) over the edges sharing a destination `index`."""
+    top = np.full((n, score.shape[1]), -np.inf, dtype=score.dtype)
+    np.maximum.at(top, index, score)
+    ex = np.exp(score - top[index])
+    total = np.zeros_like(top)
+    np.add.at(total, index, ex)
+    return ex / (total[index] + SOFTMAX_EPS)
+
+
+def _linear(p: dict[str, np.ndarray], name: str, x: np.ndarray) -> np.ndarray:
+    return x @ p[f"{name}.weight"].T + p[f"{name}.bias"]
+
+
+def _mlp(p: dict[str, np.ndarray], name: str, x: np.ndarray) -> np.ndarray:
+    return _linear(p, f"{name}.out", np.maximum(_linear(p, f"{name}.hidden", x), 0.0))
+
+
+def _elu(x: np.ndarray) -> np.ndarray:
+    return np.where(x > 0, x, np.expm1(np.minimum(x, 0.0)))
+
+
+__all__ = ["FORMAT", "NacModel"]
+
+
+# ------------------------------------------------------------------ what a solve asks of NAC
+
+SHIPPED = Path(__file__).resolve().parent / "nac.npz"  # the trained model in the package
+_LOADED: dict[Path, NacModel] = {}
+
+
+def load_model(path: str | Path | None = None) -> NacModel:
+    """The model at `path` (default: the shipped one), loaded once per process."""
+    p = Path(path) if path is not None else SHIPPED
+    p = p.resolve()
+    model = _LOADED.get(p)
+    if model is None:
+        if not p.is_file():
+            raise FileNotFoundError(
+                f"no NAC model at {p}" + (" (none is shipped in this checkout: train one with "
+                                         "swarm nac data and swarm nac train, then pass "
+                                         "--model)" if path is None else ""))
+        model = _LOADED[p] = NacModel.load(p)
+    return model
+
+
+def plan(problem: CoalitionProblem, model: NacModel,
+         team: TeamUtility | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(k_i, nu_0) for every robot of `problem`: the network run on the team graph built on
+    the problem's initial assignment (the team's previous executed tasks). Every robot that
+    holds the problem computes the same plan, so they all start KS-COAL from one nu_0."""
+    graph = team_graph(problem, problem.initial, team)
+    k, choice = model.predict(graph)
+    if graph.n_tasks == 0:
+        return k, np.full(problem.n_robots, IDLE, dtype=np.int64)
+    return k, np.where(choice >= 0, graph.tasks[np.maximum(choice, 0)], IDLE).astype(np.int64)

@@ -1,0 +1,136 @@
+"""NAC's data, training and use in a solve: the labels, the Init loss, the quick pipeline
+end to end, the guarantee kept with the network's k_i and nu_0, and the shipped model."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+
+from swarm.cli import main
+from swarm.coalition.algorithms import NAC_FAMILY, solve
+from swarm.coalition.kss import is_kss
+from swarm.learn.data import fingerprint, load_dir, quantise_k
+from swarm.model.problem import CoalitionProblem
+from swarm.model.team import TeamUtility
+from swarm.nac.graph import team_graph
+from swarm.nac.infer import NacModel, plan
+from tests.unit.coalition.problems import problems
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("torch_geometric")
+
+from swarm.learn.train import _init_loss
+from swarm.nac.model import NacNet, export_npz, to_heterodata
+
+
+def test_k_labels_quantise_j_star():
+    assert quantise_k(np.array([0, 1, 2, 3, 7])).tolist() == [1, 1, 2, 3, 3]
+
+
+@pytest.fixture(scope="module")
+def random_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An untrained network, exported: its plans are arbitrary, which is what the guarantee
+    tests want (KS-COAL must keep the guarantee whatever the plan)."""
+    path = tmp_path_factory.mktemp("nac") / "random.npz"
+    export_npz(NacNet(hidden=8, heads=2, seed=3), path, {"note": "untrained"})
+    return path
+
+
+def test_init_loss_is_the_mean_cross_entropy_over_each_robots_edges_and_idle(random_model):
+    from torch_geometric.data import Batch
+
+    from swarm.config import load_scenario
+    from swarm.episode import snapshot_problem
+
+    problem = snapshot_problem(load_scenario("default").scaled(24), 2, 20)
+    g = team_graph(problem)
+    rng = np.random.default_rng(0)
+    labels = np.array([rng.choice(list(problem.robots[i].tasks) + [-1])
+                       for i in range(problem.n_robots)])
+    d = to_heterodata(g)
+    d["robot"].task_label = torch.as_tensor(labels)
+    batch = Batch.from_data_list([d, d])  # the offsets of a batch must be handled too
+    n_e = 2 * g.n_edges
+    edge_score = torch.randn(n_e, dtype=torch.float32)
+    idle = torch.randn(2 * g.n_robots, dtype=torch.float32)
+    got = float(_init_loss(batch, edge_score, idle))
+    want = []
+    for copy in range(2):
+        for r in range(g.n_robots):
+            mine = [e for e in range(g.n_edges) if g.edge_robot[e] == r]
+            scores = [float(edge_score[copy * g.n_edges + e]) for e in mine]
+            options = [int(g.edge_task[e]) for e in mine]
+            logits = np.array(scores + [float(idle[copy * g.n_robots + r])])
+            pick = options.index(labels[r]) if labels[r] >= 0 else len(options)
+            want.append(np.logaddexp.reduce(logits) - logits[pick])
+    assert got == pytest.approx(float(np.mean(want)), rel=1e-5)
+
+
+def test_quick_pipeline_data_train_eval_solve(tmp_path, capsys):
+    data = tmp_path / "data"
+    assert main(["nac", "data", "--quick", "--episodes", "3", "--steps", "25", "--jobs", "1",
+                 "--out", str(data)]) == 0
+    meta, by_seed = load_dir(data)
+    assert meta["fingerprint"] == fingerprint() and sorted(by_seed) == [0, 1, 2]
+    samples = [s for v in by_seed.values() for s in v]
+    assert samples and all(set(np.unique(s.k)) <= {1, 2, 3} for s in samples)
+    for s in samples:  # the task label is an edge of that robot, or idle
+        pairs = set(zip(s.graph.edge_robot.tolist(), s.graph.edge_task.tolist()))
+        assert all(t == -1 or (r, int(t)) in pairs for r, t in enumerate(s.task))
+    model = tmp_path / "m.npz"
+    assert main(["nac", "train", str(data), "-o", str(model), "--epochs", "3", "--hidden", "8",
+                 "--threads", "1"]) == 0
+    assert model.is_file() and model.with_suffix(".png").is_file()
+    loaded = NacModel.load(model)
+    assert loaded.meta["fingerprint"] == fingerprint()
+    assert loaded.meta["data"]["val_seeds"] == [2]
+    assert len(loaded.meta["curve"]) == 3
+    capsys.readouterr()
+    assert main(["nac", "eval", str(model), str(data), "--json"]) == 0
+    metrics = json.loads(capsys.readouterr().out)
+    assert metrics["samples"] == len(samples) and 0.0 <= metrics["init_top1"] <= 1.0
+    problem_file = tmp_path / "p.json"
+    assert main(["snapshot", "--scenario", "default", "--robots", "17", "--seed", "1",
+                 "--step", "10", "-o", str(problem_file)]) == 0
+    capsys.readouterr()
+    for algo in NAC_FAMILY:
+        assert main(["solve", str(problem_file), "--algo", algo, "--model", str(model),
+                     "--json"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert set(out["k"]) == set(out["assignment"]) == set(out["initial"])
+
+
+def test_the_same_training_twice_gives_the_same_model(tmp_path):
+    data = tmp_path / "data"
+    assert main(["nac", "data", "--quick", "--episodes", "2", "--steps", "15", "--jobs", "1",
+                 "--out", str(data)]) == 0
+    a, b = tmp_path / "a.npz", tmp_path / "b.npz"
+    for out in (a, b):
+        assert main(["nac", "train", str(data), "-o", str(out), "--epochs", "2", "--hidden",
+                     "8", "--threads", "1", "--seed", "5"]) == 0
+    pa, pb = NacModel.load(a).params, NacModel.load(b).params
+    assert pa.keys() == pb.keys() and all(np.array_equal(pa[k], pb[k]) for k in pa)
+
+
+SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+@SETTINGS
+@given(problems(max_robots=6, max_tasks=3))
+def test_nac_ends_kss_for_its_predicted_k_and_not_below_its_start(random_model, problem):
+    _guarantee(problem, random_model)
+
+
+def _guarantee(problem: CoalitionProblem, model_path: Path) -> None:
+    team = TeamUtility(problem)
+    k, nu0 = plan(problem, NacModel.load(model_path), team)
+    assert problem.is_valid(nu0) and set(np.unique(k)) <= {1, 2, 3}
+    res = solve(problem, "nac", rounds=2000, model=model_path, team=team)
+    assert res.converged and res.consensus
+    ks = np.array([res.extra["k"][str(r.id)] for r in problem.robots])
+    assert np.array_equal(ks, k)
+    assert is_kss(problem, res.assignment, ks, team)
+    assert res.utility >= team.rho(nu0) - 1e-12
