@@ -24,6 +24,7 @@ import logging
 import math
 import os
 import queue
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -88,6 +89,9 @@ class AgentStats:
     cpu_receive_s: float = 0.0
     cpu_coalition_s: float = 0.0
     cpu_send_s: float = 0.0
+    # heavy libraries this process had imported at its end: an agent must not pay for
+    # torch (NAC runs in numpy, swarm.nac.infer)
+    heavy_modules: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -473,7 +477,11 @@ def _profiler() -> Any:
     return prof
 
 
+HEAVY = ("torch", "torch_geometric", "sklearn", "rerun")
+
+
 def _write_stats(stats: AgentStats, stats_dir: str) -> None:
+    stats.heavy_modules = [m for m in HEAVY if m in sys.modules]
     path = os.path.join(stats_dir, f"agent-{stats.robot}.json")
     tmp = path + ".tmp"
     with open(tmp, "w") as f:

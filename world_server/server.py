@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm.coalition.algorithms import KS_FAMILY
+from swarm.coalition.algorithms import AGENT_ALGOS
 from swarm.config import ScenarioCfg, scenario_to_json
 from swarm.episode import Episode, EpisodeResult
 from swarm.errors import SwarmError
@@ -87,8 +87,8 @@ class WorldServer:
             raise SwarmError(f"--clock must be one of {', '.join(CLOCKS)}, got {clock!r}")
         if radio not in RADIOS:
             raise SwarmError(f"--radio must be one of {', '.join(RADIOS)}, got {radio!r}")
-        if algo not in KS_FAMILY:
-            raise SwarmError(f"agents run the KS family ({', '.join(KS_FAMILY)}); "
+        if algo not in AGENT_ALGOS:
+            raise SwarmError(f"agents run the KS family or NAC ({', '.join(AGENT_ALGOS)}); "
                              f"--algo {algo!r} runs in-process only (`swarm sim`)")
         self.cfg, self.seed, self.run = cfg, seed, keys.check_name(run, "run id")
         self.steps = cfg.world.steps if steps is None else steps

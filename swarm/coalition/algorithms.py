@@ -13,16 +13,17 @@ from swarm.coalition.exact import solve_exact
 from swarm.coalition.fast_max_sum import run_fast_max_sum
 from swarm.coalition.greedy_ne import run_greedy_ne
 from swarm.coalition.result import SolveResult
-from swarm.coalition.runner import chain_budgets, run_ks_coal
+from swarm.coalition.runner import NAC_KS, chain_budgets, nac_start, run_ks_coal
 from swarm.errors import SwarmError
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.transport.memory import MemoryNetwork
 
-KS_FAMILY = ("ks", "ks1", "ks2", "ks3", "ks4", "random_k")  # what agent processes run (`swarm up`)
+KS_FAMILY = ("ks", "ks1", "ks2", "ks3", "ks4", "random_k")
 # NAC (docs/nac.md): KS-COAL with the network's k_i and nu_0; NACK its k_i from the previous
 # solution; NACInit its nu_0 with random k_i; HGAN the network's nu_0 as it is, no KS-COAL
 NAC_FAMILY = ("nac", "nack", "nacinit", "hgan")
+AGENT_ALGOS = KS_FAMILY + NAC_KS  # what agent processes run (`swarm up`)
 ALGORITHMS = ("ks", "ks1", "ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum",
               "exact", "idle") + NAC_FAMILY
 # max-sum's message damping as `solve` runs it: its best of 0, 0.5, 0.9 (docs/baselines.md)
@@ -71,31 +72,19 @@ def solve(problem: CoalitionProblem, algo: str, *, k: int | None = None, rounds:
 def _nac(problem: CoalitionProblem, algo: str, k: int | None, rounds: int, seed: int,
          initial: np.ndarray | None, team: TeamUtility, network: MemoryNetwork | None,
          refresh: int, budget: int, model: str | Path | None) -> SolveResult:
-    """The NAC family: the network's plan (k_i, nu_0), then KS-COAL from it (HGAN: none)."""
-    from swarm.nac.infer import load_model, plan
-
-    t0 = time.perf_counter()
-    try:
-        net = load_model(model)
-    except (OSError, ValueError, KeyError) as e:
-        raise SwarmError(f"cannot load the NAC model: {e}") from None
-    k_net, nu0 = plan(problem, net, team)
-    think = time.perf_counter() - t0
+    """The NAC family: the network's plan (k_i, nu_0), then KS-COAL from it (HGAN: none).
+    The JSON adds `k` (robot id -> k_i used; HGAN: the network's) and `initial` (robot id
+    -> task of the start)."""
+    ks, start, k_net, nu0, think = nac_start(problem, algo, k, seed, team, model, initial)
     if algo == "hgan":
         res = SolveResult("hgan", nu0, team.rho(nu0), 0, 0, 0, True, True, think)
+        ks, start = k_net, nu0
     else:
-        ks = k_net if algo in ("nac", "nack") else chain_budgets(problem, "random_k", k, seed)
-        if k is not None and algo != "nacinit":
-            ks = np.full(problem.n_robots, k, dtype=np.int64)  # --k overrides the network
-        start = nu0 if algo in ("nac", "nacinit") else initial
         res = run_ks_coal(problem, ks, rounds, start, network, team, refresh, algo=algo,
                           budget=budget)
         res.wall_s += think
-        k_net = ks
     ids = [r.id for r in problem.robots]
-    res.extra["k"] = {str(i): int(v) for i, v in zip(ids, k_net)}
-    start_ids = problem.assignment_to_ids(nu0 if algo != "nack" else
-                                          (problem.initial if initial is None else initial))
-    res.extra["initial"] = {str(i): int(t) for i, t in start_ids.items()}
+    res.extra["k"] = {str(i): int(v) for i, v in zip(ids, ks)}
+    res.extra["initial"] = {str(i): int(t) for i, t in problem.assignment_to_ids(start).items()}
     res.extra["inference_s"] = think
     return res

@@ -6,7 +6,9 @@ this driver does, for an agent process.
 """
 from __future__ import annotations
 
+import os
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -21,6 +23,9 @@ from swarm.transport.memory import MemoryNetwork
 
 DEFAULT_K = 2
 KS_FIXED = {"ks1": 1, "ks2": 2, "ks3": 3, "ks4": 4}
+NAC_KS = ("nac", "nack", "nacinit")  # the NAC family members that run KS-COAL (docs/nac.md)
+# where a NAC agent finds its model when none is given: every agent must hold the same file
+MODEL_ENV = "SWARM_NAC_MODEL"
 
 
 def chain_budgets(problem: CoalitionProblem, algo: str, k: int | None, seed: int) -> np.ndarray:
@@ -33,6 +38,32 @@ def chain_budgets(problem: CoalitionProblem, algo: str, k: int | None, seed: int
     if k is not None:
         return np.full(n, k, dtype=np.int64)
     return problem.ks(DEFAULT_K)
+
+
+def nac_start(problem: CoalitionProblem, algo: str, k: int | None, seed: int,
+              team: TeamUtility, model: str | Path | None = None,
+              initial: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                           np.ndarray, float]:
+    """(k_i, start, the network's k_i, its nu_0, inference seconds) of a NAC-family run:
+    NAC takes both of the network's outputs; NACK its k_i and the previous solution
+    (`initial`, default the problem's); NACInit its nu_0 and Random-K's k_i; `k` (--k)
+    overrides the network's k_i. The same on every robot that holds the problem."""
+    from swarm.nac.infer import load_model, plan
+
+    t0 = time.perf_counter()
+    try:
+        net = load_model(model if model is not None else os.environ.get(MODEL_ENV) or None)
+    except (OSError, ValueError, KeyError) as e:
+        raise SwarmError(f"cannot load the NAC model: {e}") from None
+    k_net, nu0 = plan(problem, net, team)
+    think = time.perf_counter() - t0
+    if algo == "nacinit":
+        ks = chain_budgets(problem, "random_k", None, seed)
+    else:
+        ks = k_net if k is None else np.full(problem.n_robots, k, dtype=np.int64)
+    prev = problem.initial if initial is None else np.asarray(initial, dtype=np.int64)
+    start = prev if algo == "nack" else nu0
+    return ks, start, k_net, nu0, think
 
 
 def run_ks_coal(problem: CoalitionProblem, ks: np.ndarray, rounds: int = 200,
@@ -78,13 +109,17 @@ def run_ks_coal(problem: CoalitionProblem, ks: np.ndarray, rounds: int = 200,
 
 
 def ks_robot(problem: CoalitionProblem, index: int, algo: str, k: int | None, seed: int,
-             budget: int = 0, team: TeamUtility | None = None) -> KsCoalRobot:
-    """Robot `index` of a KS-family run, built exactly as `solve` builds it in-process
-    (same k_i, same start, same budget): what one agent process runs at a trigger."""
+             budget: int = 0, team: TeamUtility | None = None,
+             model: str | Path | None = None) -> KsCoalRobot:
+    """Robot `index` of a KS-family or NAC run, built exactly as `solve` builds it
+    in-process (same k_i, same start, same budget): what one agent process runs at a
+    trigger. A NAC agent runs the network on the team graph of its own problem."""
     team = team or TeamUtility(problem)
-    ks = chain_budgets(problem, algo, k, seed)
-    return KsCoalRobot(index, problem, team, int(ks[index]), problem.initial, 0,
-                       BaseCache(team), budget)
+    if algo in NAC_KS:
+        ks, start, _, _, _ = nac_start(problem, algo, k, seed, team, model)
+    else:
+        ks, start = chain_budgets(problem, algo, k, seed), problem.initial
+    return KsCoalRobot(index, problem, team, int(ks[index]), start, 0, BaseCache(team), budget)
 
 
 def _agree(problem: CoalitionProblem, robots: list[KsCoalRobot]) -> bool:

@@ -25,7 +25,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from swarm.coalition.algorithms import KS_FAMILY
+from swarm.coalition.algorithms import AGENT_ALGOS
+from swarm.coalition.runner import MODEL_ENV
 from swarm.commands.common import nonneg, positive, print_episode
 from swarm.config import load_scenario
 from swarm.episode import EpisodeResult
@@ -51,8 +52,10 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--seed", type=nonneg, default=0)
     p.add_argument("--clock", choices=CLOCKS, default="lockstep")
     p.add_argument("--radio", choices=RADIOS, default="sim")
-    p.add_argument("--algo", choices=KS_FAMILY, default="ks2")
+    p.add_argument("--algo", choices=AGENT_ALGOS, default="ks2")
     p.add_argument("--k", type=positive, default=None, help="chain budget for --algo ks")
+    p.add_argument("--model", default=None,
+                   help="the NAC model file every agent loads (default: the shipped one)")
     p.add_argument("--viewer", choices=VIEWERS, default=None,
                    help="spawn a native viewer, serve the web viewer on localhost, or none "
                         "(default: spawn where there is a display, else none)")
@@ -161,6 +164,11 @@ def cmd_up(args: argparse.Namespace) -> int:
     summary = run_dir / "summary.json"
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"  # for the fork server and the children (docs/runtime.md)
+    if args.model:
+        model = Path(args.model).resolve()
+        if not model.is_file():
+            raise SwarmError(f"no NAC model file {args.model}")
+        os.environ[MODEL_ENV] = str(model)  # the agents' (swarm.coalition.runner.nac_start)
     print(f"swarm up: {cfg.name}, {cfg.swat.count} SWAT + {cfg.scout.count} SCOUT agents "
           f"(one process each) + {cfg.target.count} TARGET simulated, {steps} steps, "
           f"{args.clock} clock, {args.algo}; run {run}, logs in {run_dir}", file=sys.stderr)

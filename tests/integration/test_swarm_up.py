@@ -114,6 +114,35 @@ def test_lockstep_run_equals_swarm_sim_with_one_process_per_robot(up, tmp_path):
 
 
 @pytest.mark.timeout(300)
+def test_nac_agents_in_lockstep_equal_swarm_sim(up, tmp_path):
+    """Every agent runs the network (numpy) on the team graph of its own problem, so all
+    start KS-COAL from the same k_i and nu_0 as the in-process run."""
+    pytest.importorskip("torch")
+    pytest.importorskip("torch_geometric")
+    from swarm.nac.model import NacNet, export_npz
+
+    model = tmp_path / "nac.npz"
+    export_npz(NacNet(hidden=8, heads=2, seed=1), model, {"note": "untrained"})
+    run = Up(tmp_path, "--steps", "12", "--clock", "lockstep", "--seed", "2", "--algo", "nac",
+             "--model", str(model))
+    up.append(run)
+    got = run.finish()
+    _assert_nothing_left(run)
+    cfg = load_scenario("default").scaled(ROBOTS)
+    ids = list(range(cfg.swat.count + cfg.scout.count))
+    sim_tasks: list[list[int]] = []
+    want = run_episode(cfg, "nac", 2, steps=12, model=str(model),
+                       on_assign=lambda s, t: sim_tasks.append([t.get(i, -1) for i in ids]))
+    for key in ("captures", "utility", "triggers", "messages", "packets", "rounds",
+                "converged"):
+        assert got["episode"][key] == getattr(want, key), key
+    assert got["assignments"] == sim_tasks
+    agents = [json.loads(p.read_text()) for p in (run.dir / "stats").glob("agent-*.json")]
+    assert len(agents) == AGENTS
+    assert all(a["heavy_modules"] == [] for a in agents), "an agent imported torch"
+
+
+@pytest.mark.timeout(300)
 def test_a_killed_agent_is_noticed_and_the_episode_goes_on(up, tmp_path):
     run = Up(tmp_path, "--steps", "150", "--clock", "lockstep", "--seed", "1")
     up.append(run)

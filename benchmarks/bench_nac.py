@@ -1,0 +1,85 @@
+"""What one agent pays for NAC at a trigger, on the default scene's 120-robot problem.
+
+    .venv/bin/python benchmarks/bench_nac.py [--model FILE] [--repeats 200] [--out results/bench_nac.json]
+
+Per snapshot (seed, step) of the default scene (`swarm.episode.snapshot_problem`):
+- `graph`: the team graph with its features (`swarm.nac.graph.team_graph`), each repeat on a
+  fresh `TeamUtility` (cold utility cache: what an agent pays, since its KS-COAL solve
+  reuses those evaluations afterwards);
+- `forward`: the numpy forward pass (`NacModel.forward`);
+- `plan`: graph and `predict` together, as `swarm.nac.infer.plan` runs them.
+Times are wall-clock (`time.perf_counter`); the JSON has seconds, the table milliseconds.
+A benchmark prints figures; it asserts nothing about time.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarm.config import load_scenario
+from swarm.episode import snapshot_problem
+from swarm.model.team import TeamUtility
+from swarm.nac.graph import team_graph
+from swarm.nac.infer import load_model, plan
+
+SNAPSHOTS = ((1, 30), (3, 90), (5, 150))
+RESULTS = Path(__file__).resolve().parents[1] / "results"
+
+
+def timed(fn: Any, repeats: int) -> dict[str, float]:
+    fn()  # warm-up
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        samples.append(time.perf_counter() - t0)
+    a = np.asarray(samples)
+    return {"median_s": float(np.median(a)), "p90_s": float(np.percentile(a, 90)),
+            "min_s": float(a.min())}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", default=None, help="default: the shipped model")
+    ap.add_argument("--repeats", type=int, default=200)
+    ap.add_argument("--out", default=str(RESULTS / "bench_nac.json"))
+    args = ap.parse_args(argv)
+    model = load_model(args.model)
+    cfg = load_scenario("default")
+    rows: list[dict[str, Any]] = []
+    for seed, step in SNAPSHOTS:
+        problem = snapshot_problem(cfg, seed, step)
+        g = team_graph(problem)
+        rows.append({
+            "seed": seed, "step": step, "robots": g.n_robots, "tasks": g.n_tasks,
+            "edges": g.n_edges,
+            "graph": timed(lambda p=problem: team_graph(p, None, TeamUtility(p)), args.repeats),
+            "forward": timed(lambda g=g: model.forward(g), args.repeats),
+            "plan": timed(lambda p=problem: plan(p, model, TeamUtility(p)), args.repeats),
+        })
+    print(f"{'snapshot':>10} {'robots':>6} {'tasks':>5} {'edges':>5} "
+          f"{'graph ms':>9} {'forward ms':>10} {'plan ms':>8}  (median, p90)")
+    for r in rows:
+        def ms(k: str, r: dict[str, Any] = r) -> str:
+            return f"{1e3 * r[k]['median_s']:.2f}/{1e3 * r[k]['p90_s']:.2f}"
+        print(f"{r['seed']:>4}:{r['step']:<5} {r['robots']:>6} {r['tasks']:>5} {r['edges']:>5} "
+              f"{ms('graph'):>9} {ms('forward'):>10} {ms('plan'):>8}")
+    out = {"machine": {"platform": platform.platform(), "python": platform.python_version(),
+                       "numpy": np.__version__},
+           "model": str(args.model or "shipped"), "architecture": model.architecture,
+           "repeats": args.repeats, "snapshots": rows}
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(out, indent=1) + "\n")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
