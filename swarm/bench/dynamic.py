@@ -5,6 +5,7 @@ from __future__ import annotations
 import gc
 import os
 import re
+import time
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -27,6 +28,14 @@ from swarm.errors import SwarmError
 METRICS = ("score", "captures", "taken", "preserved", "utility", "messages", "coord_wall_s")
 # The episode fields a clock measures (they differ run to run, and from machine to machine).
 WALL_CLOCK = ("wall_s", "coord_wall_s")
+NOVEL_CASES = ("case1", "case2", "case3", "case4")  # the paper's Table I
+# the paper's Table I (overall utility, mean and std over 10 seeds; its utilities are not
+# ours: compare the ranking and the ratios, not the values)
+PAPER_NOVEL = {"greedy_ne": ((62, 19), (296, 38), (1161, 76), (198, 37)),
+               "fast_max_sum": ((31, 14), (222, 33), (922, 93), (195, 26)),
+               "hgan": ((63, 14), (282, 31), (990, 88), (206, 27)),
+               "rl": ((70, 31), (256, 75), (972, 100), (196, 57)),
+               "nac": ((74, 13), (316, 10), (1202, 50), (211, 17))}
 CLUSTER_EXTRA = '--scheduler needs the cluster extra: pip install -e ".[cluster]"'
 CONNECT_TIMEOUT_S = 10.0  # to reach the scheduler
 WORKER_WAIT_S = 60.0  # for a first worker to join it
@@ -166,9 +175,11 @@ def run_dynamic(algos: Sequence[str], seeds: Sequence[int], steps: int | None, j
     if quick:
         cfg = cfg.scaled(24)
     cluster: dict[str, Any] = {}
+    info, t0 = machine(), time.perf_counter()  # the code as it was when the run began
     eps = run_episodes([cfg], algos, seeds, steps, jobs, scheduler, cluster, model)[cfg.name]
+    info["wall_s"] = time.perf_counter() - t0
     summary = {a: summarise(e) for a, e in eps.items()}
-    data = {"kind": "dynamic", "machine": machine(), **_where(cluster),
+    data = {"kind": "dynamic", "machine": info, **_where(cluster),
             "scenario": cfg.name,
             "robots": {"swat": cfg.swat.count, "scout": cfg.scout.count,
                        "target": cfg.target.count},
@@ -195,24 +206,54 @@ def write_dynamic(data: dict[str, Any], out_dir: Path) -> None:
 
 def run_novel(algos: Sequence[str], seeds: Sequence[int], steps: int | None, jobs: int,
               quick: bool = False, out_dir: Path = Path("results"),
-              scheduler: str | None = None, model: str | None = None) -> dict[str, Any]:
-    cases = [load_scenario(f"case{i}") for i in range(1, 5)]
+              scheduler: str | None = None, model: str | None = None,
+              names: Sequence[str] = NOVEL_CASES) -> dict[str, Any]:
+    """The novel cases `names` (default all four); a part of them makes a partial table,
+    which `merge_novel` completes with the other cases' runs."""
+    cases = [load_scenario(name) for name in names]
     if quick:
         cases = [c.with_counts(max(4, c.swat.count // 10), 2, max(2, c.target.count // 10))
                  for c in cases]
     cluster: dict[str, Any] = {}
+    info, t0 = machine(), time.perf_counter()
     eps = run_episodes(cases, algos, seeds, steps, jobs, scheduler, cluster, model)
+    info["wall_s"] = time.perf_counter() - t0
     summary = {case: {a: summarise(e) for a, e in by_algo.items()} for case, by_algo in eps.items()}
-    data = {"kind": "novel", "machine": machine(), **_where(cluster), "seeds": list(seeds),
+    data = {"kind": "novel", "machine": info, **_where(cluster), "seeds": list(seeds),
             "steps": steps or cases[0].world.steps,
             "cases": {c.name: {"swat": c.swat.count, "scout": c.scout.count,
                                "target": c.target.count} for c in cases},
             "summary": summary, "episodes": eps}
-    header = ["algo"] + [f"{c.name} ({c.swat.count} SWAT / {c.target.count} TARGET)"
-                         for c in cases]
-    rows = [[a] + [_pm(summary[c.name][a]["utility"]) for c in cases] for a in algos]
-    write_outputs("novel", data, markdown_table(header, rows), out_dir)
+    write_novel(data, out_dir)
     return data
+
+
+def write_novel(data: dict[str, Any], out_dir: Path) -> None:
+    """novel.json and .md from a novel run's data (also after runs of different cases were
+    put together): the utility per case beside the paper's Table I, then score, captures,
+    taken and coordination time per case."""
+    summary, cases = data["summary"], data["cases"]
+    names = [c for c in NOVEL_CASES if c in cases]
+    algos = list(dict.fromkeys(a for c in names for a in summary[c]))
+    header = ["algo"]
+    for c in names:
+        header += [f"{c} ({cases[c]['swat']} SWAT / {cases[c]['target']} TARGET)", "paper"]
+    rows = []
+    for a in algos:
+        row = [a]
+        for j, c in enumerate(names):
+            s = summary[c].get(a)
+            paper = PAPER_NOVEL.get(a)
+            row += [_pm(s["utility"]) if s else "-",
+                    f"{paper[int(c[-1]) - 1][0]} ± {paper[int(c[-1]) - 1][1]}" if paper else "-"]
+        rows.append(row)
+    detail = [[a, c, _pm(summary[c][a]["score"]), _pm(summary[c][a]["captures"]),
+               _pm(summary[c][a]["taken"]), _pm(summary[c][a]["coord_wall_s"])]
+              for c in names for a in algos if a in summary[c]]
+    table = (markdown_table(header, rows) + "\n\n" +
+             markdown_table(["algo", "case", "score", "captures", "taken", "coordination s"],
+                            detail))
+    write_outputs("novel", data, table, out_dir)
 
 
 def _where(cluster: dict[str, Any]) -> dict[str, Any]:

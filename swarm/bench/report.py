@@ -9,6 +9,7 @@ TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "dynamic": "Long-term performance over dynamic scenes (paper Fig. 6)",
           "novel": "Novel scenarios (paper Table I)",
           "kpays": "Where k pays: KS1, KS2, KS3 against the exact optimum",
+          "nac": "NAC training: HGAN-K and HGAN-Init (paper Fig. 7)",
           "bench_ks_coal": "KS-COAL to convergence on the default snapshot",
           "bench_world": "Cost of a simulated step and of a utility evaluation"}
 
@@ -51,6 +52,23 @@ def _world_table(data: dict[str, Any]) -> str:
     return markdown_table(["section", "what", "n", "median us", "p90 us"], rows)
 
 
+def _nac_table(data: dict[str, Any]) -> str:
+    from swarm.bench.harness import markdown_table
+
+    d, t = data["data"], data["training"]
+    rows = [[split, m["samples"], m["robots"], f"{m['k_accuracy']:.3f}", f"{m['k_mse']:.3f}",
+             ", ".join(f"{k}: {'-' if v is None else f'{v:.2f}'}"
+                       for k, v in m["k_accuracy_by_level"].items()),
+             f"{m['init_top1']:.3f}"] for split, m in data["metrics"].items()]
+    head = (f"Data: {d['scenario']}, training seeds {d['train_seeds']}, validation seeds "
+            f"{d['val_seeds']} (`{d.get('data_command', '')}`). Training: "
+            f"{t['epochs_run']} epochs, best {t['best_epoch']}, {t['wall_s']:.0f} s on "
+            f"{t['threads']} threads; hidden {t['hidden']}, {t['heads']} heads; feature "
+            f"fingerprint {data['fingerprint']}.\n\n")
+    return head + markdown_table(["split", "graphs", "robots", "K accuracy", "K MSE",
+                                  "K accuracy by k*", "Init top-1"], rows)
+
+
 def build_report(results: Path, out: Path) -> Path:
     """Write `out` (markdown) from results/<name>.json + .md (+ .png) for each bench run."""
     parts = ["# Results", "",
@@ -61,7 +79,8 @@ def build_report(results: Path, out: Path) -> Path:
         if not js.exists():
             continue
         data = json.loads(js.read_text())
-        command = data.get("command", COMMANDS.get(name, "(not recorded)"))
+        command = data.get("command", data.get("training", {}).get(
+            "command", COMMANDS.get(name, "(not recorded)")))
         parts += ["", f"## {title}", "",
                   f"Command: `{command}`  ",
                   f"Machine: {_machine(data.get('machine', {}))}", ""]
@@ -72,6 +91,8 @@ def build_report(results: Path, out: Path) -> Path:
             parts.append(_ks_table(data))
         elif name == "bench_world":
             parts.append(_world_table(data))
+        elif name == "nac":
+            parts.append(_nac_table(data))
         png = results / f"{name}.png"
         if png.exists():
             rel = png.relative_to(out.parent) if png.is_relative_to(out.parent) else png

@@ -31,6 +31,17 @@ def _algos(text: str) -> list[str]:
     return names
 
 
+def _cases(text: str) -> list[str]:
+    from swarm.bench.dynamic import NOVEL_CASES
+
+    names = [c.strip() for c in text.split(",") if c.strip()]
+    bad = [c for c in names if c not in NOVEL_CASES]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"unknown case(s) {', '.join(bad) or text!r} "
+                                         f"(known: {', '.join(NOVEL_CASES)})")
+    return names
+
+
 def _ints(text: str) -> list[int]:
     try:
         values = [int(x) for x in text.split(",") if x.strip()]
@@ -75,6 +86,9 @@ def register(sub: Any) -> dict[str, Any]:
         else:
             p.add_argument("--seeds", type=parse_seeds, default=None, help="default 0-9")
             p.add_argument("--steps", type=positive, default=None)
+            if kind == "novel":
+                p.add_argument("--cases", type=_cases, default=None,
+                               help="some of case1,case2,case3,case4 (default: all four)")
             where = p.add_mutually_exclusive_group()
             where.add_argument("--jobs", type=positive, default=None,
                                help="local worker processes (default: one per CPU, "
@@ -124,9 +138,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
         seeds = args.seeds if args.seeds is not None else ([0, 1] if args.quick else
                                                             list(range(10)))
         steps = args.steps or (20 if args.quick else None)
-        run = dynamic.run_dynamic if args.bench == "dynamic" else dynamic.run_novel
         jobs = args.jobs or os.cpu_count() or 1
-        data = run(args.algos, seeds, steps, jobs, args.quick, out, args.scheduler, args.model)
+        if args.bench == "novel":
+            data = dynamic.run_novel(args.algos, seeds, steps, jobs, args.quick, out,
+                                     args.scheduler, args.model,
+                                     args.cases or dynamic.NOVEL_CASES)
+        else:
+            data = dynamic.run_dynamic(args.algos, seeds, steps, jobs, args.quick, out,
+                                       args.scheduler, args.model)
     data["command"] = command
     js = out / f"{args.bench}.json"
     js.write_text(json.dumps(data, indent=1) + "\n")

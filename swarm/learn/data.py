@@ -3,8 +3,9 @@ each solved by KS-COAL under random K, as labelled graphs.
 
 `swarm nac data` runs episodes of a scenario with `random_k` (the episode is exactly
 `swarm sim --algo random_k`); at every coordination trigger it keeps the problem's graph
-(swarm/nac/graph.py, built on the assignment the team executed before the trigger) and two
-labels per robot:
+(swarm/nac/graph.py) twice, built on the assignment the team executed before the trigger
+(what the agents see) and on the all-idle assignment (a team that starts from nothing, as
+the static bench does), with the same two labels per robot:
 
 - k*: the number J* of the robot's switches that were part of an improvement of the best
   during that solve, quantised to {1, 2, 3} (0 or 1 -> 1, 2 -> 2, 3 or more -> 3);
@@ -30,13 +31,14 @@ from swarm.coalition.algorithms import solve
 from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import Coordination, Episode, InProcess
 from swarm.errors import SwarmError
-from swarm.model.problem import CoalitionProblem
+from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.nac.graph import NacGraph, team_graph
 from swarm.schedule import trigger_seed
 
 ALGO = "random_k"  # the labelling solver (paper: "a random choice of K")
 K_LEVELS = (1, 2, 3)
+STARTS = ("previous", "idle")
 FIELDS = ("robots", "tasks", "robot_type", "task_kind", "edge_robot", "edge_task", "edge_attr",
           "robot_init", "task_init")
 ROOT = Path(__file__).resolve().parents[1]  # the swarm package
@@ -69,6 +71,7 @@ class Sample:
     ks: np.ndarray  # (R,) the random K the labelling solve ran with
     seed: int
     step: int
+    start: str = "previous"  # the assignment the graph is built on: "previous" or "idle"
 
 
 class Labelling(InProcess):
@@ -81,13 +84,16 @@ class Labelling(InProcess):
     def coordinate(self, step: int, trigger: int, problem: CoalitionProblem,
                    team: TeamUtility) -> Coordination:
         graph = team_graph(problem, problem.initial, team)
+        idle = team_graph(problem, np.full(problem.n_robots, IDLE, dtype=np.int64), team)
         out = solve(problem, ALGO, rounds=self.cfg.coordination.rounds,
                     seed=trigger_seed(self.seed, step), team=team,
                     budget=self.cfg.coordination.chains_per_round)
         ks = out.extra["k"]
         ks = np.full(problem.n_robots, ks) if isinstance(ks, int) else np.asarray(ks)
-        self.samples.append(Sample(graph, quantise_k(np.asarray(out.extra["raising_switches"])),
-                                   out.assignment.copy(), ks.astype(np.int64), self.seed, step))
+        k = quantise_k(np.asarray(out.extra["raising_switches"]))
+        for g, start in ((graph, "previous"), (idle, "idle")):
+            self.samples.append(Sample(g, k, out.assignment.copy(), ks.astype(np.int64),
+                                       self.seed, step, start))
         return Coordination(out.assignment, out.messages, out.packets, out.rounds,
                             out.converged, out.wall_s)
 
@@ -105,7 +111,7 @@ def save_samples(path: Path, samples: Sequence[Sample]) -> None:
         for name in FIELDS:
             arrays[f"{j}.{name}"] = getattr(s.graph, name)
         arrays[f"{j}.k"], arrays[f"{j}.task"], arrays[f"{j}.ks"] = s.k, s.task, s.ks
-        arrays[f"{j}.where"] = np.array([s.seed, s.step])
+        arrays[f"{j}.where"] = np.array([s.seed, s.step, STARTS.index(s.start)])
     np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
 
 
@@ -114,8 +120,9 @@ def load_samples(path: Path) -> list[Sample]:
         out = []
         for j in range(int(z["count"])):
             g = NacGraph(*(z[f"{j}.{name}"] for name in FIELDS))
-            seed, step = (int(x) for x in z[f"{j}.where"])
-            out.append(Sample(g, z[f"{j}.k"], z[f"{j}.task"], z[f"{j}.ks"], seed, step))
+            seed, step, start = (int(x) for x in z[f"{j}.where"])
+            out.append(Sample(g, z[f"{j}.k"], z[f"{j}.task"], z[f"{j}.ks"], seed, step,
+                              STARTS[start]))
     return out
 
 

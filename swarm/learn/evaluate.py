@@ -6,7 +6,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from swarm.learn.data import K_LEVELS, Sample, load_dir
+from swarm.learn.data import K_LEVELS, STARTS, Sample, load_dir
 from swarm.nac.infer import NacModel
 
 
@@ -37,9 +37,12 @@ def metrics(model: NacModel, samples: Iterable[Sample]) -> dict[str, Any]:
 
 
 def evaluate(model: NacModel, data_dir: Path) -> dict[str, Any]:
-    """`metrics` over every sample of a data folder."""
+    """`metrics` over every sample of a data folder, and apart for each start."""
     _, by_seed = load_dir(data_dir)
-    out = metrics(model, (s for seed in sorted(by_seed) for s in by_seed[seed]))
+    samples = [s for seed in sorted(by_seed) for s in by_seed[seed]]
+    out = metrics(model, samples)
+    out["by_start"] = {start: metrics(model, [s for s in samples if s.start == start])
+                       for start in STARTS if any(s.start == start for s in samples)}
     out["seeds"] = sorted(by_seed)
     return out
 

@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import copy
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -103,7 +104,8 @@ def train_model(data_dir: Path, out: Path, *, epochs: int = 60, patience: int = 
                 hidden: int = 32, heads: int = 2, batch: int = 16, lr: float = 3e-3,
                 val_share: float = 0.2, seed: int = 0, threads: int | None = None,
                 command: str = "") -> dict[str, Any]:
-    """Train, export the best epoch to `out` (.npz) and its curves beside it (.png)."""
+    """Train, export the best epoch to `out` (.npz), with its curves (.png) and its report
+    (.json: what the .npz's metadata holds) beside it."""
     if hidden % heads:
         raise SwarmError(f"--hidden ({hidden}) must be a multiple of --heads ({heads})")
     if threads:
@@ -167,6 +169,7 @@ def train_model(data_dir: Path, out: Path, *, epochs: int = 60, patience: int = 
     report["metrics"] = {"train": metrics(model, train_s), "validation": metrics(model, val_s)}
     export_npz(net, out, report)  # again, now with the exported model's own metrics
     report["curve_png"] = str(_plot(curve, best_epoch, out.with_suffix(".png")))
+    out.with_suffix(".json").write_text(json.dumps(report, indent=1) + "\n")
     return report
 
 
