@@ -276,3 +276,47 @@ def _bars(summary: dict[str, Any], title: str) -> Any:
         axis.tick_params(axis="x", rotation=45)
     fig.tight_layout()
     return fig
+
+
+def merge_runs(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """One dynamic or novel table from runs of the same kind, seeds and steps that hold
+    different methods (or, for novel, different cases): each (case, method) must come from
+    one run. `runs` in the result lists each run's command and machine."""
+    if not runs:
+        raise SwarmError("nothing to merge")
+    kind = runs[0]["kind"]
+    for r in runs:
+        if r["kind"] != kind or r["seeds"] != runs[0]["seeds"] or r["steps"] != runs[0]["steps"]:
+            raise SwarmError("runs to merge must be of one kind with the same seeds and steps")
+    if kind not in ("dynamic", "novel"):
+        raise SwarmError(f"cannot merge {kind} runs")
+    out = dict(runs[0])
+    out.pop("notes", None)  # a run's notes describe that run, not the merge
+    history = [h for r in runs for h in r.get("runs", [{"command": r.get("command", ""),
+                                                          "machine": r.get("machine", {})}])]
+    if kind == "dynamic":
+        episodes: dict[str, Any] = {}
+        for r in runs:
+            if r["scenario"] != runs[0]["scenario"]:
+                raise SwarmError("dynamic runs to merge must be of one scenario")
+            for algo, eps in r["episodes"].items():
+                if algo in episodes:
+                    raise SwarmError(f"{algo} is in two of the runs")
+                episodes[algo] = eps
+        out["episodes"] = episodes
+        out["summary"] = {a: summarise(e) for a, e in episodes.items()}
+    else:
+        novel: dict[str, dict[str, Any]] = {}
+        cases: dict[str, Any] = {}
+        for r in runs:
+            cases.update(r["cases"])
+            for case, by_algo in r["episodes"].items():
+                for algo, eps in by_algo.items():
+                    if algo in novel.setdefault(case, {}):
+                        raise SwarmError(f"{case}/{algo} is in two of the runs")
+                    novel[case][algo] = eps
+        out["cases"], out["episodes"] = cases, novel
+        out["summary"] = {c: {a: summarise(e) for a, e in by.items()} for c, by in novel.items()}
+    out["runs"] = history
+    out["command"] = "; ".join(h.get("command", "") for h in history)
+    return out

@@ -106,6 +106,10 @@ def register(sub: Any) -> dict[str, Any]:
                    help="the exhaustive search's size bound per problem")
     k.add_argument("--rounds", type=positive, default=400, help="enough to converge")
     k.add_argument("--out", default="results", help="output folder")
+    m = kinds.add_parser("merge", help="one dynamic or novel table from runs that hold "
+                                       "different methods or cases")
+    m.add_argument("runs", nargs="+", help="the runs' JSON files (dynamic.json or novel.json)")
+    m.add_argument("--out", required=True, help="output folder")
     r = kinds.add_parser("report", help="write docs/results.md from the bench files")
     r.add_argument("--dir", default="results")
     r.add_argument("-o", "--output", default="docs/results.md")
@@ -120,6 +124,18 @@ def cmd_bench(args: argparse.Namespace) -> int:
         if not d.is_dir():
             raise SwarmError(f"no results folder {d} (run swarm bench static|dynamic|novel)")
         print(f"wrote {report.build_report(d, Path(args.output))}")
+        return 0
+    if args.bench == "merge":
+        runs = []
+        for path in args.runs:
+            try:
+                runs.append(json.loads(Path(path).read_text()))
+            except (OSError, ValueError) as e:
+                raise SwarmError(f"cannot read {path}: {e}") from None
+        data = dynamic.merge_runs(runs)
+        out = Path(args.out)
+        (dynamic.write_dynamic if data["kind"] == "dynamic" else dynamic.write_novel)(data, out)
+        print(f"wrote {out / (data['kind'] + '.json')} and its table")
         return 0
     out = Path(args.out)
     command = "swarm " + " ".join(shlex.quote(a) for a in args.argv)

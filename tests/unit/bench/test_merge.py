@@ -1,0 +1,76 @@
+"""`swarm bench merge`: runs that hold different methods (or novel cases) make the table one
+run of them all would make, but for the wall-clock fields."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from swarm.bench import dynamic
+from swarm.cli import main
+
+
+def _timeless(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _timeless(v) for k, v in x.items() if k not in dynamic.WALL_CLOCK}
+    if isinstance(x, list):
+        return [_timeless(v) for v in x]
+    return x
+
+
+def _run(tmp: Path, name: str, *args: str) -> dict[str, Any]:
+    out = tmp / name
+    assert main(["bench", *args, "--quick", "--seeds", "0,1", "--steps", "8", "--jobs", "1",
+                 "--out", str(out)]) == 0
+    return json.loads((out / f"{args[0]}.json").read_text())
+
+
+def test_merged_dynamic_runs_equal_one_run(tmp_path, capsys):
+    both = _run(tmp_path, "both", "dynamic", "--algos", "greedy_ne,idle")
+    a = _run(tmp_path, "a", "dynamic", "--algos", "greedy_ne")
+    b = _run(tmp_path, "b", "dynamic", "--algos", "idle")
+    assert main(["bench", "merge", str(tmp_path / "a" / "dynamic.json"),
+                 str(tmp_path / "b" / "dynamic.json"), "--out", str(tmp_path / "m")]) == 0
+    merged = json.loads((tmp_path / "m" / "dynamic.json").read_text())
+    assert _timeless(merged["episodes"]) == _timeless(both["episodes"])
+    assert _timeless(merged["summary"]) == _timeless(both["summary"])
+    assert [r["command"] for r in merged["runs"]] == [a["command"], b["command"]]
+    assert "idle" in (tmp_path / "m" / "dynamic.md").read_text()
+
+
+def test_merged_novel_cases_equal_one_run(tmp_path):
+    both = _run(tmp_path, "both", "novel", "--algos", "idle", "--cases", "case1,case2")
+    _run(tmp_path, "a", "novel", "--algos", "idle", "--cases", "case2")
+    _run(tmp_path, "b", "novel", "--algos", "idle", "--cases", "case1")
+    assert main(["bench", "merge", str(tmp_path / "a" / "novel.json"),
+                 str(tmp_path / "b" / "novel.json"), "--out", str(tmp_path / "m")]) == 0
+    merged = json.loads((tmp_path / "m" / "novel.json").read_text())
+    assert _timeless(merged["episodes"]) == _timeless(both["episodes"])
+    table = (tmp_path / "m" / "novel.md").read_text()
+    assert table.index("case1") < table.index("case2")  # the paper's order, whatever the runs'
+
+
+def test_a_method_in_two_runs_is_refused(tmp_path, capsys):
+    _run(tmp_path, "a", "dynamic", "--algos", "idle")
+    _run(tmp_path, "b", "dynamic", "--algos", "idle")
+    assert main(["bench", "merge", str(tmp_path / "a" / "dynamic.json"),
+                 str(tmp_path / "b" / "dynamic.json"), "--out", str(tmp_path / "m")]) == 2
+    assert "idle is in two of the runs" in capsys.readouterr().err
+
+
+def test_unreadable_run_is_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    assert main(["bench", "merge", str(bad), "--out", str(tmp_path / "m")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot read" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("other", [{"kind": "static"}])
+def test_other_kinds_are_refused(other):
+    from swarm.errors import SwarmError
+
+    with pytest.raises(SwarmError):
+        dynamic.merge_runs([{**other, "seeds": [0], "steps": 1}])
