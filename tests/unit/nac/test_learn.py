@@ -16,7 +16,7 @@ from swarm.learn.data import fingerprint, load_dir, quantise_k
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.nac.graph import team_graph
-from swarm.nac.infer import NacModel, plan
+from swarm.nac.infer import SHIPPED, NacModel, plan
 from tests.unit.coalition.problems import problems
 
 torch = pytest.importorskip("torch")
@@ -134,3 +134,13 @@ def _guarantee(problem: CoalitionProblem, model_path: Path) -> None:
     assert np.array_equal(ks, k)
     assert is_kss(problem, res.assignment, ks, team)
     assert res.utility >= team.rho(nu0) - 1e-12
+
+
+def test_the_shipped_model_matches_the_feature_code():
+    """The shipped model was trained on features of this very code: when graph, utilities
+    or tasks change, this fails until the model is trained again (docs/nac.md)."""
+    assert SHIPPED.is_file(), f"no shipped NAC model at {SHIPPED}"
+    meta = NacModel.load(SHIPPED).meta
+    assert meta["fingerprint"] == fingerprint(), (
+        "the shipped NAC model is stale: retrain it (docs/nac.md, 'Retraining')")
+    assert SHIPPED.stat().st_size <= 1_000_000
