@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm.bench.harness import machine
 from swarm.config import load_scenario
 from swarm.episode import snapshot_problem
 from swarm.model.team import TeamUtility
@@ -71,8 +71,7 @@ def main(argv: list[str] | None = None) -> int:
             return f"{1e3 * r[k]['median_s']:.2f}/{1e3 * r[k]['p90_s']:.2f}"
         print(f"{r['seed']:>4}:{r['step']:<5} {r['robots']:>6} {r['tasks']:>5} {r['edges']:>5} "
               f"{ms('graph'):>9} {ms('forward'):>10} {ms('plan'):>8}")
-    out = {"machine": {"platform": platform.platform(), "python": platform.python_version(),
-                       "numpy": np.__version__},
+    out = {"machine": machine(),
            "model": str(args.model or "shipped"), "architecture": model.architecture,
            "repeats": args.repeats, "snapshots": rows}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -10,11 +10,13 @@ TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "novel": "Novel scenarios (paper Table I)",
           "kpays": "Where k pays: KS1, KS2, KS3 against the exact optimum",
           "nac": "NAC training: HGAN-K and HGAN-Init (paper Fig. 7)",
+          "bench_nac": "NAC at a trigger: what one agent pays",
           "bench_ks_coal": "KS-COAL to convergence on the default snapshot",
           "bench_world": "Cost of a simulated step and of a utility evaluation"}
 
 
 COMMANDS = {"bench_ks_coal": "python benchmarks/bench_ks_coal.py --ks 1,2,3,4 --timeout 300",
+            "bench_nac": "python benchmarks/bench_nac.py --repeats 100 --out docs/results/bench_nac.json",
             "bench_world": "python benchmarks/bench_world.py"}
 
 
@@ -69,6 +71,18 @@ def _nac_table(data: dict[str, Any]) -> str:
                                   "K accuracy by k*", "Init top-1"], rows)
 
 
+def _nac_cost_table(data: dict[str, Any]) -> str:
+    from swarm.bench.harness import markdown_table
+
+    def ms(r: dict[str, Any], k: str) -> str:
+        return f"{1e3 * r[k]['median_s']:.2f} / {1e3 * r[k]['p90_s']:.2f}"
+
+    rows = [[f"{r['seed']}:{r['step']}", r["robots"], r["tasks"], r["edges"], ms(r, "graph"),
+             ms(r, "forward"), ms(r, "plan")] for r in data["snapshots"]]
+    return markdown_table(["snapshot (seed:step)", "robots", "tasks", "edges",
+                           "features ms (median / p90)", "forward ms", "plan ms"], rows)
+
+
 def build_report(results: Path, out: Path) -> Path:
     """Write `out` (markdown) from results/<name>.json + .md (+ .png) for each bench run."""
     parts = ["# Results", "",
@@ -93,6 +107,8 @@ def build_report(results: Path, out: Path) -> Path:
             parts.append(_world_table(data))
         elif name == "nac":
             parts.append(_nac_table(data))
+        elif name == "bench_nac":
+            parts.append(_nac_cost_table(data))
         png = results / f"{name}.png"
         if png.exists():
             rel = png.relative_to(out.parent) if png.is_relative_to(out.parent) else png

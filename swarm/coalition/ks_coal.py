@@ -44,8 +44,9 @@ class KsCoalRobot:
     nothing is dropped, so the search is still complete when the queue drains, and the
     robot is not idle before. A chain state (delta, switches left) that this robot has
     already extended on its present best is skipped when it comes up again, without
-    spending the budget: extending it again would add nothing. (A gain-ordered queue gave the same utility after 20 rounds
-    on the default snapshot and cost 25-45% more time, so FIFO it is.)
+    spending the budget: extending it again would add nothing. (A gain-ordered queue gave
+    the same utility after 20 rounds on the default snapshot and cost 25-45% more time, so
+    FIFO it is.)
     """
 
     def __init__(self, index: int, problem: CoalitionProblem, team: TeamUtility, k: int,
