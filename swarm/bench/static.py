@@ -118,23 +118,32 @@ def _curve(h: list[dict[str, float]], start: float, rounds: int, key: str) -> np
 
 def _plot(per: list[dict[str, Any]], algos: Sequence[str]) -> Any:
     """Mean over the problems of utility / best against rounds and against wall time,
-    and messages per method."""
+    and messages per method; a method without rounds (idle, hgan) is a dashed level."""
     plt = pyplot()
     fig, ax = plt.subplots(1, 3, figsize=(15, 4))
     rounds = max(len(p["runs"][a]["history"]) for p in per for a in algos)
-    for algo in algos:
+    colors = plt.get_cmap("tab20").colors
+    for j, algo in enumerate(algos):
+        style = {"color": colors[(2 * j) % 20 + (2 * j) // 20 % 2], "label": algo}
+        best = [max(max(r["utility"] for r in p["runs"].values()), 1e-12) for p in per]
+        if not any(p["runs"][algo]["history"] for p in per):
+            # no rounds (idle, hgan: decided at once): its final utility, as a level
+            level = float(np.mean([p["runs"][algo]["utility"] / b for p, b in zip(per, best)]))
+            ax[0].axhline(level, linestyle="--", linewidth=1, **style)
+            ax[1].axhline(level, linestyle="--", linewidth=1, color=style["color"])
+            continue
         util = np.mean([_curve(p["runs"][algo]["history"], p["initial_utility"], rounds,
-                               "utility") / max(max(r["utility"] for r in p["runs"].values()),
-                                                1e-12) for p in per], axis=0)
+                               "utility") / b for p, b in zip(per, best)], axis=0)
         wall = np.mean([_curve(p["runs"][algo]["history"], 0.0, rounds, "wall_s")
                         for p in per], axis=0)
-        line, = ax[0].plot(np.arange(rounds + 1), util, label=algo)
-        ax[1].plot(wall, util, label=algo, color=line.get_color())
+        ax[0].plot(np.arange(rounds + 1), util, **style)
+        ax[1].plot(wall, util, color=style["color"])
     ax[0].set(xlabel="communication round", ylabel="team utility / best method's",
               title=f"utility vs rounds (mean over {len(per)} problems)")
     ax[1].set(xlabel="wall time (s)", ylabel="team utility / best method's",
               title="utility vs time")
     ax[1].set_xscale("symlog", linthresh=0.01)
+    ax[1].set_xlim(left=0.0)
     names = list(algos)
     msgs = [max(float(np.mean([p["runs"][a]["messages"] for p in per])), 1.0) for a in names]
     ax[2].bar(names, msgs)
