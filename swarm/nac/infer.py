@@ -11,6 +11,7 @@ is vectorised with scatter ufuncs (``np.maximum.at`` / ``np.add.at``).
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -39,13 +40,24 @@ class NacModel:
 
     @classmethod
     def load(cls, path: str | Path) -> NacModel:
-        """Read a .npz written by `swarm.nac.model.export_npz`."""
-        with np.load(path, allow_pickle=False) as f:
-            arrays = {k: f[k] for k in f.files}
-        doc = json.loads(str(arrays.pop("meta_json")))
-        if doc.get("format") != FORMAT:
-            raise ValueError(f"{path}: not a {FORMAT} file (format {doc.get('format')!r})")
-        return cls(arrays, doc["architecture"], doc["meta"])
+        """Read a .npz written by `swarm.nac.model.export_npz`; ValueError (one line) for a
+        file that is not one (OSError if it cannot be read)."""
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                arrays = {k: f[k] for k in f.files}
+            doc = json.loads(str(arrays.pop("meta_json")))
+            if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+                raise ValueError(f"format {doc.get('format') if isinstance(doc, dict) else doc!r}")
+            model = cls(arrays, doc["architecture"], doc["meta"])
+        except FileNotFoundError:
+            raise
+        except (ValueError, KeyError, TypeError, zipfile.BadZipFile, EOFError) as e:
+            raise ValueError(f"{path} is not a {FORMAT} model file ({type(e).__name__}: "
+                             f"{e})") from None
+        missing = [n for n in _required(model.layers) if n not in model.params]
+        if missing:
+            raise ValueError(f"{path} is not a {FORMAT} model file (no {missing[0]})")
+        return model
 
     def forward(self, graph: NacGraph) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(k (R,), edge_score (E,), idle_score (R,)), float32, as the torch network."""
@@ -104,6 +116,21 @@ def _gatv2(p: dict[str, np.ndarray], name: str, heads: int, x_src: np.ndarray,
     out = np.zeros_like(x_r)
     np.add.at(out, dst, msg * alpha[..., None])
     return out.reshape(n_dst, -1) + p[f"{name}.bias"]
+
+
+def _required(layers: int) -> list[str]:
+    """The parameter names `forward` reads (model.py's docstring lists them)."""
+    names = [f"{enc}.{w}" for enc in ("k_robot", "k_task", "init_robot", "init_task", "idle")
+             for w in ("weight", "bias")]
+    names += [f"{head}.{part}.{w}" for head in ("k_head", "edge_head")
+              for part in ("hidden", "out") for w in ("weight", "bias")]
+    for i in range(layers):
+        for rel in ("can", "rev_can"):
+            base = f"layer{i}.{rel}"
+            names += [f"{base}.lin_l.weight", f"{base}.lin_l.bias", f"{base}.lin_r.weight",
+                      f"{base}.lin_r.bias", f"{base}.lin_edge.weight", f"{base}.att",
+                      f"{base}.bias"]
+    return names
 
 
 def _segment_softmax(score: np.ndarray, index: np.ndarray, n: int) -> np.ndarray:
