@@ -1,6 +1,6 @@
 """NAC inference in numpy: the exported network run on one `NacGraph`, by the agents.
 
-Agents must not pay for torch (docs/conventions.md, rule 7), so this module reproduces
+Agents must not pay for torch (docs/conventions.md, rules 2 and 7), so this module reproduces
 `swarm.nac.model.NacNet.forward` from the arrays `swarm.nac.model.export_npz` writes (their
 names are listed in that module's docstring), with PyG's GATv2Conv semantics: per head,
 ``score = att . leaky_relu(lin_l(x_src) + lin_r(x_dst) + lin_edge(e), 0.2)``, softmax over
