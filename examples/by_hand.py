@@ -108,23 +108,20 @@ def _signal_group(proc: subprocess.Popen[bytes], sig: int) -> None:
 
 def wait_for_router(endpoint: str, router: subprocess.Popen[bytes], log: Path,
                     timeout: float) -> None:
-    """Return once the router accepts TCP connections on `endpoint`; SwarmError otherwise.
+    """Return once a Zenoh client session of `endpoint` opens; SwarmError otherwise."""
+    from swarm.transport.zenoh import client_session
 
-    A plain TCP connect, not a Zenoh session: a session would leave Zenoh's runtime in this
-    process, and its shutdown at exit can wait on a router that is already gone."""
-    host, _, port = endpoint.removeprefix("tcp/").rpartition(":")
     end = time.monotonic() + timeout
     while True:
         if router.poll() is not None:
             raise swarm.SwarmError(f"the router exited (code {router.returncode}) before "
                                    f"listening on {endpoint}; its log:\n{tail(log, 3)}")
         try:
-            socket.create_connection((host, int(port)), timeout=0.5).close()
+            client_session(endpoint).close()
             return
-        except OSError:
+        except swarm.SwarmError:
             if time.monotonic() > end:
-                raise swarm.SwarmError(f"the router did not listen on {endpoint} within "
-                                       f"{timeout:g} s; its log:\n{tail(log, 3)}") from None
+                raise
             time.sleep(0.2)
 
 
