@@ -48,6 +48,16 @@ Job = tuple[ScenarioCfg, str, int, int, str | None]  # (case, algo, seed, steps,
 Episodes = dict[str, dict[str, list[dict[str, Any]]]]
 
 
+def timeless(x: Any) -> Any:
+    """`x` (episodes, summaries: nested dicts and lists) without the `WALL_CLOCK` fields:
+    what must be equal between two runs of the same sweep, wherever they ran."""
+    if isinstance(x, dict):
+        return {k: timeless(v) for k, v in x.items() if k not in WALL_CLOCK}
+    if isinstance(x, list):
+        return [timeless(v) for v in x]
+    return x
+
+
 def _job(args: Job) -> dict[str, Any]:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     cfg, algo, seed, steps, model = args

@@ -18,8 +18,9 @@ def metrics(model: NacModel, samples: Iterable[Sample]) -> dict[str, Any]:
     k_se = 0.0
     per_level = {k: [0, 0] for k in K_LEVELS}
     for s in samples:
-        k_raw, _, _ = model.forward(s.graph)
-        k_int, choice = model.predict(s.graph)
+        outputs = model.forward(s.graph)
+        k_raw = outputs[0]
+        k_int, choice = model.predict(s.graph, outputs)
         k_hit += int((k_int == s.k).sum())
         k_se += float(((k_raw - s.k) ** 2).sum())
         init_hit += int((choice == s.task).sum())

@@ -29,7 +29,7 @@ from swarm.errors import SwarmError
 from swarm.learn.data import K_LEVELS, Sample, fingerprint, load_dir
 from swarm.learn.evaluate import metrics
 from swarm.nac.infer import NacModel
-from swarm.nac.model import NacNet, export_npz, to_heterodata
+from swarm.nac.model import NacNet, export_npz, to_heterodata, to_numpy
 
 
 def split_seeds(seeds: list[int], val_share: float) -> tuple[list[int], list[int]]:
@@ -164,10 +164,9 @@ def train_model(data_dir: Path, out: Path, *, epochs: int = 60, patience: int = 
         "fingerprint": fingerprint(), "machine": machine(), "curve": curve,
     }
     out.parent.mkdir(parents=True, exist_ok=True)
-    export_npz(net, out, report)
-    model = NacModel.load(out)
+    model = NacModel(*to_numpy(net), report)  # the numpy forward pass the agents run
     report["metrics"] = {"train": metrics(model, train_s), "validation": metrics(model, val_s)}
-    export_npz(net, out, report)  # again, now with the exported model's own metrics
+    export_npz(net, out, report)
     report["curve_png"] = str(_plot(curve, best_epoch, out.with_suffix(".png")))
     out.with_suffix(".json").write_text(json.dumps(report, indent=1) + "\n")
     return report

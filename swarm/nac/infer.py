@@ -74,11 +74,14 @@ class NacModel:
         return (_mlp(p, "k_head", k_robot)[:, 0], _mlp(p, "edge_head", pair)[:, 0],
                 _linear(p, "idle", init_robot)[:, 0])
 
-    def predict(self, graph: NacGraph) -> tuple[np.ndarray, np.ndarray]:
+    def predict(self, graph: NacGraph,
+                outputs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                ) -> tuple[np.ndarray, np.ndarray]:
         """(k (R,) in {1, 2, 3}, choice (R,)): each robot's k and the task vertex of its
         best-scored edge (ties to the lowest task vertex), or -1 where its idle score is
-        strictly higher than every edge's (or it has no edge)."""
-        k, score, idle = self.forward(graph)
+        strictly higher than every edge's (or it has no edge). `outputs`: `forward(graph)`
+        if the caller has it already."""
+        k, score, idle = self.forward(graph) if outputs is None else outputs
         k_int = np.clip(np.rint(k), K_MIN, K_MAX).astype(np.int64)
         er = graph.edge_robot.astype(np.intp, copy=False)
         et = graph.edge_task.astype(np.int64, copy=False)

@@ -139,12 +139,20 @@ def exported_parameters(net: NacNet) -> dict[str, Tensor]:
     return named
 
 
-def export_npz(net: NacNet, path: str | Path, meta: dict[str, Any]) -> None:
-    """Write `net`'s parameters (float32) and `meta` (JSON-able) to a compressed .npz."""
-    arrays: dict[str, Any] = {k: v.detach().cpu().numpy().astype(np.float32)
-                              for k, v in exported_parameters(net).items()}
+def to_numpy(net: NacNet) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+    """(parameters as float32 arrays under their exported names, architecture): what
+    `export_npz` writes and `swarm.nac.infer.NacModel` runs."""
+    arrays = {k: v.detach().cpu().numpy().astype(np.float32)
+              for k, v in exported_parameters(net).items()}
     architecture = {"hidden": net.hidden, "heads": net.heads, "edge_dim": net.edge_dim,
                     "layers": len(net.layers)}
+    return arrays, architecture
+
+
+def export_npz(net: NacNet, path: str | Path, meta: dict[str, Any]) -> None:
+    """Write `net`'s parameters (float32) and `meta` (JSON-able) to a compressed .npz."""
+    params, architecture = to_numpy(net)
+    arrays: dict[str, Any] = dict(params)
     doc = {"format": FORMAT, "architecture": architecture, "meta": meta}
     np.savez_compressed(path, meta_json=np.array(json.dumps(doc)), **arrays)
 
@@ -154,4 +162,5 @@ def _linear(named: dict[str, Tensor], name: str, lin: torch.nn.Linear) -> None:
     named[f"{name}.bias"] = lin.bias
 
 
-__all__ = ["LAYERS", "NacNet", "export_npz", "exported_parameters", "to_heterodata"]
+__all__ = ["LAYERS", "NacNet", "export_npz", "exported_parameters", "to_heterodata",
+           "to_numpy"]

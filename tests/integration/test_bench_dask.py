@@ -34,15 +34,6 @@ def scheduler() -> Iterator[str]:
         cluster.close()
 
 
-def _timeless(eps: Any) -> Any:
-    """The episodes with the fields a clock measures dropped (nested dicts/lists kept)."""
-    if isinstance(eps, dict):
-        return {k: _timeless(v) for k, v in eps.items() if k not in dynamic.WALL_CLOCK}
-    if isinstance(eps, list):
-        return [_timeless(v) for v in eps]
-    return eps
-
-
 class _Bar:
     def __init__(self, total: int, desc: str) -> None:
         self.total, self.n, self.closed = total, 0, False
@@ -65,7 +56,7 @@ def test_run_episodes_on_cluster_equal_local(scheduler: str,
     facts: dict[str, Any] = {}
     remote = dynamic.run_episodes(*args, jobs=1, scheduler=scheduler, cluster=facts)
     assert [(b.total, b.n, b.closed) for b in bars] == [(4, 4, True)] * 2
-    assert _timeless(remote) == _timeless(local)
+    assert dynamic.timeless(remote) == dynamic.timeless(local)
     assert [e["seed"] for e in remote[cfg.name]["ks2"]] == [0, 1]  # the local order
     assert all(e["wall_s"] > 0 for e in remote[cfg.name]["greedy_ne"])
     assert facts == {"scheduler": scheduler, "workers": 2, "threads": 2, "hosts": ["127.0.0.1"],
@@ -95,7 +86,7 @@ def test_cli_sweep_on_cluster_equals_jobs_1(scheduler: str, tmp_path: Path, kind
         assert main(["bench", kind, "--quick", *extra, *where, "--out", str(out)]) == 0
         runs[where[0]] = json.loads((out / f"{kind}.json").read_text())
     local, remote = runs["--jobs"], runs["--scheduler"]
-    assert _timeless(remote["episodes"]) == _timeless(local["episodes"])
+    assert dynamic.timeless(remote["episodes"]) == dynamic.timeless(local["episodes"])
     assert remote["cluster"]["workers"] == 2 and "cluster" not in local
     assert remote["command"].endswith(f"--scheduler {scheduler} --out {tmp_path / 'scheduler'}")
 

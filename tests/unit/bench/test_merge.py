@@ -12,14 +12,6 @@ from swarm.bench import dynamic
 from swarm.cli import main
 
 
-def _timeless(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _timeless(v) for k, v in x.items() if k not in dynamic.WALL_CLOCK}
-    if isinstance(x, list):
-        return [_timeless(v) for v in x]
-    return x
-
-
 def _run(tmp: Path, name: str, *args: str) -> dict[str, Any]:
     out = tmp / name
     assert main(["bench", *args, "--quick", "--seeds", "0,1", "--steps", "8", "--jobs", "1",
@@ -34,8 +26,8 @@ def test_merged_dynamic_runs_equal_one_run(tmp_path, capsys):
     assert main(["bench", "merge", str(tmp_path / "a" / "dynamic.json"),
                  str(tmp_path / "b" / "dynamic.json"), "--out", str(tmp_path / "m")]) == 0
     merged = json.loads((tmp_path / "m" / "dynamic.json").read_text())
-    assert _timeless(merged["episodes"]) == _timeless(both["episodes"])
-    assert _timeless(merged["summary"]) == _timeless(both["summary"])
+    assert dynamic.timeless(merged["episodes"]) == dynamic.timeless(both["episodes"])
+    assert dynamic.timeless(merged["summary"]) == dynamic.timeless(both["summary"])
     assert [r["command"] for r in merged["runs"]] == [a["command"], b["command"]]
     assert "idle" in (tmp_path / "m" / "dynamic.md").read_text()
 
@@ -47,7 +39,7 @@ def test_merged_novel_cases_equal_one_run(tmp_path):
     assert main(["bench", "merge", str(tmp_path / "a" / "novel.json"),
                  str(tmp_path / "b" / "novel.json"), "--out", str(tmp_path / "m")]) == 0
     merged = json.loads((tmp_path / "m" / "novel.json").read_text())
-    assert _timeless(merged["episodes"]) == _timeless(both["episodes"])
+    assert dynamic.timeless(merged["episodes"]) == dynamic.timeless(both["episodes"])
     table = (tmp_path / "m" / "novel.md").read_text()
     assert table.index("case1") < table.index("case2")  # the paper's order, whatever the runs'
 
