@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from swarm.coalition.ks_coal import KsCoalRobot
-from swarm.coalition.runner import ks_robot
+from swarm.coalition.runner import PlanRobot, ks_robot
 from swarm.config import ScenarioCfg, scenario_from_json
 from swarm.errors import SwarmError
 from swarm.model.problem import IDLE, CoalitionProblem
@@ -101,7 +101,7 @@ class _Trigger:
     view: TeamView
     problem: CoalitionProblem
     index: int  # this robot's problem index
-    robot: KsCoalRobot
+    robot: KsCoalRobot | PlanRobot
     neighbours: frozenset[int]
     by_id: dict[int, int]  # world id -> problem index
     early: list[CoalitionPacket] = field(default_factory=list)  # of a later round

@@ -3,17 +3,21 @@
     .venv/bin/python benchmarks/bench_nac.py [--model FILE] [--repeats 200] [--out results/bench_nac.json]
 
 Per snapshot (seed, step) of the default scene (`swarm.episode.snapshot_problem`):
-- `graph`: the team graph with its features (`swarm.nac.graph.team_graph`), each repeat on a
-  fresh `TeamUtility` (cold utility cache: what an agent pays, since its KS-COAL solve
-  reuses those evaluations afterwards);
+- `graph`: the team graph with its features (`swarm.nac.graph.team_graph`);
 - `forward`: the numpy forward pass (`NacModel.forward`);
-- `plan`: graph and `predict` together, as `swarm.nac.infer.plan` runs them.
+- `plan`: graph and `predict` together, as `swarm.nac.infer.plan` runs them: what one agent
+  pays at a trigger.
+`graph` and `plan` run each repeat on a fresh copy of the problem (copied outside the
+timing), so the utilities' own caches (the capture kinds' per-robot exit distances) are
+cold, as in an agent, which builds its problem anew at every trigger; its KS-COAL solve
+reuses them afterwards.
 Times are wall-clock (`time.perf_counter`); the JSON has seconds, the table milliseconds.
 A benchmark prints figures; it asserts nothing about time.
 """
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 import time
@@ -33,12 +37,14 @@ SNAPSHOTS = ((1, 30), (3, 90), (5, 150))
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 
 
-def timed(fn: Any, repeats: int) -> dict[str, float]:
-    fn()  # warm-up
+def timed(fn: Any, repeats: int, setup: Any = lambda: None) -> dict[str, float]:
+    """Median, p90 and min seconds of `fn(setup())`, `setup` untimed."""
+    fn(setup())  # warm-up
     samples = []
     for _ in range(repeats):
+        arg = setup()
         t0 = time.perf_counter()
-        fn()
+        fn(arg)
         samples.append(time.perf_counter() - t0)
     a = np.asarray(samples)
     return {"median_s": float(np.median(a)), "p90_s": float(np.percentile(a, 90)),
@@ -56,13 +62,15 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     for seed, step in SNAPSHOTS:
         problem = snapshot_problem(cfg, seed, step)
+        pristine = copy.deepcopy(problem)  # before any evaluation: cold utility caches
         g = team_graph(problem)
         rows.append({
             "seed": seed, "step": step, "robots": g.n_robots, "tasks": g.n_tasks,
             "edges": g.n_edges,
-            "graph": timed(lambda p=problem: team_graph(p, None, TeamUtility(p)), args.repeats),
-            "forward": timed(lambda g=g: model.forward(g), args.repeats),
-            "plan": timed(lambda p=problem: plan(p, model, TeamUtility(p)), args.repeats),
+            "graph": timed(team_graph, args.repeats, lambda q=pristine: copy.deepcopy(q)),
+            "forward": timed(lambda _, g=g: model.forward(g), args.repeats),
+            "plan": timed(lambda p: plan(p, model, TeamUtility(p)), args.repeats,
+                          lambda q=pristine: copy.deepcopy(q)),
         })
     print(f"{'snapshot':>10} {'robots':>6} {'tasks':>5} {'edges':>5} "
           f"{'graph ms':>9} {'forward ms':>10} {'plan ms':>8}  (median, p90)")

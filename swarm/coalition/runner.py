@@ -12,13 +12,14 @@ from pathlib import Path
 
 import numpy as np
 
-from swarm.coalition.chains import BaseCache
+from swarm.coalition.chains import BaseCache, assignment_key
 from swarm.coalition.ks_coal import KsCoalRobot, message_count
 from swarm.coalition.result import SolveResult
 from swarm.coalition.rounds import agree, exchange_round, settled
 from swarm.errors import SwarmError
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
+from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
 
 DEFAULT_K = 2
@@ -108,13 +109,38 @@ def run_ks_coal(problem: CoalitionProblem, ks: np.ndarray, rounds: int = 200,
                    time.perf_counter() - start, history)
 
 
+class PlanRobot:
+    """A robot that executes a plan it computed alone, with no exchange: HGAN's, the
+    network's nu_0 (every robot that holds the problem computes the same). It answers
+    rounds as a `KsCoalRobot` does, sends nothing and is idle from the start, so a lockstep
+    clock settles after one round and a realtime agent runs its rounds empty."""
+
+    def __init__(self, index: int, assign: np.ndarray) -> None:
+        self.i = index
+        self.best = np.asarray(assign, dtype=np.int64)
+        self.key = assignment_key(self.best)
+        self.round = 0
+        self.idle = True
+
+    @property
+    def own_task(self) -> int:
+        return int(self.best[self.i])
+
+    def step(self, inbox: list[Envelope]) -> None:
+        self.round += 1
+
+
 def ks_robot(problem: CoalitionProblem, index: int, algo: str, k: int | None, seed: int,
              budget: int = 0, team: TeamUtility | None = None,
-             model: str | Path | None = None) -> KsCoalRobot:
-    """Robot `index` of a KS-family or NAC run, built exactly as `solve` builds it
+             model: str | Path | None = None) -> KsCoalRobot | PlanRobot:
+    """Robot `index` of a KS-family or NAC-family run, built exactly as `solve` builds it
     in-process (same k_i, same start, same budget): what one agent process runs at a
-    trigger. A NAC agent runs the network on the team graph of its own problem."""
+    trigger. A NAC agent runs the network on the team graph of its own problem; an HGAN
+    agent executes the network's nu_0 (`PlanRobot`)."""
     team = team or TeamUtility(problem)
+    if algo == "hgan":
+        _, _, _, nu0, _ = nac_start(problem, algo, k, seed, team, model)
+        return PlanRobot(index, nu0)
     if algo in NAC_KS:
         ks, start, _, _, _ = nac_start(problem, algo, k, seed, team, model)
     else:

@@ -57,6 +57,26 @@ class Utility(Protocol):
     def to_json(self, robots: RobotTable) -> dict[str, Any]: ...
 
 
+def batch_values(u: Utility, pool: np.ndarray, masks: np.ndarray) -> np.ndarray:
+    """(K,) float64: f(pool[masks[k]]) for each row of the boolean (K, len(pool)) `masks`.
+
+    `pool` holds distinct robot indices. A utility may define ``values(pool, masks)``, a
+    vectorised form equal to `value` up to rounding (every kind of the package does);
+    otherwise `value` is called once per non-empty row, and an empty row is 0."""
+    masks = np.asarray(masks, dtype=bool)
+    pool = np.asarray(pool, dtype=np.int64)
+    fn = getattr(u, "values", None)
+    if fn is not None:
+        return np.asarray(fn(pool, masks), dtype=np.float64)
+    return np.array([float(u.value(pool[row])) if row.any() else 0.0 for row in masks],
+                    dtype=np.float64)
+
+
+def _masked_prod(factor: np.ndarray, masks: np.ndarray) -> np.ndarray:
+    """(K,) product of `factor` over each row's members (1 for an empty row)."""
+    return np.prod(np.where(masks, factor[None, :], 1.0), axis=1)
+
+
 UtilityParser = Callable[[dict[str, Any], RobotTable, str], Utility]
 UTILITY_KINDS: dict[str, UtilityParser] = {}
 
@@ -117,6 +137,9 @@ class Probabilistic:
             return 0.0
         return self.v * (1.0 - float(np.prod(1.0 - self.p[members])))
 
+    def values(self, pool: np.ndarray, masks: np.ndarray) -> np.ndarray:
+        return self.v * (1.0 - _masked_prod(1.0 - self.p[pool], masks))
+
     def to_json(self, robots: RobotTable) -> dict[str, Any]:
         return {"kind": self.kind, "value": self.v, "p": _by_id(robots, self.p)}
 
@@ -130,6 +153,10 @@ class SizeTable:
 
     def value(self, members: np.ndarray) -> float:
         return self.table[min(len(members), len(self.table) - 1)]
+
+    def values(self, pool: np.ndarray, masks: np.ndarray) -> np.ndarray:
+        sizes = np.minimum(masks.sum(axis=1), len(self.table) - 1)
+        return np.where(sizes > 0, np.asarray(self.table, dtype=np.float64)[sizes], 0.0)
 
     def to_json(self, robots: RobotTable) -> dict[str, Any]:
         return {"kind": self.kind, "table": list(self.table)}
@@ -148,6 +175,9 @@ class WeightedCap:
         if len(members) == 0:
             return 0.0
         return self.v * min(1.0, float(self.w[members].sum()) / self.cap)
+
+    def values(self, pool: np.ndarray, masks: np.ndarray) -> np.ndarray:
+        return self.v * np.minimum(1.0, (masks @ self.w[pool]) / self.cap)
 
     def to_json(self, robots: RobotTable) -> dict[str, Any]:
         return {"kind": self.kind, "value": self.v, "cap": self.cap, "w": _by_id(robots, self.w)}

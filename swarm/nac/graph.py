@@ -26,12 +26,14 @@ docs/nac.md says why these features and what the network does with them.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
+from swarm.model.utility import Utility, batch_values
 
 ROBOT_TYPES = ("scout", "swat", "target", "other")
 # every utility kind the package defines, then a bucket for kinds registered by users
@@ -41,6 +43,9 @@ SIZES = 4  # P: coalitions of the best-alone robots of sizes 1..P
 EDGE_DIM = 1 + SIZES + 1  # current coalition, sizes 1..P, on-task indicator
 STACK = 8  # stacked marginals per vertex in HGAN-Init (largest first, zero-padded)
 INIT_DIM = 2 * STACK + 1  # marginals, indicator-weighted marginals, degree
+_TOP = np.arange(1, SIZES + 1)[:, None]  # k of the base sets top_k
+# s of the marginal families that need a second utility call (0: the current coalition)
+_FAMILY = np.array([0, *range(2, SIZES + 1)])[:, None]
 MARGINALS = ("current",) + tuple(f"best_{s}" for s in range(1, SIZES + 1)) + ("on_task",)
 
 
@@ -87,57 +92,51 @@ class Features:
     def __init__(self, problem: CoalitionProblem, assign: np.ndarray,
                  team: TeamUtility | None = None) -> None:
         self.problem = problem
-        self.team = team = team or TeamUtility(problem)
+        self.team = team or TeamUtility(problem)
         a = np.asarray(assign, dtype=np.int64)
         if not problem.is_valid(a):
             raise ValueError("the assignment puts a robot on a task outside its capable set")
         self.assign = a
-        coalitions = team.coalitions(a)
         cap = problem.capable[:, :problem.n_tasks]
-        self.pairs: list[tuple[int, int]] = [(int(i), int(m)) for i, m in np.argwhere(cap)]
-        self.index = {p: e for e, p in enumerate(self.pairs)}
-        attr = np.zeros((len(self.pairs), EDGE_DIM), dtype=np.float64)
-        capable_of = [np.flatnonzero(cap[:, m]).tolist() for m in range(problem.n_tasks)]
-        for m in range(problem.n_tasks):
-            alone = {j: team.f(m, (j,)) for j in capable_of[m]}
-            ranked = sorted(capable_of[m], key=lambda j: (-alone[j], j))
-            current = set(coalitions[m])
-            for i in capable_of[m]:
-                row = attr[self.index[(i, m)]]
-                row[0] = _marginal(team, m, current | {i}, i)
-                others = [j for j in ranked if j != i]
-                for s in range(1, SIZES + 1):
-                    row[s] = _marginal(team, m, {i, *others[:s - 1]}, i)
-                row[EDGE_DIM - 1] = 1.0 if a[i] == m else 0.0
+        pair_robot, pair_task = np.nonzero(cap)  # sorted by (robot, task)
+        self.pair_robot = pair_robot.astype(np.int64)
+        self.pair_task = pair_task.astype(np.int64)
+        attr = np.zeros((len(pair_robot), EDGE_DIM), dtype=np.float64)
+        by_task = np.argsort(self.pair_task, kind="stable")  # edges by task, then robot
+        ends = np.cumsum(np.bincount(self.pair_task, minlength=problem.n_tasks)).tolist()
+        start = 0
+        for m, end in enumerate(ends):
+            if end > start:
+                edges = by_task[start:end]
+                pool = self.pair_robot[edges]  # the robots capable of m, sorted
+                attr[edges, :EDGE_DIM - 1] = _task_marginals(problem.tasks[m].utility, pool,
+                                                             a[pool] == m)
+            start = end
+        attr[:, EDGE_DIM - 1] = (a[self.pair_robot] == self.pair_task).astype(np.float64)
         self.edge_attr = attr.astype(np.float32)
-        self.robot_init = np.zeros((problem.n_robots, INIT_DIM), dtype=np.float32)
-        self.task_init = np.zeros((problem.n_tasks, INIT_DIM), dtype=np.float32)
-        by_robot: list[list[int]] = [[] for _ in range(problem.n_robots)]
-        by_task: list[list[int]] = [[] for _ in range(problem.n_tasks)]
-        for e, (i, m) in enumerate(self.pairs):
-            by_robot[i].append(e)
-            by_task[m].append(e)
-        for i, edges in enumerate(by_robot):
-            self.robot_init[i] = _stack(attr, edges)
-        for m, edges in enumerate(by_task):
-            self.task_init[m] = _stack(attr, edges)
+        self.robot_init = _stacks(attr, self.pair_robot, problem.n_robots)
+        self.task_init = _stacks(attr, self.pair_task, problem.n_tasks)
         self.robot_type = np.array([_robot_type(r.team) for r in problem.robots], dtype=np.int64)
         self.task_kind = np.array([_task_kind(t.kind) for t in problem.tasks], dtype=np.int64)
+
+    @property
+    def pairs(self) -> list[tuple[int, int]]:
+        """(robot, task) of every edge, in edge order."""
+        return list(zip(self.pair_robot.tolist(), self.pair_task.tolist(), strict=True))
 
     def graph(self, robots: np.ndarray, tasks: np.ndarray) -> NacGraph:
         """The subgraph on these robot and task vertices (problem indices, kept in order)."""
         robots = np.asarray(robots, dtype=np.int64)
         tasks = np.asarray(tasks, dtype=np.int64)
-        rpos = {int(r): k for k, r in enumerate(robots)}
-        tpos = {int(t): k for k, t in enumerate(tasks)}
-        edges = [(rpos[i], tpos[m], e) for e, (i, m) in enumerate(self.pairs)
-                 if i in rpos and m in tpos]
-        edges.sort()
-        er = np.array([x[0] for x in edges], dtype=np.int64)
-        et = np.array([x[1] for x in edges], dtype=np.int64)
-        ids = np.array([x[2] for x in edges], dtype=np.int64)
-        return NacGraph(robots, tasks, self.robot_type[robots], self.task_kind[tasks], er, et,
-                        self.edge_attr[ids].reshape(len(ids), EDGE_DIM),
+        rpos = np.full(self.problem.n_robots, -1, dtype=np.int64)
+        rpos[robots] = np.arange(len(robots))
+        tpos = np.full(self.problem.n_tasks, -1, dtype=np.int64)
+        tpos[tasks] = np.arange(len(tasks))
+        er, et = rpos[self.pair_robot], tpos[self.pair_task]
+        ids = np.flatnonzero((er >= 0) & (et >= 0))
+        ids = ids[np.lexsort((et[ids], er[ids]))]
+        return NacGraph(robots, tasks, self.robot_type[robots], self.task_kind[tasks],
+                        er[ids], et[ids], self.edge_attr[ids].reshape(len(ids), EDGE_DIM),
                         self.robot_init[robots], self.task_init[tasks])
 
 
@@ -180,23 +179,68 @@ def local_graph(problem: CoalitionProblem, robot: int, layers: int,
     return f.graph(robots, tasks)
 
 
-def _marginal(team: TeamUtility, m: int, members: set[int], i: int) -> float:
-    with_i = tuple(sorted(members))
-    without = tuple(j for j in with_i if j != i)
-    return team.f(m, with_i) - (team.f(m, without) if without else 0.0)
+def _task_marginals(utility: Utility, pool: np.ndarray, on: np.ndarray) -> np.ndarray:
+    """(len(pool), 1 + SIZES): the marginals of `MARGINALS` but the indicator, for each robot
+    of `pool` (the robots capable of the task, sorted) on one task; `on` marks its current
+    coalition.
+
+    Each marginal of robot i is taken over a base set B: f(B + i) - f(B) when i is not in B,
+    f(B) - f(B - i) when it is. The bases are the current coalition and the sets `top_k` of
+    the k robots best alone (ties by index): for "i with the s - 1 best others" B is `top_s`
+    when i is among the s - 1 best, else `top_(s-1)` (for s = 1 that is f({i}), the robot
+    alone). So a task costs two `batch_values` calls: the robots alone, then the bases and
+    each robot's toggle of its base."""
+    n = len(pool)
+    eye = _eye(n)
+    alone = batch_values(utility, pool, eye)
+    if n == 1:  # every coalition of the task holding the robot is the robot alone
+        return np.repeat(alone[:, None], 1 + SIZES, axis=1)
+    rank = np.empty(n, dtype=np.int64)
+    rank[np.argsort(-alone, kind="stable")] = _diagonal(n)
+    bases = np.concatenate([on[None, :], rank[None, :] < _TOP])  # on, top_1 .. top_SIZES
+    # robot i's base (a row of `bases`) in the families current, s = 2 .. SIZES
+    base_of = np.where(rank[None, :] < _FAMILY - 1, _FAMILY, _FAMILY - 1)
+    base_of[0] = 0
+    base = bases[base_of]  # (SIZES, n, n)
+    values = batch_values(utility, pool,
+                          np.concatenate([bases, (base ^ eye).reshape(-1, n)]))
+    f_base = values[:len(bases)][base_of]
+    f_toggled = values[len(bases):].reshape(base_of.shape)
+    inside = base[:, _diagonal(n), _diagonal(n)]
+    gain = np.where(inside, f_base - f_toggled, f_toggled - f_base)
+    return np.concatenate([gain[:1], alone[None, :], gain[1:]]).T
 
 
-def _stack(attr: np.ndarray, edges: list[int]) -> np.ndarray:
-    """HGAN-Init's vertex vector from the vertex's edges: their current-coalition marginals
-    (largest first), the same masked by the on-task indicator, and the degree."""
-    out = np.zeros(INIT_DIM, dtype=np.float64)
-    if edges:
-        rows = attr[edges]
-        order = np.lexsort((np.arange(len(edges)), -rows[:, 0]))[:STACK]
-        out[:len(order)] = rows[order, 0]
-        out[STACK:STACK + len(order)] = rows[order, 0] * rows[order, EDGE_DIM - 1]
-    out[-1] = float(len(edges))
+@functools.cache
+def _eye(n: int) -> np.ndarray:
+    eye = np.eye(n, dtype=bool)
+    eye.flags.writeable = False
+    return eye
+
+
+@functools.cache
+def _diagonal(n: int) -> np.ndarray:
+    out = np.arange(n)
+    out.flags.writeable = False
     return out
+
+
+def _stacks(attr: np.ndarray, vertex: np.ndarray, n: int) -> np.ndarray:
+    """(n, INIT_DIM) float32, HGAN-Init's vector of each vertex from its edges (`vertex[e]`
+    is edge e's vertex): their current-coalition marginals, largest first (ties by edge
+    order), the same masked by the on-task indicator, and the degree."""
+    out = np.zeros((n, INIT_DIM), dtype=np.float64)
+    e = len(vertex)
+    order = np.lexsort((np.arange(e), -attr[:, 0], vertex))  # by vertex, then largest
+    degree = np.bincount(vertex, minlength=n)
+    first = np.concatenate([[0], np.cumsum(degree)[:-1]])
+    slot = np.arange(e) - first[vertex[order]]
+    keep = slot < STACK
+    v, s, rows = vertex[order][keep], slot[keep], attr[order][keep]
+    out[v, s] = rows[:, 0]
+    out[v, STACK + s] = rows[:, 0] * rows[:, EDGE_DIM - 1]
+    out[:, -1] = degree
+    return out.astype(np.float32)
 
 
 def _robot_type(team: str | None) -> int:

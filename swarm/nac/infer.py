@@ -6,7 +6,8 @@ names are listed in that module's docstring), with PyG's GATv2Conv semantics: pe
 ``score = att . leaky_relu(lin_l(x_src) + lin_r(x_dst) + lin_edge(e), 0.2)``, softmax over
 the edges into each destination vertex, sum of ``alpha * lin_l(x_src)``, heads
 concatenated, bias added; a vertex with no incoming edge aggregates zero. Edge-level work
-is vectorised with scatter ufuncs (``np.maximum.at`` / ``np.add.at``).
+is vectorised: the edges are sorted once by destination (`Segments`), and the softmax and
+the sums over each vertex's incoming edges are ``reduceat`` over those runs.
 """
 from __future__ import annotations
 
@@ -65,11 +66,12 @@ class NacModel:
         er = graph.edge_robot.astype(np.intp, copy=False)
         et = graph.edge_task.astype(np.intp, copy=False)
         attr = np.asarray(graph.edge_attr, dtype=np.float32)
+        into = (Segments(er, graph.n_robots), Segments(et, graph.n_tasks))
         k_robot, _ = self._middle(_linear(p, "k_robot", graph.robot_onehot()),
-                                  _linear(p, "k_task", graph.task_onehot()), er, et, attr)
+                                  _linear(p, "k_task", graph.task_onehot()), er, et, attr, into)
         init_robot, init_task = self._middle(_linear(p, "init_robot", graph.robot_init),
                                              _linear(p, "init_task", graph.task_init),
-                                             er, et, np.zeros_like(attr))
+                                             er, et, None, into)
         pair = np.concatenate([init_robot[er], init_task[et], attr], axis=1)
         return (_mlp(p, "k_head", k_robot)[:, 0], _mlp(p, "edge_head", pair)[:, 0],
                 _linear(p, "idle", init_robot)[:, 0])
@@ -85,39 +87,66 @@ class NacModel:
         k_int = np.clip(np.rint(k), K_MIN, K_MAX).astype(np.int64)
         er = graph.edge_robot.astype(np.intp, copy=False)
         et = graph.edge_task.astype(np.int64, copy=False)
-        best = np.full(graph.n_robots, -np.inf, dtype=np.float32)
-        np.maximum.at(best, er, score)
-        top = score == best[er]
-        first = np.full(graph.n_robots, graph.n_tasks, dtype=np.int64)
-        np.minimum.at(first, er[top], et[top])
+        by_robot = Segments(er, graph.n_robots)
+        best = by_robot.reduce(np.maximum, score, -np.inf)
+        first = by_robot.reduce(np.minimum, np.where(score == best[er], et, graph.n_tasks),
+                                graph.n_tasks)
         choice = np.where((first < graph.n_tasks) & (best >= idle), first, -1)
         return k_int, choice
 
     def _middle(self, h_robot: np.ndarray, h_task: np.ndarray, er: np.ndarray,
-                et: np.ndarray, attr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The shared layers: ``h = h + elu(conv(h))`` on both vertex types."""
+                et: np.ndarray, attr: np.ndarray | None, into: tuple[Segments, Segments],
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """The shared layers: ``h = h + elu(conv(h))`` on both vertex types; `into`: the
+        edges grouped by robot, then by task; `attr` None for zero edge attributes."""
         for i in range(self.layers):
             to_task = _gatv2(self.params, f"layer{i}.can", self.heads, h_robot, h_task,
-                             er, et, attr)
+                             er, et, attr, into[1])
             to_robot = _gatv2(self.params, f"layer{i}.rev_can", self.heads, h_task, h_robot,
-                              et, er, attr)
+                              et, er, attr, into[0])
             h_robot, h_task = h_robot + _elu(to_robot), h_task + _elu(to_task)
         return h_robot, h_task
 
 
+class Segments:
+    """The edges grouped by destination vertex: `order` sorts them (stably) so that each
+    vertex's incoming edges form one run, `starts` are the runs' first positions and
+    `present` their vertices (those with an incoming edge)."""
+
+    def __init__(self, dst: np.ndarray, n: int) -> None:
+        self.n = n
+        self.order = np.argsort(dst, kind="stable")
+        ranked = dst[self.order]
+        self.starts = np.flatnonzero(np.r_[True, ranked[1:] != ranked[:-1]]) if len(dst) \
+            else np.zeros(0, dtype=np.intp)
+        self.present = ranked[self.starts]
+        self.dst = dst
+
+    def reduce(self, ufunc: np.ufunc, x: np.ndarray, empty: float) -> np.ndarray:
+        """(n, ...) `ufunc` over each vertex's incoming edges of `x` (E, ...); `empty` for a
+        vertex with none."""
+        out = np.full((self.n,) + x.shape[1:], empty, dtype=x.dtype)
+        if len(self.starts):
+            out[self.present] = ufunc.reduceat(x[self.order], self.starts, axis=0)
+        return out
+
+
 def _gatv2(p: dict[str, np.ndarray], name: str, heads: int, x_src: np.ndarray,
            x_dst: np.ndarray, src: np.ndarray, dst: np.ndarray,
-           attr: np.ndarray) -> np.ndarray:
-    """GATv2Conv(add_self_loops=False, concat=True) from the `src` to the `dst` vertices."""
+           attr: np.ndarray | None, into: Segments) -> np.ndarray:
+    """GATv2Conv(add_self_loops=False, concat=True) from the `src` to the `dst` vertices;
+    `into` groups the edges by `dst`; `attr` None for zero edge attributes (lin_edge has no
+    bias, so they add nothing)."""
     n_dst = len(x_dst)
     x_l = _linear(p, f"{name}.lin_l", x_src).reshape(len(x_src), heads, -1)
     x_r = _linear(p, f"{name}.lin_r", x_dst).reshape(n_dst, heads, -1)
     msg = x_l[src]
-    z = msg + x_r[dst] + (attr @ p[f"{name}.lin_edge.weight"].T).reshape(msg.shape)
+    z = msg + x_r[dst]
+    if attr is not None:
+        z += (attr @ p[f"{name}.lin_edge.weight"].T).reshape(msg.shape)
     z = np.where(z > 0, z, NEGATIVE_SLOPE * z)
-    alpha = _segment_softmax((z * p[f"{name}.att"]).sum(axis=-1), dst, n_dst)
-    out = np.zeros_like(x_r)
-    np.add.at(out, dst, msg * alpha[..., None])
+    alpha = _segment_softmax((z * p[f"{name}.att"]).sum(axis=-1), into)
+    out = into.reduce(np.add, msg * alpha[..., None], 0.0)
     return out.reshape(n_dst, -1) + p[f"{name}.bias"]
 
 
@@ -136,14 +165,10 @@ def _required(layers: int) -> list[str]:
     return names
 
 
-def _segment_softmax(score: np.ndarray, index: np.ndarray, n: int) -> np.ndarray:
-    """Softmax of `score` (E, heads) over the edges sharing a destination `index`."""
-    top = np.full((n, score.shape[1]), -np.inf, dtype=score.dtype)
-    np.maximum.at(top, index, score)
-    ex = np.exp(score - top[index])
-    total = np.zeros_like(top)
-    np.add.at(total, index, ex)
-    return ex / (total[index] + SOFTMAX_EPS)
+def _segment_softmax(score: np.ndarray, into: Segments) -> np.ndarray:
+    """Softmax of `score` (E, heads) over the edges sharing a destination."""
+    ex = np.exp(score - into.reduce(np.maximum, score, -np.inf)[into.dst])
+    return ex / (into.reduce(np.add, ex, 0.0)[into.dst] + SOFTMAX_EPS)
 
 
 def _linear(p: dict[str, np.ndarray], name: str, x: np.ndarray) -> np.ndarray:
@@ -158,7 +183,7 @@ def _elu(x: np.ndarray) -> np.ndarray:
     return np.where(x > 0, x, np.expm1(np.minimum(x, 0.0)))
 
 
-__all__ = ["FORMAT", "NacModel"]
+__all__ = ["FORMAT", "NacModel", "Segments"]
 
 
 # ------------------------------------------------------------------ what a solve asks of NAC

@@ -176,6 +176,13 @@ def capture_time_estimate(evader: np.ndarray, evader_speed: float, pos: np.ndarr
     return dist / evader_speed if dist > 0.0 else 0.0
 
 
+def _repeated(x: np.ndarray, k: int) -> np.ndarray:
+    """A read-only (k,) + x.shape view of k copies of the C-contiguous array x."""
+    out = np.ndarray((k,) + x.shape, x.dtype, buffer=x, strides=(0,) + x.strides)
+    out.flags.writeable = False
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class Capture:
     """f(C) = value * (1 - mean_u t_safe,C(u) / t_ws(u)) over the sampled escape rays."""
@@ -218,6 +225,15 @@ class Capture:
         if len(members) == 0 or self._cover.shape[1] == 0:
             return 0.0
         return self.v * float(np.mean(np.max(self.cover(members), axis=0)))
+
+    def values(self, pool: np.ndarray, masks: np.ndarray) -> np.ndarray:
+        """`value` of each row's members (swarm.model.utility.batch_values)."""
+        if len(pool) == 0 or self._cover.shape[1] == 0:
+            return np.zeros(len(masks))
+        cover = self.cover(pool)
+        best = np.max(_repeated(cover, len(masks)), axis=1,
+                      initial=0.0, where=masks[:, :, None])
+        return np.where(masks.any(axis=1), self.v * np.mean(best, axis=1), 0.0)
 
     def time_estimate(self, members: np.ndarray) -> float:
         """capture_time_estimate for this coalition, seconds (reporting and motion)."""
@@ -301,6 +317,17 @@ class CaptureTime:
             return 0.0
         t = self.time_to_capture(members)
         return 0.0 if not math.isfinite(t) else self.v * math.exp(-t / self.tau)
+
+    def values(self, pool: np.ndarray, masks: np.ndarray) -> np.ndarray:
+        """`value` of each row's members (swarm.model.utility.batch_values)."""
+        if len(pool) == 0 or len(self._dirs) == 0:
+            return np.zeros(len(masks))
+        ex = self.exits(pool)
+        t = np.min(_repeated(ex, len(masks)), axis=1, initial=np.inf,
+                   where=masks[:, :, None])
+        caught = np.isfinite(t).any(axis=1)
+        worst = np.max(np.minimum(t, self._t_ws), axis=1) / self.evader_speed
+        return np.where(caught, self.v * np.exp(-worst / self.tau), 0.0)
 
     def to_json(self, robots: RobotTable) -> dict[str, Any]:
         return {"kind": self.kind, "value": self.v, "evader": list(self.evader),

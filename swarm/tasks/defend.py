@@ -72,6 +72,10 @@ class Defend:
             return 0.0
         return self.v * min(1.0, float(np.sum(self.weight[members])) / self.needed)
 
+    def values(self, pool: np.ndarray, masks: np.ndarray) -> np.ndarray:
+        """`value` of each row's members (swarm.model.utility.batch_values)."""
+        return self.v * np.minimum(1.0, (masks @ self.weight[pool]) / self.needed)
+
     def to_json(self, robots: RobotTable) -> dict[str, Any]:
         return {"kind": self.kind, "value": self.v, "center": list(self.center),
                 "radius": self.radius, "arc": self.arc, "horizon": self.horizon}

@@ -68,6 +68,11 @@ class Explore:
         v = self.weight * self.uncertainty
         return v * (1.0 - float(np.prod(1.0 - self.share[members])))
 
+    def values(self, pool: np.ndarray, masks: np.ndarray) -> np.ndarray:
+        """`value` of each row's members (swarm.model.utility.batch_values)."""
+        kept = np.where(masks, 1.0 - self.share[pool][None, :], 1.0)
+        return self.weight * self.uncertainty * (1.0 - np.prod(kept, axis=1))
+
     def to_json(self, robots: RobotTable) -> dict[str, Any]:
         return {"kind": self.kind, "weight": self.weight, "uncertainty": self.uncertainty,
                 "center": list(self.center), "half": self.half, "rate": self.rate,

@@ -143,6 +143,32 @@ def test_nac_agents_in_lockstep_equal_swarm_sim(up, tmp_path):
 
 
 @pytest.mark.timeout(300)
+def test_hgan_agents_execute_the_shipped_networks_plan_as_swarm_sim_does(up, tmp_path):
+    """HGAN agents (the shipped model, numpy only) each compute the network's nu_0 and
+    execute it: no packet is sent, and the clock settles each trigger after one round
+    (in-process HGAN reports none)."""
+    run = Up(tmp_path, "--steps", "12", "--clock", "lockstep", "--seed", "4", "--algo", "hgan")
+    up.append(run)
+    got = run.finish()
+    _assert_nothing_left(run)
+    cfg = load_scenario("default").scaled(ROBOTS)
+    ids = list(range(cfg.swat.count + cfg.scout.count))
+    sim_tasks: list[list[int]] = []
+    want = run_episode(cfg, "hgan", 4, steps=12,
+                       on_assign=lambda s, t: sim_tasks.append([t.get(i, -1) for i in ids]))
+    ep = got["episode"]
+    for key in ("captures", "score", "utility", "triggers", "messages", "packets",
+                "score_trace"):
+        assert ep[key] == getattr(want, key), key
+    assert got["assignments"] == sim_tasks
+    assert any(t != -1 for step in sim_tasks for t in step)
+    assert ep["messages"] == 0 and ep["rounds"] == ep["triggers"] and want.rounds == 0
+    agents = [json.loads(p.read_text()) for p in (run.dir / "stats").glob("agent-*.json")]
+    assert len(agents) == AGENTS
+    assert all(a["heavy_modules"] == [] and a["packets_sent"] == 0 for a in agents)
+
+
+@pytest.mark.timeout(300)
 def test_a_killed_agent_is_noticed_and_the_episode_goes_on(up, tmp_path):
     run = Up(tmp_path, "--steps", "150", "--clock", "lockstep", "--seed", "1")
     up.append(run)

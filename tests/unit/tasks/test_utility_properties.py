@@ -7,7 +7,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarm.model.utility import RobotTable
+from swarm.model.utility import (
+    Probabilistic,
+    RobotTable,
+    SizeTable,
+    Utility,
+    WeightedCap,
+    batch_values,
+)
 from swarm.tasks.capture import (
     apollonius_disc,
     capture_time_estimate,
@@ -204,3 +211,62 @@ def test_defend_formula():
     u = make_defend(7.0, (50.0, 50.0), r, 6.0, 20.0, table(pos, np.ones(2)))
     assert u.value(np.array([0])) == pytest.approx(1.0)
     assert u.value(np.array([0, 1])) == pytest.approx(1.0 + np.exp(-1.0))
+
+
+@st.composite
+def generic_utilities(draw):
+    """The generic kinds of swarm.model.utility, on n robots."""
+    n = draw(st.integers(2, 7))
+    kind = draw(st.sampled_from(["probabilistic", "size_table", "weighted_cap"]))
+    unit = st.floats(0.0, 1.0)
+    if kind == "probabilistic":
+        u: Utility = Probabilistic(draw(st.floats(0.0, 5.0)),
+                                   np.array(draw(st.lists(unit, min_size=n, max_size=n))))
+    elif kind == "size_table":
+        rest = draw(st.lists(st.floats(0.0, 10.0), min_size=1, max_size=5))
+        u = SizeTable((0.0, *sorted(rest)))
+    else:
+        u = WeightedCap(draw(st.floats(0.0, 5.0)), draw(st.floats(0.1, 4.0)),
+                        np.array(draw(st.lists(unit, min_size=n, max_size=n))))
+    return u, n
+
+
+class _ValueOnly:
+    """A user kind with no vectorised form: batch_values falls back to `value`."""
+
+    kind = "value_only"
+
+    def __init__(self, w: np.ndarray) -> None:
+        self.w, self.calls = w, 0
+
+    def value(self, members: np.ndarray) -> float:
+        self.calls += 1
+        return float(np.sqrt(self.w[members].sum()))
+
+    def to_json(self, robots: RobotTable) -> dict[str, float]:
+        return {}
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.one_of(utilities(), capture_times(), generic_utilities()), st.data())
+def test_batch_values_equals_value_on_every_row(ui, data):
+    """Every kind's vectorised `values` (what NAC's features are computed with) is `value`
+    row by row, up to rounding; an empty row is 0."""
+    u, n = ui
+    size = data.draw(st.integers(1, n))
+    pool = np.sort(np.array(data.draw(st.permutations(range(n)))[:size], dtype=np.int64))
+    masks = np.array(data.draw(st.lists(st.lists(st.booleans(), min_size=size, max_size=size),
+                                        min_size=1, max_size=12)), dtype=bool)
+    assert hasattr(u, "values")
+    got = batch_values(u, pool, masks)
+    want = [u.value(pool[row]) if row.any() else 0.0 for row in masks]
+    assert got.shape == (len(masks),) and got.dtype == np.float64
+    assert np.allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
+def test_batch_values_falls_back_to_value_for_a_kind_without_values():
+    u = _ValueOnly(np.array([1.0, 4.0, 9.0]))
+    masks = np.array([[True, False, True], [False, False, False], [True, True, True]])
+    got = batch_values(u, np.array([0, 1, 2]), masks)
+    assert got.tolist() == [np.sqrt(10.0), 0.0, np.sqrt(14.0)]
+    assert u.calls == 2  # the empty row is not evaluated
