@@ -288,10 +288,12 @@ def _bars(summary: dict[str, Any], title: str) -> Any:
     return fig
 
 
-def merge_runs(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+def merge_runs(runs: Sequence[dict[str, Any]], replace: bool = False) -> dict[str, Any]:
     """One dynamic or novel table from runs of the same kind, seeds and steps that hold
     different methods (or, for novel, different cases): each (case, method) must come from
-    one run. `runs` in the result lists each run's command and machine."""
+    one run, unless `replace`, where a later run's (case, method) replaces an earlier
+    run's. `runs` in the result lists each run's command and machine, and under `replaced`
+    what of that run a later one replaced."""
     if not runs:
         raise SwarmError("nothing to merge")
     kind = runs[0]["kind"]
@@ -300,33 +302,41 @@ def merge_runs(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
             raise SwarmError("runs to merge must be of one kind with the same seeds and steps")
     if kind not in ("dynamic", "novel"):
         raise SwarmError(f"cannot merge {kind} runs")
+    if kind == "dynamic" and any(r["scenario"] != runs[0]["scenario"] for r in runs):
+        raise SwarmError("dynamic runs to merge must be of one scenario")
     out = dict(runs[0])
     out.pop("notes", None)  # a run's notes describe that run, not the merge
-    history = [h for r in runs for h in r.get("runs", [{"command": r.get("command", ""),
-                                                          "machine": r.get("machine", {})}])]
+    histories = [[dict(h) for h in r.get("runs", [{"command": r.get("command", ""),
+                                                   "machine": r.get("machine", {})}])]
+                 for r in runs]
+    # (case, method) -> (the run that gives it, its episodes); case None for dynamic
+    cells: dict[tuple[str | None, str], tuple[int, Any]] = {}
+    for n, r in enumerate(runs):
+        by_case = {None: r["episodes"]} if kind == "dynamic" else r["episodes"]
+        for case, by_algo in by_case.items():
+            for algo, eps in by_algo.items():
+                name = algo if case is None else f"{case}/{algo}"
+                if (case, algo) in cells:
+                    if not replace:
+                        raise SwarmError(f"{name} is in two of the runs (--replace: the "
+                                         f"later one's)")
+                    for h in histories[cells[case, algo][0]]:
+                        h.setdefault("replaced", []).append(name)
+                cells[case, algo] = (n, eps)
     if kind == "dynamic":
-        episodes: dict[str, Any] = {}
-        for r in runs:
-            if r["scenario"] != runs[0]["scenario"]:
-                raise SwarmError("dynamic runs to merge must be of one scenario")
-            for algo, eps in r["episodes"].items():
-                if algo in episodes:
-                    raise SwarmError(f"{algo} is in two of the runs")
-                episodes[algo] = eps
+        episodes = {algo: eps for (_, algo), (_, eps) in cells.items()}
         out["episodes"] = episodes
         out["summary"] = {a: summarise(e) for a, e in episodes.items()}
     else:
         novel: dict[str, dict[str, Any]] = {}
+        for (case, algo), (_, eps) in cells.items():
+            novel.setdefault(str(case), {})[algo] = eps
         cases: dict[str, Any] = {}
         for r in runs:
             cases.update(r["cases"])
-            for case, by_algo in r["episodes"].items():
-                for algo, eps in by_algo.items():
-                    if algo in novel.setdefault(case, {}):
-                        raise SwarmError(f"{case}/{algo} is in two of the runs")
-                    novel[case][algo] = eps
         out["cases"], out["episodes"] = cases, novel
         out["summary"] = {c: {a: summarise(e) for a, e in by.items()} for c, by in novel.items()}
+    history = [h for hs in histories for h in hs]
     out["runs"] = history
     out["command"] = "; ".join(h.get("command", "") for h in history)
     return out

@@ -110,6 +110,9 @@ def register(sub: Any) -> dict[str, Any]:
                                        "different methods or cases")
     m.add_argument("runs", nargs="+", help="the runs' JSON files (dynamic.json or novel.json)")
     m.add_argument("--out", required=True, help="output folder")
+    m.add_argument("--replace", action="store_true",
+                   help="a method (of a case) in several runs: take the last run's; the "
+                        "merged file's `runs` says what each run lost")
     r = kinds.add_parser("report", help="write docs/results.md from the bench files")
     r.add_argument("--dir", default="results")
     r.add_argument("-o", "--output", default="docs/results.md")
@@ -132,7 +135,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                 runs.append(json.loads(Path(path).read_text()))
             except (OSError, ValueError) as e:
                 raise SwarmError(f"cannot read {path}: {e}") from None
-        data = dynamic.merge_runs(runs)
+        data = dynamic.merge_runs(runs, args.replace)
         out = Path(args.out)
         (dynamic.write_dynamic if data["kind"] == "dynamic" else dynamic.write_novel)(data, out)
         print(f"wrote {out / (data['kind'] + '.json')} and its table")

@@ -27,6 +27,7 @@ from typing import Any
 
 from swarm.coalition.algorithms import AGENT_ALGOS
 from swarm.coalition.runner import MODEL_ENV
+from swarm.commands import capacity
 from swarm.commands.common import nonneg, positive, print_episode
 from swarm.config import load_scenario
 from swarm.episode import EpisodeResult
@@ -68,6 +69,9 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--deadline", type=float, default=10.0,
                    help="seconds the world server waits for an agent before going on")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--force", action="store_true",
+                   help="start even where the memory and thread estimate says this machine "
+                        "cannot hold the run")
     r = sub.add_parser("router", help="run a Zenoh router (one per host)")
     r.add_argument("--listen", action="append", default=None,
                    help="endpoint, e.g. tcp/192.168.1.10:7447 (repeatable; default loopback)")
@@ -152,6 +156,8 @@ def cmd_up(args: argparse.Namespace) -> int:
     robots = args.robots if args.robots is not None else (None if args.scenario else DEFAULT_ROBOTS)
     if robots is not None:
         cfg = cfg.scaled(robots)
+    defenders = list(range(cfg.swat.count + cfg.scout.count))
+    capacity.check(len(defenders), args.force)  # before anything is started or written
     run = args.run or f"up-{os.getpid()}"
     run_dir = Path(args.run_dir or tempfile.mkdtemp(prefix=f"swarm-{run}-"))
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -160,7 +166,6 @@ def cmd_up(args: argparse.Namespace) -> int:
     viewer = args.viewer or ("spawn" if _display() else "none")
     endpoint = f"tcp/127.0.0.1:{args.port}"
     steps = args.steps or cfg.world.steps
-    defenders = list(range(cfg.swat.count + cfg.scout.count))
     summary = run_dir / "summary.json"
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"  # for the fork server and the children (docs/runtime.md)

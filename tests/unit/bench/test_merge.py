@@ -52,6 +52,21 @@ def test_a_method_in_two_runs_is_refused(tmp_path, capsys):
     assert "idle is in two of the runs" in capsys.readouterr().err
 
 
+def test_with_replace_the_later_run_gives_the_method_and_the_history_says_so(tmp_path):
+    a = _run(tmp_path, "a", "novel", "--algos", "idle,greedy_ne", "--cases", "case1,case2")
+    b = _run(tmp_path, "b", "novel", "--algos", "greedy_ne", "--cases", "case2")
+    b["episodes"]["case2"]["greedy_ne"][0]["utility"] += 1.0  # tell the two runs apart
+    (tmp_path / "b" / "novel.json").write_text(json.dumps(b))
+    assert main(["bench", "merge", str(tmp_path / "a" / "novel.json"),
+                 str(tmp_path / "b" / "novel.json"), "--replace",
+                 "--out", str(tmp_path / "m")]) == 0
+    merged = json.loads((tmp_path / "m" / "novel.json").read_text())
+    assert merged["episodes"]["case2"]["greedy_ne"] == b["episodes"]["case2"]["greedy_ne"]
+    assert merged["episodes"]["case1"] == a["episodes"]["case1"]
+    assert merged["episodes"]["case2"]["idle"] == a["episodes"]["case2"]["idle"]
+    assert [r.get("replaced") for r in merged["runs"]] == [["case2/greedy_ne"], None]
+
+
 def test_unreadable_run_is_one_line(tmp_path, capsys):
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
