@@ -177,6 +177,9 @@ def cmd_up(args: argparse.Namespace) -> int:
     print(f"swarm up: {cfg.name}, {cfg.swat.count} SWAT + {cfg.scout.count} SCOUT agents "
           f"(one process each) + {cfg.target.count} TARGET simulated, {steps} steps, "
           f"{args.clock} clock, {args.algo}; run {run}, logs in {run_dir}", file=sys.stderr)
+    if viewer == "web":
+        print(f"swarm up: the live run opens at {viz_cli.web_url(args.web_port)}",
+              file=sys.stderr)
     swarm = Swarm(run_dir)
     router = Router(endpoint)
     t0 = time.monotonic()

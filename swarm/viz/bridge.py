@@ -3,10 +3,13 @@
 One process owns the logging (logging from 170 processes races; docs/runtime.md): it
 listens to `world/state` (true state, for the operator only) and `view/swat` (the team's
 estimate) and logs, on the timeline "step", one entity per team (batched: the viewer slows
-with hundreds of entities), headings, sensing discs, the robot-task links coloured by task,
-targets, resources, the GMM estimate and the score. Sinks: a native viewer (`spawn`), the
-web viewer served from the wheel on localhost (`web`), and/or an .rrd file (`rerun FILE`
-replays it). It exits when the world server ends the episode.
+with hundreds of entities) coloured by team, headings, sensing ranges as thin outlines,
+the robot-task links coloured by task, targets, resources, the GMM estimate and the score;
+the territory's bounds and regions once, as static data. A blueprint lays it out: one
+large map, north up, beside a time series of captures, taken, score and utility. Sinks: a
+native viewer (`spawn`), the web viewer served from the wheel on localhost (`web`; its
+address is `web_url`), and/or an .rrd file (`rerun FILE` replays it). It exits when the
+world server ends the episode.
 """
 from __future__ import annotations
 
@@ -22,6 +25,7 @@ from typing import Any
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 
 from swarm.config import scenario_from_json
 from swarm.errors import SwarmError
@@ -29,18 +33,40 @@ from swarm.protocol import keys
 from swarm.protocol.codec import DropCounter, decode
 from swarm.protocol.messages import EpisodeEnd, TeamView, WorldInfo, WorldState
 from swarm.transport.zenoh import client_session, declare_token, fetch, sync
-from swarm.viz.scene import Scene, headings, scene, task_colour
+from swarm.viz.cli import GRPC_PORT, web_url
+from swarm.viz.scene import Scene, headings, outlines, region_lines, scene, task_colour
 
 log = logging.getLogger("viz")
 TEAM_COLOURS = {"swat": (40, 110, 240), "scout": (40, 200, 120), "target": (230, 50, 50)}
-GRPC_PORT = 9876
 
 
-def open_sinks(viewer: str, rrd: str | None, web_port: int) -> subprocess.Popen[bytes] | None:
-    """Point the recording at its sinks; the web viewer's server process, if one started.
+SERVER_MEMORY = "512MB"  # the web server's buffer for late viewers (oldest dropped first)
+SCALARS = ("captures", "taken", "score", "utility")  # the time-series panel, in this order
+
+
+def blueprint(size: float) -> rrb.Blueprint:
+    """One large map of the territory (everything under `world/`, north up, fitted to the
+    workspace) beside a time series of the score's counters and the team utility; the side
+    panels start collapsed."""
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(origin="world", name="territory",
+                              visual_bounds=rrb.VisualBounds2D(x_range=[-2.0, size + 2.0],
+                                                               y_range=[-2.0, size + 2.0])),
+            rrb.TimeSeriesView(origin="score", name="captures, taken, score, utility"),
+            column_shares=[3, 1]),
+        rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed"))
+
+
+def open_sinks(viewer: str, rrd: str | None, web_port: int,
+               size: float = 100.0) -> subprocess.Popen[bytes] | None:
+    """Point the recording at its sinks and send the blueprint; the web viewer's server
+    process, if one started.
 
     `web` starts `rerun --serve-web --bind 127.0.0.1` (the Python serve calls bind every
-    interface; the CLI binds loopback only) and streams to it over gRPC."""
+    interface; the CLI binds loopback only) with a bounded buffer (`SERVER_MEMORY`), and
+    streams to it over gRPC."""
     rr.init("swarm", spawn=False)
     sinks: list[Any] = []
     server = None
@@ -51,42 +77,61 @@ def open_sinks(viewer: str, rrd: str | None, web_port: int) -> subprocess.Popen[
         exe = Path(sys.executable).parent / "rerun"
         server = subprocess.Popen([str(exe if exe.exists() else "rerun"), "--serve-web",
                                    "--bind", "127.0.0.1", "--port", str(GRPC_PORT),
-                                   "--web-viewer-port", str(web_port)],
+                                   "--web-viewer-port", str(web_port),
+                                   "--server-memory-limit", SERVER_MEMORY],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                   start_new_session=True)  # the wrapper forks the binary
         sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{GRPC_PORT}/proxy"))
-        print(f"web viewer: http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A"
-              f"{GRPC_PORT}%2Fproxy", file=sys.stderr)
+        print(f"web viewer: {web_url(web_port)}", file=sys.stderr)
     if rrd:
         sinks.append(rr.FileSink(rrd))
     if sinks:
         rr.set_sinks(*sinks)
+    rr.send_blueprint(blueprint(size))
     return server
+
+
+def north_up(xy: np.ndarray, size: float) -> np.ndarray:
+    """World metres (y north) to the 2D view's coordinates (y down)."""
+    out = np.array(xy, dtype=float).reshape(-1, 2)
+    out[:, 1] = size - out[:, 1]
+    return out
+
+
+def log_static(size: float, regions: int) -> None:
+    """What does not move: the territory's bounds, its regions and the series' styles."""
+    rr.log("world/bounds", rr.Boxes2D(centers=[(size / 2, size / 2)],
+                                      half_sizes=[(size / 2, size / 2)], colors=(90, 90, 90)),
+           static=True)
+    rr.log("world/regions", rr.LineStrips2D([north_up(s, size) for s in region_lines(size,
+                                                                                    regions)],
+                                            colors=(70, 70, 70), radii=0.08), static=True)
+    for name in SCALARS:
+        rr.log(f"score/{name}", rr.SeriesLines(names=name, widths=2.0), static=True)
 
 
 def log_scene(sc: Scene, sensing: dict[str, float], size: float) -> None:
     rr.set_time("step", sequence=sc.step)
     for name, (xy, th, ids) in sc.teams.items():
-        if name == "target":
-            colours = np.tile(TEAM_COLOURS[name], (len(ids), 1))
-        else:
-            colours = np.array([task_colour(sc.tasks.get(int(i), -1)) for i in ids]).reshape(-1, 3)
-        rr.log(f"world/{name}/robots", rr.Points2D(xy, radii=0.8, colors=colours,
+        screen = north_up(xy, size)
+        colour = TEAM_COLOURS[name]
+        rr.log(f"world/{name}/robots", rr.Points2D(screen, radii=0.8, colors=colour,
                                                    labels=[str(i) for i in ids.tolist()],
                                                    show_labels=False))
-        rr.log(f"world/{name}/heading", rr.LineStrips2D(headings(xy, th),
-                                                        colors=TEAM_COLOURS[name]))
+        rr.log(f"world/{name}/heading", rr.LineStrips2D(
+            [north_up(h, size) for h in headings(xy, th)], colors=colour, radii=0.15))
         r = sensing.get(name, 0.0)
-        rr.log(f"world/{name}/sensing", rr.Points2D(xy, radii=r,
-                                                    colors=(*TEAM_COLOURS[name], 25)))
+        rr.log(f"world/{name}/sensing", rr.LineStrips2D(
+            [north_up(c, size) for c in outlines(xy, r)], colors=(*colour, 90), radii=0.06))
     rr.log("world/coalitions", rr.LineStrips2D(
-        sc.links, colors=[task_colour(t) for t in sc.link_tasks]))
-    rr.log("world/resources", rr.Points2D(sc.resources, radii=0.5, colors=(250, 200, 40)))
-    rr.log("world/gmm", rr.LineStrips2D(sc.rings, colors=(250, 160, 0)))
-    rr.log("world/bounds", rr.Boxes2D(centers=[(size / 2, size / 2)],
-                                      half_sizes=[(size / 2, size / 2)], colors=(90, 90, 90)))
+        [north_up(link, size) for link in sc.links],
+        colors=[task_colour(t) for t in sc.link_tasks], radii=0.12))
+    rr.log("world/resources", rr.Points2D(north_up(sc.resources, size), radii=0.5,
+                                          colors=(250, 200, 40)))
+    rr.log("world/gmm", rr.LineStrips2D([north_up(ring, size) for ring in sc.rings],
+                                        colors=(250, 160, 0), radii=0.12))
     for name, value in sc.scalars.items():
-        rr.log(f"score/{name}", rr.Scalars(value))
+        rr.log(f"score/{name}" if name in SCALARS else f"counts/{name}", rr.Scalars(value))
 
 
 def run_bridge(connect: str, run: str, viewer: str, rrd: str | None, web_port: int = 9090,
@@ -105,14 +150,15 @@ def run_bridge(connect: str, run: str, viewer: str, rrd: str | None, web_port: i
     drops = DropCounter()
     info = _info(session, run, drops)
     sensing = {"swat": 0.0, "scout": 0.0, "target": 0.0}
-    size = 100.0
+    size, regions = 100.0, 3
     if info is not None:
         cfg = scenario_from_json(info.config)
         sensing = {"swat": cfg.swat.sensing, "scout": cfg.scout.sensing,
                    "target": cfg.target.sensing}
-        size = cfg.world.size
+        size, regions = cfg.world.size, cfg.world.regions
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))  # stop cleanly: flush the .rrd
-    server = open_sinks(viewer, rrd, web_port)
+    server = open_sinks(viewer, rrd, web_port, size)
+    log_static(size, regions)
     view: TeamView | None = None
     logged = 0
     try:

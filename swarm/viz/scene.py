@@ -2,7 +2,7 @@
 
 From the world server's `WorldState` (true poses, resources, score, each defender's task)
 and the team's `TeamView` (the estimated GMM, region centres): robots by team with their
-headings and sensing discs, each defender coloured by its task and linked to the task's
+headings and sensing ranges, each defender linked, in its task's colour, to the task's
 place (capture: the target; defend: the estimated cluster; explore: the region centre),
 targets, resources and the estimated mixture as 2-sigma rings. Metres.
 """
@@ -88,6 +88,20 @@ def _place(task: int, targets: Mapping[int, tuple[float, ...]],
     places = Places(targets, view.cluster_means if view is not None else (),
                     view.region_centers if view is not None else ())
     return kind.place(task - kind.id_base, places)
+
+
+def outlines(xy: np.ndarray, radius: float) -> list[np.ndarray]:
+    """(RING_POINTS, 2) circles of `radius` around each point (the sensing ranges)."""
+    if radius <= 0.0:
+        return []
+    return [_ring((float(x), float(y)), radius) for x, y in np.asarray(xy).reshape(-1, 2)]
+
+
+def region_lines(size: float, regions: int) -> list[np.ndarray]:
+    """(2, 2) segments between the `regions` x `regions` exploration regions."""
+    cuts = [size * k / regions for k in range(1, regions)]
+    return ([np.array([[c, 0.0], [c, size]]) for c in cuts]
+            + [np.array([[0.0, c], [size, c]]) for c in cuts])
 
 
 def headings(xy: np.ndarray, th: np.ndarray) -> list[np.ndarray]:

@@ -43,3 +43,33 @@ def test_task_colours_are_stable_and_tell_tasks_apart():
     assert task_colour(-1) == (150, 150, 150)
     assert task_colour(1005) == task_colour(1005)
     assert len({task_colour(t) for t in (0, 1, 2, 100, 101, 1000, 1001)}) == 7
+
+
+def test_sensing_outlines_are_circles_of_the_range_around_each_robot():
+    from swarm.viz.scene import outlines
+
+    xy = np.array([[10.0, 20.0], [50.0, 50.0]])
+    rings = outlines(xy, 4.0)
+    assert len(rings) == 2
+    for centre, ring in zip(xy, rings):
+        assert np.allclose(np.hypot(*(ring - centre).T), 4.0)
+        assert np.allclose(ring[0], ring[-1])  # closed
+    assert outlines(xy, 0.0) == []
+
+
+def test_region_lines_cut_the_territory_into_regions_by_regions():
+    from swarm.viz.scene import region_lines
+
+    lines = region_lines(90.0, 3)
+    assert len(lines) == 4
+    xs = sorted(seg[0, 0] for seg in lines if seg[0, 0] == seg[1, 0])
+    ys = sorted(seg[0, 1] for seg in lines if seg[0, 1] == seg[1, 1])
+    assert xs == [30.0, 60.0] and ys == [30.0, 60.0]
+    assert region_lines(90.0, 1) == []
+
+
+def test_the_map_is_drawn_north_up():
+    from swarm.viz.bridge import north_up
+
+    assert north_up(np.array([[10.0, 90.0], [5.0, 0.0]]), 100.0).tolist() == [[10.0, 10.0],
+                                                                              [5.0, 100.0]]
