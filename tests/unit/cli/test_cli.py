@@ -86,3 +86,14 @@ def test_scenarios_lists_all(capsys):
     assert main(["scenarios", "--json"]) == 0
     names = {r["name"] for r in json.loads(capsys.readouterr().out)}
     assert names == {"default", "case1", "case2", "case3", "case4"}
+
+
+def test_swarm_ups_progress_line_says_step_rate_eta_agents_per_team_and_score():
+    from swarm.commands.up_cmd import progress_line
+
+    line = progress_line(50, 200, 0.5, {"swat": 100, "scout": 19}, {"swat": 100, "scout": 20},
+                         48, 49, 1)
+    assert line.startswith("[#####---------------] step 50/200  0.50 steps/s  ETA 5m00s")
+    assert "live swat 100/100 scout 19/20" in line
+    assert line.endswith("score 48 (captures 49, taken 1)")
+    assert "-- steps/s" in progress_line(1, 200, None, {}, {"swat": 3}, 0, 0, 0)
