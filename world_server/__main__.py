@@ -30,6 +30,9 @@ def parser() -> argparse.ArgumentParser:
                    help="seconds to wait for every agent before the first step")
     p.add_argument("--viewers", type=int, default=0,
                    help="viewer bridges to wait for (with the agents) before the first step")
+    p.add_argument("--targets", choices=("world", "agents"), default="world",
+                   help="TARGET robots decided here (world) or each by its own process "
+                        "(`python -m agent --target --id I`; swarm up starts them)")
     p.add_argument("--summary", default=None, help="write the episode summary (JSON) here")
     return p
 
@@ -46,7 +49,8 @@ def main(argv: list[str] | None = None) -> int:
         server = WorldServer(cfg, args.seed, run=args.run, connect=[args.connect],
                              steps=args.steps, clock=args.clock, radio=args.radio,
                              algo=args.algo, k=args.k, deadline=args.deadline,
-                             join_timeout=args.join_timeout, viewers=args.viewers)
+                             join_timeout=args.join_timeout, viewers=args.viewers,
+                             targets=args.targets)
     except SwarmError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

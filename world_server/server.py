@@ -47,8 +47,11 @@ from swarm.protocol.messages import (
     CLOCKS,
     DEFENDER_TEAMS,
     RADIOS,
+    TARGET_TEAM,
     EpisodeEnd,
     RoundGo,
+    TargetCommand,
+    TargetSense,
     VelocityCommand,
     WorldInfo,
     WorldState,
@@ -58,10 +61,13 @@ from swarm.protocol.messages import (
 )
 from swarm.protocol.views import to_wire
 from swarm.transport.zenoh import client_session, publisher, serve, sync, watch_liveliness
+from swarm.world import targets as tg
+from swarm.world.sim import target_ranges
 from swarm.world.view import DefenderView
 from world_server.clocks import LockstepClock, RealtimeClock
 
 log = logging.getLogger("world_server")
+TARGET_MODES = ("world", "agents")  # who decides the TARGETs: the world, or their processes
 
 
 @dataclass
@@ -82,11 +88,14 @@ class WorldServer:
     def __init__(self, cfg: ScenarioCfg, seed: int, *, run: str, connect: list[str],
                  steps: int | None = None, clock: str = "lockstep", radio: str = "sim",
                  algo: str = "ks2", k: int | None = None, deadline: float = 10.0,
-                 join_timeout: float = 60.0, viewers: int = 0) -> None:
+                 join_timeout: float = 60.0, viewers: int = 0, targets: str = "world") -> None:
         if clock not in CLOCKS:
             raise SwarmError(f"--clock must be one of {', '.join(CLOCKS)}, got {clock!r}")
         if radio not in RADIOS:
             raise SwarmError(f"--radio must be one of {', '.join(RADIOS)}, got {radio!r}")
+        if targets not in TARGET_MODES:
+            raise SwarmError(f"--targets must be one of {', '.join(TARGET_MODES)}, got "
+                             f"{targets!r}")
         if algo not in AGENT_ALGOS:
             raise SwarmError(f"agents run the KS family or NAC ({', '.join(AGENT_ALGOS)}); "
                              f"--algo {algo!r} runs in-process only (`swarm sim`)")
@@ -103,6 +112,13 @@ class WorldServer:
         self.ids = np.arange(d, dtype=np.int64)
         self.team_of = {int(i): ("swat" if i < self.world.n_swat else "scout")
                         for i in self.ids}
+        # TARGET robots as processes (`targets="agents"`): robot d + k plays slot k of the
+        # world's targets for the whole episode, whichever intruder that slot now holds
+        self.target_robots = [d + k for k in range(self.world.n_target)] \
+            if targets == "agents" else []
+        self.targets_live: set[int] = set()
+        if self.target_robots:
+            self.world.target_policy = self._target_policy
         self.stats = ServerStats()
         self.drops = DropCounter()
         self.live: set[int] = set()
@@ -128,6 +144,8 @@ class WorldServer:
         self._pub_go = {t: publisher(s, keys.round_go(run, t)) for t in DEFENDER_TEAMS}
         self._pub_state = publisher(s, keys.world_state(run))
         self._pub_end = publisher(s, keys.episode_end(run))
+        self._pub_sense = {r: publisher(s, keys.target_sense(run, r))
+                           for r in self.target_robots}
         self._subs = [
             s.declare_subscriber(keys.commands(run), lambda x: self._q.put(("msg", x.payload.to_bytes()))),
             s.declare_subscriber(keys.rounds_done(run), lambda x: self._q.put(("msg", x.payload.to_bytes()))),
@@ -162,6 +180,16 @@ class WorldServer:
         if who is not None and who[0] == keys.VIEWER:
             (self.viewers_live.add if alive else self.viewers_live.discard)(who[1])
             return
+        if who is not None and who[0] == TARGET_TEAM and who[1] in self.target_robots:
+            robot = who[1]
+            if alive:
+                self.targets_live.add(robot)
+            elif robot in self.targets_live:
+                self.targets_live.discard(robot)
+                self.stats.lost.append(robot)
+                log.warning("TARGET robot %d lost (its liveliness token went) at step %d; "
+                            "it stops where it is", robot, self.world.step_count)
+            return
         if who is None or who[1] not in self.team_of or self.team_of[who[1]] != who[0]:
             self.drops.add("foreign_token")
             return
@@ -176,13 +204,15 @@ class WorldServer:
             log.warning("robot %d lost (its liveliness token went) at step %d; the team "
                         "carries on without it", robot, self.world.step_count)
 
-    def wait_for(self, want: set[int], accept: Any, what: str) -> dict[int, Any]:
+    def wait_for(self, want: set[int], accept: Any, what: str, live: set[int] | None = None,
+                 deadline: float | None = None) -> dict[int, Any]:
         """Answers from the robots in `want` that `accept(msg)` takes (robot -> msg), until
-        all still-live ones answered or the deadline passed (then the late are logged)."""
+        all still-live ones (`live`, default the defenders) answered or the deadline passed
+        (then the late are logged)."""
         got: dict[int, Any] = {}
-        end = time.monotonic() + self.deadline
+        end = time.monotonic() + (self.deadline if deadline is None else deadline)
         while True:
-            missing = (want & self.live) - set(got)
+            missing = (want & (self.live if live is None else live)) - set(got)
             if not missing:
                 return got
             left = end - time.monotonic()
@@ -201,9 +231,15 @@ class WorldServer:
         """Wait until every defender's agent is live (or the join timeout)."""
         t0 = time.monotonic()
         want = set(self.team_of)
-        while (want - self.live or len(self.viewers_live) < self.viewers) \
+        targets = set(self.target_robots)
+        while (want - self.live or targets - self.targets_live
+               or len(self.viewers_live) < self.viewers) \
                 and time.monotonic() - t0 < self.join_timeout:
             self._pump(0.2)
+        if targets - self.targets_live:
+            log.warning("%d of %d TARGET agents live after %.0f s (missing %s); the missing "
+                        "stay where they are", len(self.targets_live), len(targets),
+                        self.join_timeout, _ids(sorted(targets - self.targets_live)))
         if len(self.viewers_live) < self.viewers:
             log.warning("no viewer bridge after %.0f s; starting without", self.join_timeout)
         self.stats.joined_s = time.monotonic() - t0
@@ -248,6 +284,34 @@ class WorldServer:
                 got[r] = m
         return got
 
+    def _target_policy(self, swats: tg.Swats) -> tuple[np.ndarray, np.ndarray]:
+        """The TARGET robots' decisions of this step (`World.target_policy`): each live one
+        is sent what it senses and answers its steering point and waypoint; one that is
+        gone or late holds where it is (its waypoint kept)."""
+        w, d = self.world, self.world.n_defenders
+        step, size = w.step_count, self.cfg.world.size
+        pose = w.pose[d:]
+        sensing, threat, close = target_ranges(self.cfg)
+        shares = tg.senses(pose[:, :2], swats, w.pool.pos, sensing, threat, close)
+        for k, (ri, si) in enumerate(shares):
+            robot = self.target_robots[k]
+            if robot in self.targets_live:
+                self._pub_sense[robot].put(encode(TargetSense(
+                    step, robot, int(w.target_ids[k]), as_poses(pose[k:k + 1])[0],
+                    as_points(w.waypoints[k:k + 1])[0], as_points(w.pool.pos[ri]),
+                    as_poses(np.column_stack([swats.xy[si], swats.heading[si]])),
+                    tuple(float(v) for v in swats.speed[si]))))
+        wait = self.deadline if self.clock == "lockstep" else min(self.deadline,
+                                                                  0.5 * self.cfg.world.dt)
+        got = self.wait_for(set(self.target_robots), lambda m: _target_command_of(m, step),
+                            "TARGET command", self.targets_live, wait)
+        goal, waypoints = pose[:, :2].copy(), w.waypoints.copy()
+        for k, robot in enumerate(self.target_robots):
+            if robot in got:
+                goal[k] = got[robot].goal
+                waypoints[k] = np.clip(got[robot].waypoint, 0.0, size)
+        return goal, waypoints
+
     def go(self, go: RoundGo) -> None:
         data = encode(go)
         for t in DEFENDER_TEAMS:
@@ -271,7 +335,12 @@ class WorldServer:
                 "assignments": self.assignments,
                 "scenario": self.cfg.name, "swat": self.cfg.swat.count,
                 "scout": self.cfg.scout.count, "target": self.cfg.target.count,
+                "target_agents": len(self.target_robots),
                 "algo": self.algo, "clock": self.clock, "steps": self.steps}
+
+
+def _target_command_of(m: Any, step: int) -> int | None:
+    return m.robot if isinstance(m, TargetCommand) and m.step == step else None
 
 
 def _command_of(m: Any, step: int) -> int | None:

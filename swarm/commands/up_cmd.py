@@ -2,11 +2,12 @@
 
 `swarm up` starts, in this order: a Zenoh router in this process (listening on loopback),
 the world server (`python -m world_server`), the Rerun bridge (`python -m swarm.viz`),
-and one OS process per defender robot. Agent processes are forked from a fork server that
-has imported the agent code once (`multiprocessing`'s "forkserver" start method): each
-agent still is its own process with its own Zenoh session, but it starts in milliseconds
-and shares the pages of the imported libraries with the others (docs/runtime.md,
-memory per process). TARGET robots are the intruders; the world server simulates them.
+and one OS process per robot: the defenders' agents (agent/runtime.py) and the TARGET
+robots' (agent/target.py; the intruders decide in their own processes, on their own
+team's keys). Agent processes are forked from a fork server that has imported the agent
+code once (`multiprocessing`'s "forkserver" start method): each agent still is its own
+process with its own Zenoh session, but it starts in milliseconds and shares the pages of
+the imported libraries with the others (docs/runtime.md, memory per process).
 
 Every process it started is stopped at the end, on Ctrl-C and when one fails: first
 politely (SIGTERM), then SIGKILL. Logs go to the run directory it prints.
@@ -38,6 +39,7 @@ from swarm.viz import cli as viz_cli
 from swarm.viz.cli import VIEWERS
 
 AGENT = "agent.runtime"  # the agent program, started by name (`swarm.launch.call`)
+TARGET_AGENT = "agent.target"  # a TARGET robot's program
 
 DEFAULT_ROBOTS = 170
 
@@ -101,17 +103,21 @@ class Swarm:
         self.procs.append(proc)
         return proc
 
-    def start_agents(self, robots: list[int], endpoint: str, run: str) -> None:
+    def start_agents(self, robots: list[int], endpoint: str, run: str,
+                     program: str = AGENT) -> None:
+        """One process per robot running `program`'s `main_process` (a defender's agent,
+        or `TARGET_AGENT`), forked from the fork server."""
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload([AGENT])
+        ctx.set_forkserver_preload([AGENT, TARGET_AGENT])
         stats = self.run_dir / "stats"
         stats.mkdir(exist_ok=True)
-        for old in (*stats.glob("agent-*.json"), *stats.glob("agent-*.pid")):
+        prefix = "agent" if program == AGENT else "target"
+        for old in (*stats.glob(f"{prefix}-*.json"), *stats.glob(f"{prefix}-*.pid")):
             old.unlink()  # a reused --run-dir: these files are this run's
         for r in robots:
-            p = ctx.Process(target=call, name=f"agent-{r}", daemon=False,
-                            args=(AGENT, "main_process", r, [endpoint], run, 120.0, str(stats),
-                                  str(self.run_dir / "agents.log")))
+            p = ctx.Process(target=call, name=f"{prefix}-{r}", daemon=False,
+                            args=(program, "main_process", r, [endpoint], run, 120.0,
+                                  str(stats), str(self.run_dir / "agents.log")))
             p.start()
             self.agents.append(p)
 
@@ -157,7 +163,8 @@ def cmd_up(args: argparse.Namespace) -> int:
     if robots is not None:
         cfg = cfg.scaled(robots)
     defenders = list(range(cfg.swat.count + cfg.scout.count))
-    capacity.check(len(defenders), args.force)  # before anything is started or written
+    targets = list(range(len(defenders), len(defenders) + cfg.target.count))
+    capacity.check(len(defenders) + len(targets), args.force)  # before anything starts
     run = args.run or f"up-{os.getpid()}"
     run_dir = Path(args.run_dir or tempfile.mkdtemp(prefix=f"swarm-{run}-"))
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -174,8 +181,8 @@ def cmd_up(args: argparse.Namespace) -> int:
         if not model.is_file():
             raise SwarmError(f"no NAC model file {args.model}")
         os.environ[MODEL_ENV] = str(model)  # the agents' (swarm.coalition.runner.nac_start)
-    print(f"swarm up: {cfg.name}, {cfg.swat.count} SWAT + {cfg.scout.count} SCOUT agents "
-          f"(one process each) + {cfg.target.count} TARGET simulated, {steps} steps, "
+    print(f"swarm up: {cfg.name}, {cfg.swat.count} SWAT + {cfg.scout.count} SCOUT + "
+          f"{cfg.target.count} TARGET agents (one process each), {steps} steps, "
           f"{args.clock} clock, {args.algo}; run {run}, logs in {run_dir}", file=sys.stderr)
     if viewer == "web":
         print(f"swarm up: the live run opens at {viz_cli.web_url(args.web_port)}",
@@ -191,14 +198,15 @@ def cmd_up(args: argparse.Namespace) -> int:
             "-m", "world_server", "--connect", endpoint, "--run", run, *scen, "--seed",
             str(args.seed), "--steps", str(steps), "--clock", args.clock, "--radio", args.radio,
             "--algo", args.algo, "--deadline", str(args.deadline), "--summary", str(summary),
-            "--viewers", "1",
+            "--viewers", "1", "--targets", "agents",
             *(["--k", str(args.k)] if args.k else [])])
         bridge = swarm.spawn("viz", ["-m", "swarm.viz", "--connect", endpoint, "--run", run,
                                      "--viewer", viewer, "--rrd", str(rrd),
                                      "--web-port", str(args.web_port)])
         swarm.start_agents(defenders, endpoint, run)
-        _follow(router, run, {"swat": cfg.swat.count, "scout": cfg.scout.count}, steps,
-                world, t0)
+        swarm.start_agents(targets, endpoint, run, TARGET_AGENT)
+        _follow(router, run, {"swat": cfg.swat.count, "scout": cfg.scout.count,
+                              "target": cfg.target.count}, steps, world, t0)
         if world.returncode != 0:
             raise SwarmError(f"the world server failed (exit {world.returncode}); see "
                              f"{run_dir / 'world_server.log'}")
@@ -223,7 +231,7 @@ def cmd_up(args: argparse.Namespace) -> int:
     srv = data["server"]
     print(f"episode finished: {cfg.name}, {cfg.swat.count} SWAT, {cfg.scout.count} SCOUT, "
           f"{cfg.target.count} TARGET, {steps} steps, coordination by {args.algo} over Zenoh "
-          f"({len(defenders)} agent processes, {args.clock} clock, "
+          f"({len(defenders) + len(targets)} robot processes, {args.clock} clock, "
           f"{srv['steps_per_s']:.2f} steps/s, {len(srv['lost'])} agents lost)")
     print(f"recording: {rrd}" + ("" if rrd.exists() else " (not written: see the viz log)"))
     return 0

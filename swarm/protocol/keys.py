@@ -9,10 +9,14 @@
     swarm/<run>/end                         EpisodeEnd (agents exit)
     swarm/<run>/coal/<team>/<cx>/<cy>       CoalitionPacket, keyed by the sender's cell
     swarm/<run>/alive/<team>/<id>           liveliness token of robot <id>
+    swarm/<run>/sense/target/<id>           TargetSense for TARGET robot <id> (world server)
+    swarm/<run>/cmd/target/<id>             TargetCommand from TARGET robot <id>
     swarm/@router/sync                      the router's barrier queryable (not per run)
 
 The team is a key chunk wherever a team owns the traffic, so that access control
-(`deploy/`) can give each team its own `swarm/*/<kind>/<team>/**`. Cells are
+(`deploy/`) can give each team its own `swarm/*/<kind>/<team>/**`; the TARGET team has
+only `sense/target`, `cmd/target` and `alive/target` (and reads `world/info` and `end`), and
+no defender key names it. Cells are
 `floor(x / cell), floor(y / cell)` with the cell side equal to the radio range: a robot
 within range of a sender is in one of the 3 x 3 cells around the sender's, so nine
 subscriptions are enough to hear every sender in range (`coal_around`).
@@ -117,6 +121,11 @@ def alive_robot(key: str) -> tuple[str, int] | None:
 
 def alive(run: str, team: str, robot: int) -> str:
     return _per_robot(run, "alive", team, robot)
+
+
+def target_sense(run: str, robot: int) -> str:
+    """Where the world server sends TARGET robot `robot` what it senses."""
+    return _per_robot(run, "sense", "target", robot)
 
 
 def alive_all(run: str) -> str:

@@ -41,7 +41,7 @@ def as_poses(rows: Any) -> tuple[Pose, ...]:
     return tuple((float(r[0]), float(r[1]), float(r[2])) for r in rows)
 
 
-def _same_length(ids: tuple[int, ...], rows: tuple[Any, ...], what: str) -> None:
+def _same_length(ids: tuple[Any, ...], rows: tuple[Any, ...], what: str) -> None:
     if len(ids) != len(rows):
         raise ValueError(f"{what}: {len(ids)} ids but {len(rows)} positions")
 
@@ -263,8 +263,42 @@ class EpisodeEnd:
     reason: str
 
 
+@dataclass(frozen=True, slots=True)
+class TargetSense:
+    """What one TARGET robot senses at a step (the world server's stand-in for its
+    sensors), sent to that robot only: its pose, the exploration waypoint its team holds
+    for it, the available resources within its sensing range and the SWATs within its
+    threat range, each with its heading and its speed this step."""
+
+    TAG: ClassVar[str] = "tsense"
+    step: int
+    robot: int  # the TARGET robot (its process; constant over the episode)
+    intruder: int  # the world's id of the intruder it is now (a new one after a capture)
+    pose: Pose
+    waypoint: Point
+    resources: tuple[Point, ...]
+    swat_pose: tuple[Pose, ...]
+    swat_speed: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        _same_length(self.swat_speed, self.swat_pose, "swat speeds")
+
+
+@dataclass(frozen=True, slots=True)
+class TargetCommand:
+    """A TARGET robot's decision for one step: the point it steers to (its controller
+    tracks it over the step) and the waypoint it explores towards from now on."""
+
+    TAG: ClassVar[str] = "tcmd"
+    step: int
+    robot: int
+    goal: Point
+    waypoint: Point
+
+
 Message = (WorldInfo | VelocityCommand | WorldState | CoalitionPacket | TeamView | RoundGo
-           | RoundDone | EpisodeEnd)
+           | RoundDone | EpisodeEnd | TargetSense | TargetCommand)
 MESSAGE_TYPES: tuple[type[Any], ...] = (WorldInfo, VelocityCommand, WorldState,
                                         CoalitionPacket, TeamView, RoundGo, RoundDone,
-                                        EpisodeEnd)
+                                        EpisodeEnd, TargetSense, TargetCommand)
+TARGET_TEAM = "target"  # the intruders' team: its own keys (swarm.protocol.keys)

@@ -33,7 +33,7 @@ from swarm.protocol import keys
 from swarm.protocol.codec import DropCounter, decode
 from swarm.protocol.messages import EpisodeEnd, TeamView, WorldInfo, WorldState
 from swarm.transport.zenoh import client_session, declare_token, fetch, sync
-from swarm.viz.cli import GRPC_PORT, web_url
+from swarm.viz.address import GRPC_PORT, web_url
 from swarm.viz.scene import Scene, headings, outlines, region_lines, scene, task_colour
 
 log = logging.getLogger("viz")

@@ -5,17 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 
+from swarm.viz.address import GRPC_PORT, web_url
+
 VIEWERS = ("spawn", "web", "none")
-GRPC_PORT = 9876  # the viewer's gRPC proxy (spawned viewer or web server), on 127.0.0.1
-
-
-def web_url(web_port: int) -> str:
-    """The one address that opens the live run in a browser (`--viewer web`): the web
-    viewer's page told where the run's stream is."""
-    return (f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{GRPC_PORT}"
-            f"%2Fproxy")
-
-
+__all__ = ["GRPC_PORT", "VIEWERS", "add_arguments", "main", "run", "web_url"]
 def _port(text: str) -> int:
     value = int(text)
     if not 1 <= value <= 65535:

@@ -9,6 +9,7 @@ resources, targets. Units: metres, seconds, radians.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +19,14 @@ from swarm.world import targets as tg
 from swarm.world.kinematics import clip_commands, unicycle_step
 
 CLOSE_MARGIN = 1.0  # a TARGET evades any SWAT within capture range + this, metres
+
+
+def target_ranges(cfg: ScenarioCfg) -> tuple[float, float, float]:
+    """(sensing, threat, close) of the TARGET rule (`targets.target_goals`), metres: it
+    sees resources within its sensing, evades chasing SWATs within the threat radius (at
+    most its sensing) and any SWAT within capture range + CLOSE_MARGIN."""
+    sensing = cfg.target.sensing
+    return sensing, min(cfg.ranges.threat, sensing), cfg.ranges.capture + CLOSE_MARGIN
 ENTRY_CANDIDATES = 8  # a respawned TARGET enters at the best of this many boundary points
 from swarm.world.resources import (
     ResourceMixture,
@@ -142,6 +151,9 @@ class World:
         self.mixture: ResourceMixture = make_mixture(cfg.resources, cfg.world.size, res)
         self.pool = ResourcePool()
         self.captures = self.taken = self.step_count = 0
+        # who decides the targets' steering points and waypoints from the SWATs this step
+        # (None: the team's rule here, `targets.target_goals`; the world server sets one)
+        self.target_policy: Callable[[tg.Swats], tuple[np.ndarray, np.ndarray]] | None = None
 
     def _initial_poses(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Defenders uniform in the workspace with uniform headings; targets entering at
@@ -212,15 +224,21 @@ class World:
 
     def _target_goals(self, swat_v: np.ndarray) -> np.ndarray:
         """(T, 2) steering points for this step (waypoints redrawn or moved as needed);
-        `swat_v` (S,) the SWATs' speeds this step, which the targets see."""
+        `swat_v` (S,) the SWATs' speeds this step, which the targets see.
+
+        The waypoints reached are redrawn here, from the world's target stream (the
+        intruders' mission, handed to each). The decision is `target_policy`'s when one is
+        set (the world server's: each TARGET robot decides in its own process), else the
+        team's rule for all targets at once."""
         pos, size = self.pose[self.n_defenders:, :2], self.cfg.world.size
         self.waypoints = tg.refresh_waypoints(pos, self.waypoints, size, self._rng_tgt)
-        r = self.cfg.ranges
         swats = tg.Swats(self.pose[:self.n_swat, :2], self.pose[:self.n_swat, 2], swat_v)
+        if self.target_policy is not None:
+            goal, self.waypoints = self.target_policy(swats)
+            return goal
+        sensing, threat, close = target_ranges(self.cfg)
         goal, self.waypoints = tg.target_goals(pos, self.waypoints, swats, self.pool.pos,
-                                               self.cfg.target.sensing, size,
-                                               min(r.threat, self.cfg.target.sensing),
-                                               r.capture + CLOSE_MARGIN)
+                                               sensing, size, threat, close)
         return goal
 
     def _capture(self, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -175,3 +175,30 @@ def target_commands(pose: np.ndarray, goal: np.ndarray, speed: np.ndarray,
                     turn_rate: np.ndarray, dt: float) -> np.ndarray:
     """(T, 2) unicycle commands (v, omega) towards the steering points over dt seconds."""
     return goto(pose, goal, speed, turn_rate, dt=dt)
+
+
+def senses(pos: np.ndarray, swats: Swats, res_xy: np.ndarray, sensing: float, threat: float,
+           close: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per target, what it senses: the indices of the resources within `sensing` and of
+    the SWATs within max(threat, close) metres (sorted). A hair of margin keeps a point at
+    exactly the range in; `target_goals` on the target's own share decides as on the whole
+    world, which it recomputes the same way (`decide`)."""
+    reach = max(threat, close) + 1e-6
+    ti, si, _ = pairs_within(pos, swats.xy, np.full(len(pos), reach))
+    tr, ri, _ = pairs_within(pos, res_xy, np.full(len(pos), sensing + 1e-6))
+    return [(ri[tr == k], si[ti == k]) for k in range(len(pos))]
+
+
+def decide(pose: np.ndarray, waypoint: np.ndarray, swats: Swats, res_xy: np.ndarray,
+           sensing: float, size: float, threat: float,
+           close: float) -> tuple[np.ndarray, np.ndarray]:
+    """One TARGET's steering point (2,) and waypoint (2,) from what it senses alone (its
+    pose (3,), its waypoint, the SWATs and resources in its ranges): the rule of
+    `target_goals`, which gives the same as for the whole team at once wherever the world
+    takes its distances densely (up to BRUTE_PAIRS target-SWAT pairs: every shipped
+    scenario)."""
+    goal, wps = target_goals(np.asarray(pose, dtype=float)[None, :2],
+                             np.asarray(waypoint, dtype=float)[None, :], swats,
+                             np.asarray(res_xy, dtype=float).reshape(-1, 2), sensing, size,
+                             threat, close)
+    return goal[0], wps[0]

@@ -23,8 +23,9 @@ from tests.integration.procs import free_port, group_alive
 
 SWARM = [sys.executable, "-m", "swarm.cli"]
 RERUN = Path(sys.executable).parent / "rerun"
-ROBOTS = 12  # default scenario scaled: 7 SWAT + 1 SCOUT agents, 4 TARGET simulated
+ROBOTS = 12  # default scenario scaled: 7 SWAT + 1 SCOUT + 4 TARGET, one process each
 AGENTS = 8
+TARGETS = 4
 
 
 
@@ -97,8 +98,17 @@ def test_lockstep_run_equals_swarm_sim_with_one_process_per_robot(up, tmp_path):
     assert got["assignments"] == sim_tasks
     assert any(t != -1 for step in sim_tasks for t in step)  # somebody did something
 
-    pids = {json.loads(p.read_text())["pid"] for p in (run.dir / "stats").glob("agent-*.json")}
-    assert len(pids) == AGENTS and run.proc.pid not in pids
+    stats_dir = run.dir / "stats"
+    pids = {json.loads(p.read_text())["pid"] for p in stats_dir.glob("agent-*.json")}
+    targets = [json.loads(p.read_text()) for p in stats_dir.glob("target-*.json")]
+    target_pids = {t["pid"] for t in targets}
+    # one OS process per robot of every team
+    assert len(pids) == AGENTS and len(target_pids) == TARGETS and run.proc.pid not in pids
+    assert not pids & target_pids and run.proc.pid not in target_pids
+    for t in targets:  # each decided every step, on its own team's keys only
+        assert t["steps"] == 20 and t["bad_messages"] == 0 and t["heavy_modules"] == []
+        assert all("/target/" in k or k.endswith(("/world/info", "/end"))
+                   for k in t["keys_read"]), t["keys_read"]
     assert got["server"]["lost"] == [] and got["server"]["late"] == {}
     for stats in (run.dir / "stats").glob("agent-*.json"):
         s = json.loads(stats.read_text())
@@ -166,6 +176,25 @@ def test_hgan_agents_execute_the_shipped_networks_plan_as_swarm_sim_does(up, tmp
     agents = [json.loads(p.read_text()) for p in (run.dir / "stats").glob("agent-*.json")]
     assert len(agents) == AGENTS
     assert all(a["heavy_modules"] == [] and a["packets_sent"] == 0 for a in agents)
+
+
+@pytest.mark.timeout(300)
+def test_a_killed_target_process_stops_its_robot_and_the_episode_goes_on(up, tmp_path):
+    run = Up(tmp_path, "--steps", "60", "--clock", "lockstep", "--seed", "1")
+    up.append(run)
+    run.wait_live()
+    victim = run.dir / "stats" / f"target-{AGENTS}.pid"  # the first TARGET robot
+    end = time.monotonic() + 60
+    while not victim.exists() and time.monotonic() < end:
+        time.sleep(0.1)
+    assert victim.exists(), "TARGET robot never started"
+    time.sleep(1.0)
+    os.kill(int(victim.read_text()), signal.SIGKILL)
+    got = run.finish()
+    _assert_nothing_left(run)
+    assert got["server"]["lost"] == [AGENTS]
+    assert len(got["episode"]["score_trace"]) == 60 and got["target_agents"] == TARGETS
+    assert "TARGET robot 8 lost" in (run.dir / "world_server.log").read_text()
 
 
 @pytest.mark.timeout(300)

@@ -20,6 +20,8 @@ from swarm.protocol.messages import (
     EpisodeEnd,
     RoundDone,
     RoundGo,
+    TargetCommand,
+    TargetSense,
     TeamView,
     VelocityCommand,
     WorldInfo,
@@ -93,6 +95,9 @@ def sample(tag: str):
         "go": RoundGo(3, 0, 2, False, (), (4, 7)),
         "done": RoundDone(3, 0, 1, 4, 2**40, True, 1002, True, 3, 6, 2),
         "end": EpisodeEnd(200, "finished"),
+        "tsense": TargetSense(3, 120, 171, (4.0, 5.0, 0.5), (60.0, 70.0), ((4.5, 5.5),),
+                              ((9.0, 9.0, 3.1),), (1.2,)),
+        "tcmd": TargetCommand(3, 120, (5.0, 6.0), (60.0, 70.0)),
     }[tag]
 
 
@@ -114,7 +119,7 @@ def test_round_trip_of_generated_messages(msg):
 
 def test_tags_are_unique_and_stable():
     assert [c.TAG for c in MESSAGE_TYPES] == ["info", "cmd", "state", "coal", "view", "go",
-                                              "done", "end"]
+                                              "done", "end", "tsense", "tcmd"]
 
 
 def test_payload_carries_the_schema_version_and_the_tag():

@@ -139,3 +139,42 @@ def test_dense_and_tree_queries_agree(n: int, monkeypatch: pytest.MonkeyPatch) -
         np.testing.assert_allclose(x, y)
     brute = np.hypot(*(a[:, None] - b[None]).transpose(2, 0, 1)) <= r[:, None]
     assert len(dense[0][0]) == brute.sum()
+
+
+def test_each_target_deciding_on_what_it_senses_equals_the_teams_rule_over_an_episode():
+    """What a TARGET process computes (`decide` on its `senses` share) equals the rule on
+    the whole world, bit for bit, at every step of an episode: so the world server's
+    TARGET agents leave the episode `swarm sim` runs unchanged."""
+    from swarm.config import load_scenario
+    from swarm.episode import Episode, InProcess, run_episode
+    from swarm.world import targets as tg
+    from swarm.world.sim import target_ranges
+
+    cfg = load_scenario("default").scaled(60)
+    episode = Episode(cfg, 3, InProcess(cfg, "greedy_ne", 3, None, None), algo="greedy_ne",
+                      steps=40)
+    world = episode.world
+    decided = []
+
+    def policy(swats):
+        d, size = world.n_defenders, world.cfg.world.size
+        sensing, threat, close = target_ranges(world.cfg)
+        pos = world.pose[d:, :2]
+        want_goal, want_wp = tg.target_goals(pos, world.waypoints, swats, world.pool.pos,
+                                             sensing, size, threat, close)
+        goal, wps = np.empty_like(want_goal), np.empty_like(want_wp)
+        for k, (ri, si) in enumerate(tg.senses(pos, swats, world.pool.pos, sensing, threat,
+                                               close)):
+            goal[k], wps[k] = tg.decide(world.pose[d + k], world.waypoints[k],
+                                        tg.Swats(swats.xy[si], swats.heading[si],
+                                                 swats.speed[si]),
+                                        world.pool.pos[ri], sensing, size, threat, close)
+        assert np.array_equal(goal, want_goal) and np.array_equal(wps, want_wp)
+        decided.append(len(goal))
+        return goal, wps
+
+    world.target_policy = policy
+    got = episode.run()
+    want = run_episode(cfg, "greedy_ne", 3, steps=40)
+    assert len(decided) == 40 and got.score_trace == want.score_trace
+    assert got.utility == want.utility and got.captures == want.captures
