@@ -100,6 +100,7 @@ def main() -> int:
     data = json.loads(out.strip().splitlines()[-1])
     live = re.search(r"(\d+)/(\d+) agents live after ([\d.]+) s", err)
     agents = [json.loads(p.read_text()) for p in (run_dir / "stats").glob("agent-*.json")]
+    targets = [json.loads(p.read_text()) for p in (run_dir / "stats").glob("target-*.json")]
     lat = [x for a in agents for x in a["latency_s"]]
     ep, srv = data["episode"], data["server"]
     drops: dict[str, int] = {}
@@ -109,7 +110,8 @@ def main() -> int:
     result = {
         "machine": f"{platform.node()} {os.cpu_count()} cores, {platform.processor() or ''}",
         "python": platform.python_version(), "robots": args.robots, "steps": args.steps,
-        "algo": args.algo, "agents": len(agents),
+        "algo": args.algo, "agents": len(agents), "target_agents": len(targets),
+        "robot_processes_live": int(live.group(1)) if live else None,
         "live_after_s": float(live.group(3)) if live else None,
         "world_server_join_s": srv["joined_s"],
         "peak_pss_bytes": peak[0], "rss_at_peak_pss_bytes": peak[1],
@@ -123,6 +125,7 @@ def main() -> int:
         "stale_packets": sum(a["stale_packets"] for a in agents),
         "late_answers": sum(srv["late"].values()), "lost_agents": srv["lost"],
         "agent_cpu_s": sum(a["cpu_s"] for a in agents),
+        "target_decide_cpu_s": sum(t["decide_s"] for t in targets),
         "agent_cpu_by_phase_s": {k: sum(a[f"cpu_{k}_s"] for a in agents)
                                  for k in ("main", "view", "receive", "coalition", "send")},
         "total_wall_s": wall,
@@ -131,7 +134,9 @@ def main() -> int:
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     Path(args.output).write_text(json.dumps(result, indent=1) + "\n")
     gib = 1024 ** 3
-    print(f"{result['agents']} agents live after {result['live_after_s']} s; peak PSS "
+    print(f"{result['robot_processes_live']} robot processes ({result['agents']} defender "
+          f"agents, {result['target_agents']} TARGET) live after {result['live_after_s']} s; "
+          f"peak PSS "
           f"{peak[0] / gib:.2f} GiB (RSS {peak[1] / gib:.2f} GiB, {peak[2]} processes); "
           f"latency p50 {result['latency_p50_s'] * 1e3:.1f} ms p99 "
           f"{result['latency_p99_s'] * 1e3:.1f} ms; {result['steps_per_s']:.2f} steps/s; "
