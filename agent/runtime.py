@@ -31,7 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from swarm.coalition.ks_coal import KsCoalRobot
+from swarm.coalition import greedy_ne
+from swarm.coalition.greedy_ne import GnePacket, GreedyNeRobot
+from swarm.coalition.ks_coal import KsCoalRobot, KsPacket
 from swarm.coalition.runner import PlanRobot, ks_robot
 from swarm.config import ScenarioCfg, scenario_from_json
 from swarm.errors import SwarmError
@@ -42,6 +44,7 @@ from swarm.protocol.codec import DropCounter, decode, encode
 from swarm.protocol.messages import (
     CoalitionPacket,
     EpisodeEnd,
+    GreedyPacket,
     RoundDone,
     RoundGo,
     TeamView,
@@ -101,7 +104,7 @@ class _Trigger:
     view: TeamView
     problem: CoalitionProblem
     index: int  # this robot's problem index
-    robot: KsCoalRobot | PlanRobot
+    robot: KsCoalRobot | PlanRobot | GreedyNeRobot
     neighbours: frozenset[int]
     by_id: dict[int, int]  # world id -> problem index
     early: list[CoalitionPacket] = field(default_factory=list)  # of a later round
@@ -277,8 +280,7 @@ class Agent:
         self.stats.cpu_coalition_s += c2 - c1
         before = self.radio.counters.as_dict()
         if pkt is not None:
-            self.radio.broadcast(CoalitionPacket.from_ks(pkt, step=go.step, trigger=go.trigger,
-                                                         round=go.round), pkt.messages)
+            self.radio.broadcast(*_wire(pkt, go.step, go.trigger, go.round))
         packets = self.radio.counters.packets - before["packets"]
         messages = self.radio.counters.messages - before["messages"]
         self.stats.rounds += 1
@@ -335,7 +337,8 @@ class Agent:
             if i is None:  # not a member of this trigger's problem
                 self.stats.not_neighbour += 1
                 continue
-            out.append(Envelope(i, p.ks(), p.messages))
+            payload = p.ks() if isinstance(p, CoalitionPacket) else greedy_ne.from_wire(p)
+            out.append(Envelope(i, payload, p.messages))
         self.stats.packets_heard += len(out)
         return out
 
@@ -382,8 +385,7 @@ class Agent:
             pkt = tr.robot.step(self._envelopes(tr, now))
             if pkt is not None:
                 sent = self.radio.counters.packets
-                self.radio.broadcast(CoalitionPacket.from_ks(
-                    pkt, step=tr.view.step, trigger=tr.view.trigger, round=r), pkt.messages)
+                self.radio.broadcast(*_wire(pkt, tr.view.step, tr.view.trigger, r))
                 self.stats.packets_sent += self.radio.counters.packets - sent
             self.stats.rounds += 1
         self.trigger = None
@@ -419,6 +421,14 @@ class Agent:
             self.radio.close()
         finally:
             self.session.close()
+
+
+def _wire(pkt: KsPacket | GnePacket, step: int, trigger: int,
+          rnd: int) -> tuple[CoalitionPacket | GreedyPacket, int]:
+    """What the radio sends for an algorithm's packet, and its algorithm messages."""
+    if isinstance(pkt, GnePacket):
+        return greedy_ne.to_wire(pkt, step=step, trigger=trigger, round=rnd), pkt.size
+    return CoalitionPacket.from_ks(pkt, step=step, trigger=trigger, round=rnd), pkt.messages
 
 
 def _span(ids: tuple[int, ...]) -> str:

@@ -97,8 +97,9 @@ class WorldServer:
             raise SwarmError(f"--targets must be one of {', '.join(TARGET_MODES)}, got "
                              f"{targets!r}")
         if algo not in AGENT_ALGOS:
-            raise SwarmError(f"agents run the KS family or NAC ({', '.join(AGENT_ALGOS)}); "
-                             f"--algo {algo!r} runs in-process only (`swarm sim`)")
+            raise SwarmError(f"agents run the KS family, the NAC family and GreedyNE "
+                             f"({', '.join(AGENT_ALGOS)}); --algo {algo!r} runs in-process "
+                             f"only (`swarm sim`)")
         self.cfg, self.seed, self.run = cfg, seed, keys.check_name(run, "run id")
         self.steps = cfg.world.steps if steps is None else steps
         self.clock, self.radio, self.algo, self.k = clock, radio, algo, k

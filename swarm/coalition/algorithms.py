@@ -23,7 +23,7 @@ KS_FAMILY = ("ks", "ks1", "ks2", "ks3", "ks4", "random_k")
 # NAC (docs/nac.md): KS-COAL with the network's k_i and nu_0; NACK its k_i from the previous
 # solution; NACInit its nu_0 with random k_i; HGAN the network's nu_0 as it is, no KS-COAL
 NAC_FAMILY = ("nac", "nack", "nacinit", "hgan")
-AGENT_ALGOS = KS_FAMILY + NAC_FAMILY  # what agent processes run (`swarm up`)
+AGENT_ALGOS = KS_FAMILY + NAC_FAMILY + ("greedy_ne",)  # what agent processes run (`swarm up`)
 ALGORITHMS = ("ks", "ks1", "ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum",
               "exact", "idle") + NAC_FAMILY
 # max-sum's message damping as `solve` runs it: its best of 0, 0.5, 0.9 (docs/baselines.md)

@@ -24,6 +24,7 @@ import time
 from collections import defaultdict
 from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -32,6 +33,12 @@ from swarm.coalition.rounds import exchange_round
 from swarm.coalition.routing import Topology
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
+from swarm.protocol.messages import (
+    GreedyPacket,
+    WireConfirm,
+    WireDecision,
+    WireRequest,
+)
 from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
 
@@ -503,9 +510,21 @@ class GreedyNeRobot:
         self._seen: set[tuple[int, int]] = set()
         self.owned = any(index in who for who in plan.owned.values())
 
+    key = 0  # what a lockstep clock compares (`rounds.agree`): GreedyNE has no shared best
+
     @property
     def own_task(self) -> int:
         return int(self.view[self.i])
+
+    @property
+    def best(self) -> np.ndarray:
+        """The assignment this robot acts on: its view."""
+        return self.view
+
+    @property
+    def idle(self) -> bool:
+        """Nothing left to do (`busy`'s negation, as a lockstep clock reads it)."""
+        return not self.busy
 
     @property
     def busy(self) -> bool:
@@ -685,6 +704,65 @@ class GreedyNeRobot:
         if ok:
             self._move = (p.exec_round, p.new)
         self._pending = None
+
+
+# ------------------------------------------------------------------ on the wire
+
+def to_wire(pkt: GnePacket, *, step: int, trigger: int, round: int) -> GreedyPacket:
+    """A GnePacket as the radio carries it between agents (the header left blank for the
+    radio to stamp); `from_wire` gives it back equal."""
+    kinds: list[int] = []
+    requests: list[WireRequest] = []
+    confirms: list[WireConfirm] = []
+    decisions: list[WireDecision] = []
+    for rec in pkt.records:
+        if isinstance(rec, Request):
+            kinds.append(0)
+            requests.append((rec.robot, rec.old, rec.new, float(rec.gain),
+                             float(rec.floor) if np.isfinite(rec.floor) else None,
+                             rec.exec_round, rec.seq, rec.to, rec.via))
+        elif isinstance(rec, Confirm):
+            kinds.append(1)
+            confirms.append((rec.robot, rec.seq, rec.old, rec.new, rec.exec_round,
+                             bool(rec.committed), rec.to, rec.via))
+        else:
+            kinds.append(2)
+            decisions.append((rec.arbiter, rec.round, _entries(rec.admitted),
+                              tuple((int(a), int(b)) for a, b in rec.denied),
+                              tuple((int(a), int(b), float(c)) for a, b, c in rec.granted),
+                              _entries(rec.committed)))
+    return GreedyPacket("", "", step, trigger, round, -1, -1, 0.0, (0, 0), (0.0, 0.0),
+                        tuple(kinds), tuple(requests), tuple(confirms), tuple(decisions),
+                        pkt.size)
+
+
+def from_wire(msg: GreedyPacket) -> GnePacket:
+    """The GnePacket a GreedyPacket carries (what `GreedyNeRobot.step` reads)."""
+    queues = ([Request(*r[:4], -np.inf if r[4] is None else r[4], *r[5:])
+               for r in msg.requests],
+              [Confirm(*c) for c in msg.confirms],
+              [Decision(d[0], d[1], _entries(d[2]), tuple(d[3]), tuple(d[4]), _entries(d[5]))
+               for d in msg.decisions])
+    taken = [0, 0, 0]
+    records: list[Record] = []
+    for k in msg.kinds:
+        records.append(queues[k][taken[k]])
+        taken[k] += 1
+    return GnePacket(tuple(records))
+
+
+def _entries(entries: tuple[Any, ...]) -> tuple[Entry, ...]:
+    return tuple((int(a), int(b), int(c), int(d)) for a, b, c, d in entries)
+
+
+def gne_robot(problem: CoalitionProblem, index: int, team: TeamUtility | None = None,
+              mode: str = "cluster") -> GreedyNeRobot:
+    """Robot `index` of distributed GreedyNE from the problem's initial assignment, built
+    as `run_greedy_ne` builds it (the plan from the capable sets and the radio graph, the
+    same on every robot): what one agent process runs at a trigger."""
+    team = team or TeamUtility(problem)
+    plan = Plan(problem, Topology(problem.neighbors), mode)
+    return GreedyNeRobot(index, problem, team, problem.initial, plan)
 
 
 # ------------------------------------------------------------------ driver

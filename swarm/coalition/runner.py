@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from swarm.coalition.chains import BaseCache, assignment_key
+from swarm.coalition.greedy_ne import GreedyNeRobot, gne_robot
 from swarm.coalition.ks_coal import KsCoalRobot, message_count
 from swarm.coalition.result import SolveResult
 from swarm.coalition.rounds import agree, exchange_round, settled
@@ -132,12 +133,15 @@ class PlanRobot:
 
 def ks_robot(problem: CoalitionProblem, index: int, algo: str, k: int | None, seed: int,
              budget: int = 0, team: TeamUtility | None = None,
-             model: str | Path | None = None) -> KsCoalRobot | PlanRobot:
+             model: str | Path | None = None) -> KsCoalRobot | PlanRobot | GreedyNeRobot:
     """Robot `index` of a KS-family or NAC-family run, built exactly as `solve` builds it
     in-process (same k_i, same start, same budget): what one agent process runs at a
     trigger. A NAC agent runs the network on the team graph of its own problem; an HGAN
-    agent executes the network's nu_0 (`PlanRobot`)."""
+    agent executes the network's nu_0 (`PlanRobot`); a GreedyNE agent runs its
+    `GreedyNeRobot` (swarm.coalition.greedy_ne.gne_robot)."""
     team = team or TeamUtility(problem)
+    if algo == "greedy_ne":
+        return gne_robot(problem, index, team)
     if algo == "hgan":
         _, _, _, nu0, _ = nac_start(problem, algo, k, seed, team, model)
         return PlanRobot(index, nu0)

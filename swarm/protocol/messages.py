@@ -159,6 +159,57 @@ class CoalitionPacket:
         return self.ks().messages
 
 
+# GreedyNE's records (swarm.coalition.greedy_ne) as plain tuples, problem indices throughout
+WireRequest = tuple[int, int, int, float, float | None, int, int, int, int]  # floor None: -inf
+WireConfirm = tuple[int, int, int, int, int, bool, int, int]
+WireEntry = tuple[int, int, int, int]
+WireDecision = tuple[int, int, tuple[WireEntry, ...], tuple[tuple[int, int], ...],
+                     tuple[tuple[int, int, float], ...], tuple[WireEntry, ...]]
+RECORD_KINDS = ("request", "confirm", "decision")
+
+
+@dataclass(frozen=True, slots=True)
+class GreedyPacket:
+    """One GreedyNE packet (`swarm.coalition.greedy_ne.GnePacket`) with the radio's header
+    (as `CoalitionPacket`'s, stamped by the radio). Its records are split by kind, and
+    `kinds` (an index into RECORD_KINDS per record) keeps their order; `size` is the
+    packet's algorithm messages."""
+
+    TAG: ClassVar[str] = "gne"
+    run: str
+    team: str
+    step: int
+    trigger: int
+    round: int
+    sender: int
+    seq: int
+    sent_at: float
+    cell: Cell
+    position: Point
+    kinds: tuple[int, ...]
+    requests: tuple[WireRequest, ...]
+    confirms: tuple[WireConfirm, ...]
+    decisions: tuple[WireDecision, ...]
+    size: int
+
+    def __post_init__(self) -> None:
+        counts = [sum(1 for k in self.kinds if k == n) for n in range(len(RECORD_KINDS))]
+        if len(self.kinds) != sum(counts) or counts != [len(self.requests),
+                                                        len(self.confirms),
+                                                        len(self.decisions)]:
+            raise ValueError("record kinds do not match the records")
+        if self.size < 0:
+            raise ValueError(f"size must be >= 0, got {self.size}")
+
+    @property
+    def messages(self) -> int:
+        return self.size
+
+
+RADIO_PACKETS = (CoalitionPacket, GreedyPacket)  # what a radio carries between agents
+RadioPacket = CoalitionPacket | GreedyPacket
+
+
 @dataclass(frozen=True, slots=True)
 class TeamView:
     """What the defenders know at one step (a `DefenderView`), as the world server
@@ -297,8 +348,8 @@ class TargetCommand:
 
 
 Message = (WorldInfo | VelocityCommand | WorldState | CoalitionPacket | TeamView | RoundGo
-           | RoundDone | EpisodeEnd | TargetSense | TargetCommand)
+           | RoundDone | EpisodeEnd | TargetSense | TargetCommand | GreedyPacket)
 MESSAGE_TYPES: tuple[type[Any], ...] = (WorldInfo, VelocityCommand, WorldState,
                                         CoalitionPacket, TeamView, RoundGo, RoundDone,
-                                        EpisodeEnd, TargetSense, TargetCommand)
+                                        EpisodeEnd, TargetSense, TargetCommand, GreedyPacket)
 TARGET_TEAM = "target"  # the intruders' team: its own keys (swarm.protocol.keys)

@@ -13,7 +13,7 @@ from collections.abc import Iterable
 
 from swarm.protocol import keys
 from swarm.protocol.codec import DropCounter, coal_header, decode, encode
-from swarm.protocol.messages import Cell, CoalitionPacket, Point
+from swarm.protocol.messages import RADIO_PACKETS, Cell, Point, RadioPacket
 from swarm.transport.base import Counters
 
 # drop reasons a radio adds to the codec's
@@ -43,13 +43,13 @@ class PacketFilter:
         self.echoes = 0  # own packets heard back (Zenoh delivers them); not drops
         self.neighbours: frozenset[int] | None = None
 
-    def order(self, packets: list[CoalitionPacket]) -> list[CoalitionPacket]:
+    def order(self, packets: list[RadioPacket]) -> list[RadioPacket]:
         """Accepted packets, counted as delivered, in (sender, seq) order."""
         packets.sort(key=lambda p: (p.sender, p.seq))
         self.counters.delivered += len(packets)
         return packets
 
-    def one(self, data: object, here: Point) -> CoalitionPacket | None:
+    def one(self, data: object, here: Point) -> RadioPacket | None:
         """The packet in `data` if it is accepted, else None (counted).
 
         With a range, the sender's position is read first (`coal_header`): most of what
@@ -66,20 +66,20 @@ class PacketFilter:
         if msg is None:
             self.counters.dropped += 1
             return None
-        if isinstance(msg, CoalitionPacket) and msg.sender == self.robot \
+        if isinstance(msg, RADIO_PACKETS) and msg.sender == self.robot \
                 and msg.run == self.run and msg.team == self.team:
             self.echoes += 1
             return None
         reason = self._refusal(msg, here)
         if reason is None:
-            assert isinstance(msg, CoalitionPacket)
+            assert isinstance(msg, RADIO_PACKETS)
             return msg
         self.drops.add(reason)
         self.counters.dropped += 1
         return None
 
     def _refusal(self, msg: object, here: Point) -> str | None:
-        if not isinstance(msg, CoalitionPacket):
+        if not isinstance(msg, RADIO_PACKETS):
             return "not_coalition"
         if msg.run != self.run:
             return "foreign_run"
@@ -104,7 +104,7 @@ class Header:
     def cell(self, position: Point) -> Cell:
         return (0, 0) if self.cell_side is None else keys.cell_of(position, self.cell_side)
 
-    def stamp(self, packet: CoalitionPacket, position: Point) -> tuple[CoalitionPacket, bytes]:
+    def stamp(self, packet: RadioPacket, position: Point) -> tuple[RadioPacket, bytes]:
         pkt = dataclasses.replace(packet, run=self.run, team=self.team, sender=self.robot,
                                   seq=self.seq, sent_at=time.time(), cell=self.cell(position),
                                   position=position)

@@ -179,6 +179,29 @@ def test_hgan_agents_execute_the_shipped_networks_plan_as_swarm_sim_does(up, tmp
 
 
 @pytest.mark.timeout(300)
+def test_greedy_ne_agents_in_lockstep_equal_swarm_sim(up, tmp_path):
+    """Each agent runs its own GreedyNeRobot (arbiters and relays included) and its
+    packets cross Zenoh as GreedyPackets: the episode is the in-process one."""
+    run = Up(tmp_path, "--steps", "15", "--clock", "lockstep", "--seed", "5",
+             "--algo", "greedy_ne")
+    up.append(run)
+    got = run.finish()
+    _assert_nothing_left(run)
+    cfg = load_scenario("default").scaled(ROBOTS)
+    ids = list(range(cfg.swat.count + cfg.scout.count))
+    sim_tasks: list[list[int]] = []
+    want = run_episode(cfg, "greedy_ne", 5, steps=15,
+                       on_assign=lambda s, t: sim_tasks.append([t.get(i, -1) for i in ids]))
+    ep = got["episode"]
+    for key in ("captures", "score", "utility", "triggers", "messages", "packets", "rounds",
+                "converged", "score_trace"):
+        assert ep[key] == getattr(want, key), key
+    assert got["assignments"] == sim_tasks
+    assert ep["messages"] > 0 and any(t != -1 for step in sim_tasks for t in step)
+    assert got["algo"] == "greedy_ne"
+
+
+@pytest.mark.timeout(300)
 def test_a_killed_target_process_stops_its_robot_and_the_episode_goes_on(up, tmp_path):
     run = Up(tmp_path, "--steps", "60", "--clock", "lockstep", "--seed", "1")
     up.append(run)

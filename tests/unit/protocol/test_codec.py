@@ -18,6 +18,7 @@ from swarm.protocol.messages import (
     MESSAGE_TYPES,
     CoalitionPacket,
     EpisodeEnd,
+    GreedyPacket,
     RoundDone,
     RoundGo,
     TargetCommand,
@@ -98,6 +99,10 @@ def sample(tag: str):
         "tsense": TargetSense(3, 120, 171, (4.0, 5.0, 0.5), (60.0, 70.0), ((4.5, 5.5),),
                               ((9.0, 9.0, 3.1),), (1.2,)),
         "tcmd": TargetCommand(3, 120, (5.0, 6.0), (60.0, 70.0)),
+        "gne": GreedyPacket("r1", "swat", 5, 1, 2, 0, 4, 1.7e9, (2, 3), (45.0, 61.0),
+                            (0, 2, 1), ((1, -1, 4, 0.5, None, 0, 1, 7, 7),),
+                            ((1, 1, -1, 4, 9, True, 7, 3),),
+                            ((7, 2, ((1, -1, 4, 3),), ((2, 5),), ((3, 1, 0.25),), ()),), 3),
     }[tag]
 
 
@@ -119,7 +124,7 @@ def test_round_trip_of_generated_messages(msg):
 
 def test_tags_are_unique_and_stable():
     assert [c.TAG for c in MESSAGE_TYPES] == ["info", "cmd", "state", "coal", "view", "go",
-                                              "done", "end", "tsense", "tcmd"]
+                                              "done", "end", "tsense", "tcmd", "gne"]
 
 
 def test_payload_carries_the_schema_version_and_the_tag():
