@@ -31,7 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from swarm.coalition import greedy_ne
+from swarm.coalition import fast_max_sum, greedy_ne
+from swarm.coalition.fast_max_sum import FmsPacket, FmsRobot
 from swarm.coalition.greedy_ne import GnePacket, GreedyNeRobot
 from swarm.coalition.ks_coal import KsCoalRobot, KsPacket
 from swarm.coalition.runner import PlanRobot, ks_robot
@@ -45,6 +46,7 @@ from swarm.protocol.messages import (
     CoalitionPacket,
     EpisodeEnd,
     GreedyPacket,
+    RadioPacket,
     RoundDone,
     RoundGo,
     TeamView,
@@ -104,7 +106,7 @@ class _Trigger:
     view: TeamView
     problem: CoalitionProblem
     index: int  # this robot's problem index
-    robot: KsCoalRobot | PlanRobot | GreedyNeRobot
+    robot: KsCoalRobot | PlanRobot | GreedyNeRobot | FmsRobot
     neighbours: frozenset[int]
     by_id: dict[int, int]  # world id -> problem index
     early: list[CoalitionPacket] = field(default_factory=list)  # of a later round
@@ -337,7 +339,13 @@ class Agent:
             if i is None:  # not a member of this trigger's problem
                 self.stats.not_neighbour += 1
                 continue
-            payload = p.ks() if isinstance(p, CoalitionPacket) else greedy_ne.from_wire(p)
+            payload: KsPacket | GnePacket | FmsPacket
+            if isinstance(p, CoalitionPacket):
+                payload = p.ks()
+            elif isinstance(p, GreedyPacket):
+                payload = greedy_ne.from_wire(p)
+            else:
+                payload = fast_max_sum.from_wire(p)
             out.append(Envelope(i, payload, p.messages))
         self.stats.packets_heard += len(out)
         return out
@@ -423,11 +431,14 @@ class Agent:
             self.session.close()
 
 
-def _wire(pkt: KsPacket | GnePacket, step: int, trigger: int,
-          rnd: int) -> tuple[CoalitionPacket | GreedyPacket, int]:
+def _wire(pkt: KsPacket | GnePacket | FmsPacket, step: int, trigger: int,
+          rnd: int) -> tuple[RadioPacket, int]:
     """What the radio sends for an algorithm's packet, and its algorithm messages."""
     if isinstance(pkt, GnePacket):
         return greedy_ne.to_wire(pkt, step=step, trigger=trigger, round=rnd), pkt.size
+    if isinstance(pkt, FmsPacket):
+        return fast_max_sum.to_wire(pkt, step=step, trigger=trigger,
+                                    round=rnd), len(pkt.messages)
     return CoalitionPacket.from_ks(pkt, step=step, trigger=trigger, round=rnd), pkt.messages
 
 

@@ -97,7 +97,7 @@ class WorldServer:
             raise SwarmError(f"--targets must be one of {', '.join(TARGET_MODES)}, got "
                              f"{targets!r}")
         if algo not in AGENT_ALGOS:
-            raise SwarmError(f"agents run the KS family, the NAC family and GreedyNE "
+            raise SwarmError(f"agents run the KS family, the NAC family, GreedyNE and FastMaxSum "
                              f"({', '.join(AGENT_ALGOS)}); --algo {algo!r} runs in-process "
                              f"only (`swarm sim`)")
         self.cfg, self.seed, self.run = cfg, seed, keys.check_name(run, "run id")

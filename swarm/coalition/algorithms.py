@@ -13,7 +13,7 @@ from swarm.coalition.exact import solve_exact
 from swarm.coalition.fast_max_sum import run_fast_max_sum
 from swarm.coalition.greedy_ne import run_greedy_ne
 from swarm.coalition.result import SolveResult
-from swarm.coalition.runner import chain_budgets, nac_start, run_ks_coal
+from swarm.coalition.runner import FMS_DAMPING, chain_budgets, nac_start, run_ks_coal
 from swarm.errors import SwarmError
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
@@ -23,11 +23,9 @@ KS_FAMILY = ("ks", "ks1", "ks2", "ks3", "ks4", "random_k")
 # NAC (docs/nac.md): KS-COAL with the network's k_i and nu_0; NACK its k_i from the previous
 # solution; NACInit its nu_0 with random k_i; HGAN the network's nu_0 as it is, no KS-COAL
 NAC_FAMILY = ("nac", "nack", "nacinit", "hgan")
-AGENT_ALGOS = KS_FAMILY + NAC_FAMILY + ("greedy_ne",)  # what agent processes run (`swarm up`)
+AGENT_ALGOS = KS_FAMILY + NAC_FAMILY + ("greedy_ne", "fast_max_sum")  # agent processes
 ALGORITHMS = ("ks", "ks1", "ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum",
               "exact", "idle") + NAC_FAMILY
-# max-sum's message damping as `solve` runs it: its best of 0, 0.5, 0.9 (docs/baselines.md)
-FMS_DAMPING = 0.5
 # the learned methods of the paper (section V.B); not in ALGORITHMS, so the CLI rejects them
 LEARNED = ("rl",)
 

@@ -27,6 +27,7 @@ from swarm.coalition.rounds import exchange_round
 from swarm.coalition.routing import Topology
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
+from swarm.protocol.messages import MaxSumPacket
 from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
 
@@ -58,6 +59,7 @@ class FmsRobot:
         if not 0.0 <= damping < 1.0:
             raise ValueError(f"damping must be in [0, 1), got {damping}")
         self.i = index
+        self.n_robots = problem.n_robots
         self.tasks = problem.robots[index].tasks
         self.topo = topo
         self.hosts = hosts  # task -> the robot hosting its factor (in this component)
@@ -72,6 +74,21 @@ class FmsRobot:
         self.factors = {f.task: _Hosted(f) for f in factors}
         self.changed = False  # whether any message (local or sent) changed this round
         self.transmissions = 0  # hop-by-hop sends of this robot (originated or relayed)
+
+    key = 0  # what a lockstep clock compares (`rounds.agree`): max-sum shares no best
+
+    @property
+    def idle(self) -> bool:
+        """No message of its own changed this round (relays aside: the clock also needs
+        a round with nothing sent)."""
+        return not self.changed
+
+    @property
+    def best(self) -> np.ndarray:
+        """What this robot knows of the assignment: its own decoding, everyone else idle."""
+        out = np.full(self.n_robots, IDLE, dtype=np.int64)
+        out[self.i] = self.own_task
+        return out
 
     @property
     def own_task(self) -> int:
@@ -161,9 +178,10 @@ class _Hosted:
 
 def build_robots(problem: CoalitionProblem, topo: Topology, seed: int = 0,
                  damping: float = 0.0, exact_scope: int = EXACT_SCOPE, tol: float = TOL,
-                 noise: float = NOISE) -> list[FmsRobot]:
-    """One FmsRobot per robot; task m's factor per component on its lowest capable robot;
-    robot i's preferences drawn in [0, noise) from a generator seeded by (seed, i)."""
+                 noise: float = NOISE, only: int | None = None) -> list[FmsRobot]:
+    """One FmsRobot per robot (or only robot `only`); task m's factor per component on its
+    lowest capable robot; robot i's preferences drawn in [0, noise) from a generator
+    seeded by (seed, i)."""
     comps = problem.components
     hosts: list[dict[int, int]] = [{} for _ in range(problem.n_robots)]
     hosted: list[list[TaskFactor]] = [[] for _ in range(problem.n_robots)]
@@ -172,12 +190,34 @@ def build_robots(problem: CoalitionProblem, topo: Topology, seed: int = 0,
         for comp in np.unique(comps[cap]):
             scope = cap[comps[cap] == comp]
             host = int(scope[0])
-            hosted[host].append(TaskFactor(m, scope, task.utility, exact_scope))
+            if only is None or host == only:
+                hosted[host].append(TaskFactor(m, scope, task.utility, exact_scope))
             for r in scope.tolist():
                 hosts[r][m] = host
+    who = range(problem.n_robots) if only is None else [only]
     return [FmsRobot(i, problem, topo, hosts[i], hosted[i], damping, tol,
-                     np.random.default_rng([seed, i]).uniform(0.0, noise, len(r.tasks)))
-            for i, r in enumerate(problem.robots)]
+                     np.random.default_rng([seed, i]).uniform(0.0, noise,
+                                                              len(problem.robots[i].tasks)))
+            for i in who]
+
+
+def fms_robot(problem: CoalitionProblem, index: int, seed: int,
+              damping: float) -> FmsRobot:
+    """Robot `index` of FastMaxSum built as `run_fast_max_sum` builds it (same hosts, same
+    seeded preferences): what one agent process runs at a trigger."""
+    return build_robots(problem, Topology(problem.neighbors), seed, damping, only=index)[0]
+
+
+def to_wire(pkt: FmsPacket, *, step: int, trigger: int, round: int) -> MaxSumPacket:
+    """An FmsPacket as the radio carries it (header left for the radio to stamp)."""
+    return MaxSumPacket("", "", step, trigger, round, -1, -1, 0.0, (0, 0), (0.0, 0.0),
+                        tuple((m.hop, m.dest, m.task, m.robot, float(m.value),
+                               bool(m.to_factor)) for m in pkt.messages))
+
+
+def from_wire(msg: MaxSumPacket) -> FmsPacket:
+    """The FmsPacket a MaxSumPacket carries."""
+    return FmsPacket(tuple(FmsMessage(*v) for v in msg.values))
 
 
 def run_fast_max_sum(problem: CoalitionProblem, rounds: int = 20, seed: int = 0,

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from swarm.coalition.chains import BaseCache, assignment_key
+from swarm.coalition.fast_max_sum import FmsRobot, fms_robot
 from swarm.coalition.greedy_ne import GreedyNeRobot, gne_robot
 from swarm.coalition.ks_coal import KsCoalRobot, message_count
 from swarm.coalition.result import SolveResult
@@ -24,6 +25,8 @@ from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
 
 DEFAULT_K = 2
+# max-sum's message damping as `solve` runs it: its best of 0, 0.5, 0.9 (docs/baselines.md)
+FMS_DAMPING = 0.5
 KS_FIXED = {"ks1": 1, "ks2": 2, "ks3": 3, "ks4": 4}
 NAC_KS = ("nac", "nack", "nacinit")  # the NAC family members that run KS-COAL (docs/nac.md)
 # where a NAC agent finds its model when none is given: every agent must hold the same file
@@ -133,15 +136,19 @@ class PlanRobot:
 
 def ks_robot(problem: CoalitionProblem, index: int, algo: str, k: int | None, seed: int,
              budget: int = 0, team: TeamUtility | None = None,
-             model: str | Path | None = None) -> KsCoalRobot | PlanRobot | GreedyNeRobot:
+             model: str | Path | None = None,
+             ) -> KsCoalRobot | PlanRobot | GreedyNeRobot | FmsRobot:
     """Robot `index` of a KS-family or NAC-family run, built exactly as `solve` builds it
     in-process (same k_i, same start, same budget): what one agent process runs at a
     trigger. A NAC agent runs the network on the team graph of its own problem; an HGAN
     agent executes the network's nu_0 (`PlanRobot`); a GreedyNE agent runs its
-    `GreedyNeRobot` (swarm.coalition.greedy_ne.gne_robot)."""
+    `GreedyNeRobot` (swarm.coalition.greedy_ne.gne_robot), a FastMaxSum agent its
+    `FmsRobot` (damping `FMS_DAMPING`, as `solve` runs it)."""
     team = team or TeamUtility(problem)
     if algo == "greedy_ne":
         return gne_robot(problem, index, team)
+    if algo == "fast_max_sum":
+        return fms_robot(problem, index, seed, FMS_DAMPING)
     if algo == "hgan":
         _, _, _, nu0, _ = nac_start(problem, algo, k, seed, team, model)
         return PlanRobot(index, nu0)

@@ -206,8 +206,32 @@ class GreedyPacket:
         return self.size
 
 
-RADIO_PACKETS = (CoalitionPacket, GreedyPacket)  # what a radio carries between agents
-RadioPacket = CoalitionPacket | GreedyPacket
+@dataclass(frozen=True, slots=True)
+class MaxSumPacket:
+    """One FastMaxSum packet (`swarm.coalition.fast_max_sum.FmsPacket`) with the radio's
+    header (as `CoalitionPacket`'s). Each message is (hop, dest, task, robot, value,
+    to_factor) in problem indices: one number on its way to a factor or a variable."""
+
+    TAG: ClassVar[str] = "fms"
+    run: str
+    team: str
+    step: int
+    trigger: int
+    round: int
+    sender: int
+    seq: int
+    sent_at: float
+    cell: Cell
+    position: Point
+    values: tuple[tuple[int, int, int, int, float, bool], ...]
+
+    @property
+    def messages(self) -> int:
+        return len(self.values)
+
+
+RADIO_PACKETS = (CoalitionPacket, GreedyPacket, MaxSumPacket)  # what radios carry
+RadioPacket = CoalitionPacket | GreedyPacket | MaxSumPacket
 
 
 @dataclass(frozen=True, slots=True)
@@ -348,8 +372,10 @@ class TargetCommand:
 
 
 Message = (WorldInfo | VelocityCommand | WorldState | CoalitionPacket | TeamView | RoundGo
-           | RoundDone | EpisodeEnd | TargetSense | TargetCommand | GreedyPacket)
+           | RoundDone | EpisodeEnd | TargetSense | TargetCommand | GreedyPacket
+           | MaxSumPacket)
 MESSAGE_TYPES: tuple[type[Any], ...] = (WorldInfo, VelocityCommand, WorldState,
                                         CoalitionPacket, TeamView, RoundGo, RoundDone,
-                                        EpisodeEnd, TargetSense, TargetCommand, GreedyPacket)
+                                        EpisodeEnd, TargetSense, TargetCommand, GreedyPacket,
+                                        MaxSumPacket)
 TARGET_TEAM = "target"  # the intruders' team: its own keys (swarm.protocol.keys)

@@ -179,18 +179,20 @@ def test_hgan_agents_execute_the_shipped_networks_plan_as_swarm_sim_does(up, tmp
 
 
 @pytest.mark.timeout(300)
-def test_greedy_ne_agents_in_lockstep_equal_swarm_sim(up, tmp_path):
-    """Each agent runs its own GreedyNeRobot (arbiters and relays included) and its
-    packets cross Zenoh as GreedyPackets: the episode is the in-process one."""
+@pytest.mark.parametrize("algo", ["greedy_ne", "fast_max_sum"])
+def test_baseline_agents_in_lockstep_equal_swarm_sim(up, tmp_path, algo):
+    """Each agent runs its own GreedyNeRobot (arbiters and relays included) or FmsRobot
+    (the factors it hosts, relays) and its packets cross Zenoh as GreedyPackets or
+    MaxSumPackets: the episode is the in-process one."""
     run = Up(tmp_path, "--steps", "15", "--clock", "lockstep", "--seed", "5",
-             "--algo", "greedy_ne")
+             "--algo", algo)
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
     cfg = load_scenario("default").scaled(ROBOTS)
     ids = list(range(cfg.swat.count + cfg.scout.count))
     sim_tasks: list[list[int]] = []
-    want = run_episode(cfg, "greedy_ne", 5, steps=15,
+    want = run_episode(cfg, algo, 5, steps=15,
                        on_assign=lambda s, t: sim_tasks.append([t.get(i, -1) for i in ids]))
     ep = got["episode"]
     for key in ("captures", "score", "utility", "triggers", "messages", "packets", "rounds",
@@ -198,7 +200,7 @@ def test_greedy_ne_agents_in_lockstep_equal_swarm_sim(up, tmp_path):
         assert ep[key] == getattr(want, key), key
     assert got["assignments"] == sim_tasks
     assert ep["messages"] > 0 and any(t != -1 for step in sim_tasks for t in step)
-    assert got["algo"] == "greedy_ne"
+    assert got["algo"] == algo
 
 
 @pytest.mark.timeout(300)

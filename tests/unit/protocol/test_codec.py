@@ -19,6 +19,7 @@ from swarm.protocol.messages import (
     CoalitionPacket,
     EpisodeEnd,
     GreedyPacket,
+    MaxSumPacket,
     RoundDone,
     RoundGo,
     TargetCommand,
@@ -103,6 +104,8 @@ def sample(tag: str):
                             (0, 2, 1), ((1, -1, 4, 0.5, None, 0, 1, 7, 7),),
                             ((1, 1, -1, 4, 9, True, 7, 3),),
                             ((7, 2, ((1, -1, 4, 3),), ((2, 5),), ((3, 1, 0.25),), ()),), 3),
+        "fms": MaxSumPacket("r1", "swat", 5, 1, 2, 0, 4, 1.7e9, (2, 3), (45.0, 61.0),
+                            ((3, 7, 2, 1, -0.125, True), (1, 1, 2, 1, 0.5, False))),
     }[tag]
 
 
@@ -124,7 +127,8 @@ def test_round_trip_of_generated_messages(msg):
 
 def test_tags_are_unique_and_stable():
     assert [c.TAG for c in MESSAGE_TYPES] == ["info", "cmd", "state", "coal", "view", "go",
-                                              "done", "end", "tsense", "tcmd", "gne"]
+                                              "done", "end", "tsense", "tcmd", "gne",
+                                              "fms"]
 
 
 def test_payload_carries_the_schema_version_and_the_tag():
