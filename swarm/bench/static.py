@@ -17,6 +17,7 @@ from swarm.bench.harness import machine, markdown_table, mean_std, pyplot, write
 from swarm.coalition.algorithms import solve
 from swarm.config import load_scenario
 from swarm.episode import snapshot_problem
+from swarm.errors import SwarmError
 from swarm.model.problem import IDLE, CoalitionProblem, load_problem
 from swarm.model.team import TeamUtility
 
@@ -82,11 +83,20 @@ def run_static(algos: Sequence[str], rounds: int, budget: int, quick: bool = Fal
                           "wall_s": res.wall_s, "history": res.history}
         per.append({"problem": meta, "n_robots": problem.n_robots, "n_tasks": problem.n_tasks,
                     "initial_utility": start_u, "runs": runs})
-    summary = {algo: _summary(algo, per) for algo in algos}
     data = {"kind": "static", "machine": machine(), "command": command,
             "snapshot_rule": "default scene, (seed, step) in " + str(list(snapshots))
                              + f", driven by {SNAPSHOT_ALGO}; start {start}",
-            "rounds": rounds, "budget": budget, "problems": per, "summary": summary}
+            "rounds": rounds, "budget": budget, "problems": per}
+    return write_static(data, out_dir)
+
+
+def write_static(data: dict[str, Any], out_dir: Path) -> dict[str, Any]:
+    """The summary (each method against the best of all on each problem), the table and
+    the plot of a static run's problems; writes them beside the JSON. Returns `data`."""
+    per = data["problems"]
+    algos = list(per[0]["runs"]) if per else []
+    summary = {algo: _summary(algo, per) for algo in algos}
+    data["summary"] = summary
     rows = [[a, _pm(v["utility"]), _pm(v["relative"], ".3f"), f"{v['converged']}/{len(per)}",
              _pm(v["rounds"], ".1f"), _pm(v["messages"], ".0f"), _pm(v["packets"], ".0f"),
              _pm(v["wall_s"], ".2f")] for a, v in summary.items()]
@@ -94,6 +104,44 @@ def run_static(algos: Sequence[str], rounds: int, budget: int, quick: bool = Fal
                             "messages", "packets", "wall s"], rows)
     write_outputs("static", data, table, out_dir, _plot(per, algos))
     return data
+
+
+def merge_static(runs: Sequence[dict[str, Any]], replace: bool = False) -> dict[str, Any]:
+    """One static table from runs of the same problems, rounds and budget that hold
+    different methods (`replace`: a later run's method replaces an earlier run's); the
+    ratio to the best is taken over all the methods merged. `runs` in the result lists each
+    run's command and machine, and under `replaced` what a later run replaced."""
+    first = runs[0]
+    for r in runs:
+        if r.get("kind") != "static":
+            raise SwarmError("runs to merge must be of one kind")
+        if (r["rounds"], r["budget"], r["snapshot_rule"]) != (first["rounds"], first["budget"],
+                                                              first["snapshot_rule"]) \
+                or [p["problem"] for p in r["problems"]] != [p["problem"] for p in first["problems"]]:
+            raise SwarmError("static runs to merge must hold the same problems, rounds and "
+                             "budget")
+    histories = [[dict(h) for h in r.get("runs", [{"command": r.get("command", ""),
+                                                   "machine": r.get("machine", {})}])]
+                 for r in runs]
+    problems = [dict(p, runs={}) for p in first["problems"]]
+    owner: dict[str, int] = {}
+    for n, r in enumerate(runs):
+        for algo in r["problems"][0]["runs"] if r["problems"] else ():
+            if algo in owner:
+                if not replace:
+                    raise SwarmError(f"{algo} is in two of the runs (--replace: the later "
+                                     f"one's)")
+                for h in histories[owner[algo]]:
+                    h.setdefault("replaced", []).append(algo)
+            owner[algo] = n
+    for algo, n in owner.items():
+        for mine, theirs in zip(problems, runs[n]["problems"]):
+            mine["runs"][algo] = theirs["runs"][algo]
+    out = {k: v for k, v in first.items() if k not in ("notes", "summary")}
+    out["problems"] = problems
+    out["runs"] = [h for hs in histories for h in hs]
+    out["command"] = "; ".join(h.get("command", "") for h in out["runs"])
+    return out
 
 
 def _pm(ms: tuple[float, float], fmt: str = ".4g") -> str:

@@ -106,9 +106,10 @@ def register(sub: Any) -> dict[str, Any]:
                    help="the exhaustive search's size bound per problem")
     k.add_argument("--rounds", type=positive, default=400, help="enough to converge")
     k.add_argument("--out", default="results", help="output folder")
-    m = kinds.add_parser("merge", help="one dynamic or novel table from runs that hold "
-                                       "different methods or cases")
-    m.add_argument("runs", nargs="+", help="the runs' JSON files (dynamic.json or novel.json)")
+    m = kinds.add_parser("merge", help="one static, dynamic or novel table from runs that "
+                                       "hold different methods or cases")
+    m.add_argument("runs", nargs="+",
+                   help="the runs' JSON files (static.json, dynamic.json or novel.json)")
     m.add_argument("--out", required=True, help="output folder")
     m.add_argument("--replace", action="store_true",
                    help="a method (of a case) in several runs: take the last run's; the "
@@ -135,9 +136,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
                 runs.append(json.loads(Path(path).read_text()))
             except (OSError, ValueError) as e:
                 raise SwarmError(f"cannot read {path}: {e}") from None
-        data = dynamic.merge_runs(runs, args.replace)
         out = Path(args.out)
-        (dynamic.write_dynamic if data["kind"] == "dynamic" else dynamic.write_novel)(data, out)
+        if runs and runs[0].get("kind") == "static":
+            data = static.merge_static(runs, args.replace)
+            static.write_static(data, out)
+        else:
+            data = dynamic.merge_runs(runs, args.replace)
+            (dynamic.write_dynamic if data["kind"] == "dynamic" else dynamic.write_novel)(data, out)
         print(f"wrote {out / (data['kind'] + '.json')} and its table")
         return 0
     out = Path(args.out)

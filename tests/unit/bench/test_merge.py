@@ -81,3 +81,23 @@ def test_other_kinds_are_refused(other):
 
     with pytest.raises(SwarmError):
         dynamic.merge_runs([{**other, "seeds": [0], "steps": 1}])
+
+
+def test_merged_static_runs_equal_one_run_and_the_ratio_is_to_the_best_of_all(tmp_path):
+    def static(name: str, algos: str) -> dict[str, Any]:
+        out = tmp_path / name
+        assert main(["bench", "static", "--quick", "--algos", algos, "--rounds", "4",
+                     "--out", str(out)]) == 0
+        return json.loads((out / "static.json").read_text())
+
+    both = static("both", "greedy_ne,idle")
+    static("a", "idle")
+    static("b", "greedy_ne")
+    assert main(["bench", "merge", str(tmp_path / "a" / "static.json"),
+                 str(tmp_path / "b" / "static.json"), "--out", str(tmp_path / "m")]) == 0
+    merged = json.loads((tmp_path / "m" / "static.json").read_text())
+    assert dynamic.timeless(merged["summary"]) == dynamic.timeless(both["summary"])
+    assert merged["summary"]["idle"]["relative"][0] == 0.0  # against GreedyNE, not itself
+    assert "greedy_ne" in (tmp_path / "m" / "static.md").read_text()
+    assert main(["bench", "merge", str(tmp_path / "a" / "static.json"),
+                 str(tmp_path / "a" / "static.json"), "--out", str(tmp_path / "x")]) == 2
