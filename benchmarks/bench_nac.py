@@ -16,6 +16,13 @@ A benchmark prints figures; it asserts nothing about time.
 """
 from __future__ import annotations
 
+import os
+
+# one BLAS thread, as in every agent process (swarm up sets it; docs/runtime.md): a pool
+# of BLAS threads would spin against whatever else runs on the cores
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import argparse
 import copy
 import json
