@@ -41,7 +41,8 @@ TEAM_COLOURS = {"swat": (40, 110, 240), "scout": (40, 200, 120), "target": (230,
 
 
 SERVER_MEMORY = "512MB"  # the web server's buffer for late viewers (oldest dropped first)
-SCALARS = ("captures", "taken", "score", "utility")  # the time-series panel, in this order
+SCALARS = ("captures", "taken", "score", "utility")
+REPORT_EVERY = 10  # steps between the bridge's log lines on how it keeps up  # the time-series panel, in this order
 
 
 def blueprint(size: float) -> rrb.Blueprint:
@@ -160,7 +161,7 @@ def run_bridge(connect: str, run: str, viewer: str, rrd: str | None, web_port: i
     server = open_sinks(viewer, rrd, web_port, size)
     log_static(size, regions)
     view: TeamView | None = None
-    logged = 0
+    logged, spent = 0, 0.0
     try:
         while True:
             try:
@@ -171,8 +172,13 @@ def run_bridge(connect: str, run: str, viewer: str, rrd: str | None, web_port: i
             if isinstance(msg, TeamView):
                 view = msg
             elif isinstance(msg, WorldState):
+                t0 = time.perf_counter()
                 log_scene(scene(msg, view), sensing, size)
                 logged += 1
+                spent += time.perf_counter() - t0
+                if logged % REPORT_EVERY == 0:  # is the bridge keeping up? (docs/runtime.md)
+                    log.info("logged step %d: %.1f ms a step, %d messages waiting",
+                             msg.step, 1e3 * spent / logged, q.qsize())
             elif isinstance(msg, EpisodeEnd):
                 break
     except KeyboardInterrupt:
