@@ -16,7 +16,7 @@ TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
 
 
 COMMANDS = {"bench_ks_coal": "python benchmarks/bench_ks_coal.py --ks 1,2,3,4 --timeout 300",
-            "bench_nac": "python benchmarks/bench_nac.py --repeats 100 --out docs/results/bench_nac.json",
+            "bench_nac": "python benchmarks/bench_nac.py --repeats 200 --out docs/results/bench_nac.json",
             "bench_world": "python benchmarks/bench_world.py"}
 
 
