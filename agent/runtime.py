@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from agent.link import log_to, messages, world_info
 from swarm.coalition import fast_max_sum, greedy_ne
 from swarm.coalition.fast_max_sum import FmsPacket, FmsRobot
 from swarm.coalition.greedy_ne import GnePacket, GreedyNeRobot
@@ -41,7 +42,7 @@ from swarm.errors import SwarmError
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.protocol import keys
-from swarm.protocol.codec import DropCounter, decode, encode
+from swarm.protocol.codec import DropCounter, encode
 from swarm.protocol.messages import (
     CoalitionPacket,
     EpisodeEnd,
@@ -58,7 +59,7 @@ from swarm.schedule import trigger_seed
 from swarm.tasks.build import problem_from_view
 from swarm.tasks.motion import motion_goal
 from swarm.transport.base import Envelope
-from swarm.transport.zenoh import ZenohRadio, client_session, declare_token, fetch, publisher
+from swarm.transport.zenoh import ZenohRadio, client_session, declare_token, publisher
 from swarm.world.kinematics import goto
 from swarm.world.view import DefenderView
 
@@ -151,17 +152,7 @@ class Agent:
 
     # ------------------------------------------------------------------ set-up
     def _world_info(self) -> WorldInfo:
-        deadline = time.monotonic() + self.timeout
-        while True:
-            msg = fetch(self.session, keys.world_info(self.run), timeout=1.0)
-            info = None if msg is None else decode(msg, self.drops)
-            if isinstance(info, WorldInfo):
-                return info
-            if time.monotonic() > deadline:
-                self.session.close()
-                raise SwarmError(f"no world server answered for run {self.run!r} within "
-                                 f"{self.timeout:.0f} s (is `python -m world_server` running?)")
-            time.sleep(0.2)
+        return world_info(self.session, self.run, self.timeout, self.drops)
 
     def _arrive(self, sample: Any) -> None:
         self._q.put(sample.payload.to_bytes())
@@ -169,14 +160,7 @@ class Agent:
     # ------------------------------------------------------------------ main loop
     def run_forever(self) -> str:
         """Follow the episode until the world server ends it; the reason it ended."""
-        while True:
-            try:
-                data = self._q.get(timeout=self.timeout)
-            except queue.Empty:
-                log.warning("robot %d: nothing from the world server for %.0f s; leaving",
-                            self.robot, self.timeout)
-                return "timeout"
-            msg = decode(data, self.drops)
+        for msg in messages(self._q, self.timeout, self.drops, self.robot, log):
             if msg is None:
                 self.stats.control_drops += 1
                 continue
@@ -194,6 +178,7 @@ class Agent:
                 self.stats.bad_messages += 1
                 log.warning("robot %d: dropped a %s it cannot act on: %s", self.robot,
                             type(msg).__name__, e)
+        return "timeout"
 
     def _on_view(self, msg: TeamView) -> None:
         t0, c0 = time.perf_counter(), time.thread_time()
@@ -456,10 +441,7 @@ def single_threaded() -> None:
 def main_process(robot: int, connect: list[str], run: str, timeout: float = 60.0,
                  stats_dir: str | None = None, log_file: str | None = None) -> int:
     """The body of one agent process (`python -m agent` and `swarm up` both call it)."""
-    if log_file is not None:
-        fd = os.open(log_file, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
-        os.dup2(fd, 2)
-        os.close(fd)
+    log_to(log_file)
     logging.basicConfig(level=logging.INFO, format=f"agent {robot}: %(message)s", force=True)
     try:
         agent = Agent(robot, connect, run, timeout=timeout)

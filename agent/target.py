@@ -27,18 +27,18 @@ from typing import Any
 
 import numpy as np
 
+from agent.link import log_to, messages, world_info
 from swarm.config import ScenarioCfg, scenario_from_json
 from swarm.errors import SwarmError
 from swarm.protocol import keys
-from swarm.protocol.codec import DropCounter, decode, encode
+from swarm.protocol.codec import DropCounter, encode
 from swarm.protocol.messages import (
     TARGET_TEAM,
     EpisodeEnd,
     TargetCommand,
     TargetSense,
-    WorldInfo,
 )
-from swarm.transport.zenoh import client_session, declare_token, fetch, publisher, sync
+from swarm.transport.zenoh import client_session, declare_token, publisher, sync
 from swarm.world import targets as tg
 from swarm.world.sim import target_ranges
 
@@ -69,7 +69,7 @@ class TargetAgent:
         self.session = client_session(connect)
         self.drops = DropCounter()
         self._q: queue.Queue[bytes] = queue.Queue()
-        self.info = self._world_info()
+        self.info = world_info(self.session, self.run, timeout, self.drops)
         if robot not in self.info.target_ids:
             self.session.close()
             raise SwarmError(f"robot {robot} is not a TARGET of run {run!r}")
@@ -83,31 +83,11 @@ class TargetAgent:
         sync(self.session)  # the router has our subscriptions before anyone sees us alive
         self._token = declare_token(self.session, keys.alive(run, TARGET_TEAM, robot))
 
-    def _world_info(self) -> WorldInfo:
-        deadline = time.monotonic() + self.timeout
-        while True:
-            data = fetch(self.session, keys.world_info(self.run), timeout=1.0)
-            info = None if data is None else decode(data, self.drops)
-            if isinstance(info, WorldInfo):
-                return info
-            if time.monotonic() > deadline:
-                self.session.close()
-                raise SwarmError(f"no world server answered for run {self.run!r} within "
-                                 f"{self.timeout:.0f} s")
-            time.sleep(0.2)
-
     def _arrive(self, sample: Any) -> None:
         self._q.put(sample.payload.to_bytes())
 
     def run_forever(self) -> str:
-        while True:
-            try:
-                data = self._q.get(timeout=self.timeout)
-            except queue.Empty:
-                log.warning("robot %d: nothing from the world server for %.0f s; leaving",
-                            self.robot, self.timeout)
-                return "timeout"
-            msg = decode(data, self.drops)
+        for msg in messages(self._q, self.timeout, self.drops, self.robot, log):
             if msg is None:
                 self.stats.control_drops += 1
             elif isinstance(msg, EpisodeEnd):
@@ -116,6 +96,7 @@ class TargetAgent:
                 self._on_sense(msg)
             else:
                 self.stats.bad_messages += 1
+        return "timeout"
 
     def _on_sense(self, msg: TargetSense) -> None:
         c0 = time.thread_time()
@@ -152,10 +133,7 @@ def decide(msg: TargetSense, size: float, sensing: float, threat: float,
 def main_process(robot: int, connect: list[str], run: str, timeout: float = 60.0,
                  stats_dir: str | None = None, log_file: str | None = None) -> int:
     """The body of one TARGET process (`python -m agent --target` and `swarm up`)."""
-    if log_file is not None:
-        fd = os.open(log_file, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
-        os.dup2(fd, 2)
-        os.close(fd)
+    log_to(log_file)
     logging.basicConfig(level=logging.INFO, format=f"target {robot}: %(message)s",
                         force=True)
     try:

@@ -118,16 +118,12 @@ class WorldState:
 
 
 @dataclass(frozen=True, slots=True)
-class CoalitionPacket:
-    """One KS-COAL packet (`KsPacket`) with the header the radio needs.
+class RadioHeader:
+    """The header every packet between agents carries, stamped by the radio on
+    `broadcast`: the receiver checks it (foreign run or team, own echo, range) and orders
+    packets of one sender by `seq`; `step`, `trigger` and `round` say which coordination
+    round the packet belongs to. The wire lists these fields first, in this order."""
 
-    The header -- run, team, sender, seq, cell, position -- belongs to the radio, which
-    stamps it on `broadcast`: the receiver checks it (foreign run or team, own echo,
-    range) and orders packets of one sender by `seq`. `step`, `trigger` and `round` say
-    which coordination round the packet belongs to.
-    """
-
-    TAG: ClassVar[str] = "coal"
     run: str
     team: str
     step: int  # simulation step of the trigger
@@ -138,6 +134,13 @@ class CoalitionPacket:
     sent_at: float  # sender's wall clock (Unix seconds) when sent, for latency figures
     cell: Cell  # the sender's cell, the last two chunks of the key it was published on
     position: Point  # the sender's position when it sent, metres
+
+
+@dataclass(frozen=True, slots=True)
+class CoalitionPacket(RadioHeader):
+    """One KS-COAL packet (`KsPacket`) after the radio's header (`RadioHeader`)."""
+
+    TAG: ClassVar[str] = "coal"
     key: int  # KsPacket fields: fingerprint of the sender's best
     utility: float  # rho of the sender's best
     best: tuple[int, ...] | None
@@ -169,23 +172,13 @@ RECORD_KINDS = ("request", "confirm", "decision")
 
 
 @dataclass(frozen=True, slots=True)
-class GreedyPacket:
-    """One GreedyNE packet (`swarm.coalition.greedy_ne.GnePacket`) with the radio's header
-    (as `CoalitionPacket`'s, stamped by the radio). Its records are split by kind, and
+class GreedyPacket(RadioHeader):
+    """One GreedyNE packet (`swarm.coalition.greedy_ne.GnePacket`) after the radio's header
+    (`RadioHeader`). Its records are split by kind, and
     `kinds` (an index into RECORD_KINDS per record) keeps their order; `size` is the
     packet's algorithm messages."""
 
     TAG: ClassVar[str] = "gne"
-    run: str
-    team: str
-    step: int
-    trigger: int
-    round: int
-    sender: int
-    seq: int
-    sent_at: float
-    cell: Cell
-    position: Point
     kinds: tuple[int, ...]
     requests: tuple[WireRequest, ...]
     confirms: tuple[WireConfirm, ...]
@@ -207,22 +200,12 @@ class GreedyPacket:
 
 
 @dataclass(frozen=True, slots=True)
-class MaxSumPacket:
-    """One FastMaxSum packet (`swarm.coalition.fast_max_sum.FmsPacket`) with the radio's
-    header (as `CoalitionPacket`'s). Each message is (hop, dest, task, robot, value,
+class MaxSumPacket(RadioHeader):
+    """One FastMaxSum packet (`swarm.coalition.fast_max_sum.FmsPacket`) after the radio's
+    header (`RadioHeader`). Each message is (hop, dest, task, robot, value,
     to_factor) in problem indices: one number on its way to a factor or a variable."""
 
     TAG: ClassVar[str] = "fms"
-    run: str
-    team: str
-    step: int
-    trigger: int
-    round: int
-    sender: int
-    seq: int
-    sent_at: float
-    cell: Cell
-    position: Point
     values: tuple[tuple[int, int, int, int, float, bool], ...]
 
     @property

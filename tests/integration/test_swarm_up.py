@@ -14,6 +14,7 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -72,6 +73,18 @@ def up(tmp_path: Path) -> Iterator[list[Up]]:
         r.kill()
 
 
+def in_process(algo: str, seed: int, steps: int, **kwargs: Any) -> tuple[Any, list[list[int]]]:
+    """`swarm sim`'s episode of the same run, and the task of every defender at each step
+    (as the world server's summary lists them)."""
+    cfg = load_scenario("default").scaled(ROBOTS)
+    ids = list(range(cfg.swat.count + cfg.scout.count))
+    tasks: list[list[int]] = []
+    want = run_episode(cfg, algo, seed, steps=steps,
+                       on_assign=lambda s, t: tasks.append([t.get(i, -1) for i in ids]),
+                       **kwargs)
+    return want, tasks
+
+
 def _assert_nothing_left(run: Up) -> None:
     end = time.monotonic() + 10
     while group_alive(run.proc.pid) and time.monotonic() < end:
@@ -86,11 +99,7 @@ def test_lockstep_run_equals_swarm_sim_with_one_process_per_robot(up, tmp_path):
     got = run.finish()
     _assert_nothing_left(run)
 
-    cfg = load_scenario("default").scaled(ROBOTS)
-    sim_tasks: list[list[int]] = []
-    ids = list(range(cfg.swat.count + cfg.scout.count))
-    want = run_episode(cfg, "ks2", 3, steps=20,
-                       on_assign=lambda s, t: sim_tasks.append([t.get(i, -1) for i in ids]))
+    want, sim_tasks = in_process("ks2", 3, 20)
     ep = got["episode"]
     for key in ("captures", "taken", "preserved", "score", "utility", "triggers", "messages",
                 "packets", "rounds", "converged", "score_trace"):
@@ -138,11 +147,7 @@ def test_nac_agents_in_lockstep_equal_swarm_sim(up, tmp_path):
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
-    cfg = load_scenario("default").scaled(ROBOTS)
-    ids = list(range(cfg.swat.count + cfg.scout.count))
-    sim_tasks: list[list[int]] = []
-    want = run_episode(cfg, "nac", 2, steps=12, model=str(model),
-                       on_assign=lambda s, t: sim_tasks.append([t.get(i, -1) for i in ids]))
+    want, sim_tasks = in_process("nac", 2, 12, model=str(model))
     for key in ("captures", "utility", "triggers", "messages", "packets", "rounds",
                 "converged"):
         assert got["episode"][key] == getattr(want, key), key
@@ -161,11 +166,7 @@ def test_hgan_agents_execute_the_shipped_networks_plan_as_swarm_sim_does(up, tmp
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
-    cfg = load_scenario("default").scaled(ROBOTS)
-    ids = list(range(cfg.swat.count + cfg.scout.count))
-    sim_tasks: list[list[int]] = []
-    want = run_episode(cfg, "hgan", 4, steps=12,
-                       on_assign=lambda s, t: sim_tasks.append([t.get(i, -1) for i in ids]))
+    want, sim_tasks = in_process("hgan", 4, 12)
     ep = got["episode"]
     for key in ("captures", "score", "utility", "triggers", "messages", "packets",
                 "score_trace"):
@@ -189,11 +190,7 @@ def test_baseline_agents_in_lockstep_equal_swarm_sim(up, tmp_path, algo):
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
-    cfg = load_scenario("default").scaled(ROBOTS)
-    ids = list(range(cfg.swat.count + cfg.scout.count))
-    sim_tasks: list[list[int]] = []
-    want = run_episode(cfg, algo, 5, steps=15,
-                       on_assign=lambda s, t: sim_tasks.append([t.get(i, -1) for i in ids]))
+    want, sim_tasks = in_process(algo, 5, 15)
     ep = got["episode"]
     for key in ("captures", "score", "utility", "triggers", "messages", "packets", "rounds",
                 "converged", "score_trace"):
