@@ -136,6 +136,18 @@ class InProcess:
         pass
 
 
+@dataclass
+class Sensed:
+    """What the first half of a step (`Episode.sense`) found."""
+
+    step: int
+    view: DefenderView
+    problem: CoalitionProblem
+    trigger: int  # the trigger's index, -1 where the step does not coordinate
+    team: TeamUtility  # the step's utility cache
+    marks: list[float]  # perf_counter marks of the phases so far (`PHASES`)
+
+
 PHASES = ("World.observe", "Knowledge.update", "Knowledge.view", "problem_from_view",
           "coordination", "motion commands", "World.step")
 
@@ -171,6 +183,17 @@ class Episode:
 
     def step(self) -> None:
         """One step: sense, build the problem, coordinate at a trigger, move."""
+        sensed = self.sense()
+        assign = sensed.problem.initial
+        if sensed.trigger >= 0:
+            assign = self.coordinate(sensed.step, sensed.trigger, sensed.problem, sensed.team)
+        self.advance(sensed, assign)
+
+    def sense(self) -> Sensed:
+        """The first half of a step: the defenders sense, the team's knowledge and the
+        step's problem are built, the coordinator is told (`begin`). `advance` with the
+        assignment the defenders execute finishes the step (`step` does both, coordinating
+        at a trigger in between; swarm.env lets a learner choose the assignment)."""
         t0 = time.perf_counter()
         step, cfg, res, c = self.step_count, self.cfg, self.result, self.coordinator
         live = c.live(step)
@@ -188,10 +211,13 @@ class Episode:
             self.on_problem(step, problem)
         trigger = res.triggers if is_trigger(step, cfg, self.captured) else -1
         c.begin(step, view, problem, trigger, self.tasks_by_id)
-        assign = problem.initial
-        team = TeamUtility(problem)
-        if trigger >= 0:
-            assign = self._coordinate(step, trigger, problem, team)
+        return Sensed(step, view, problem, trigger, TeamUtility(problem), [t0, t1, t2, t3, t4])
+
+    def advance(self, sensed: Sensed, assign: np.ndarray) -> None:
+        """The second half of a step: the defenders execute `assign` (problem indices),
+        the world steps, the result is booked."""
+        step, res, c = sensed.step, self.result, self.coordinator
+        view, problem, team = sensed.view, sensed.problem, sensed.team
         t5 = time.perf_counter()
         cmd, assign = c.act(step, view, problem, assign)
         t6 = time.perf_counter()
@@ -207,14 +233,16 @@ class Episode:
         self.step_count += 1
         c.end(step, self)
         if self.phases is not None:
-            marks = (t0, t1, t2, t3, t4, t5, t6, t7)
+            marks = (*sensed.marks, t5, t6, t7)
             for name, a, b in zip(PHASES, marks, marks[1:]):
                 self.phases.setdefault(name, []).append(b - a)
         if self.on_step is not None:
             self.on_step(step)
 
-    def _coordinate(self, step: int, trigger: int, problem: CoalitionProblem,
-                    team: TeamUtility) -> np.ndarray:
+    def coordinate(self, step: int, trigger: int, problem: CoalitionProblem,
+                   team: TeamUtility) -> np.ndarray:
+        """The coordinator's assignment at a trigger (`sense` found it), booked in the
+        result."""
         out = self.coordinator.coordinate(step, trigger, problem, team)
         res = self.result
         res.triggers += 1
