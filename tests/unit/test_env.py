@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 pytest.importorskip("pettingzoo")
-from pettingzoo.test import parallel_api_test, parallel_seed_test  # noqa: E402
+from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-from swarm.env import OBS_ROBOT, OBS_SLOT, parallel_env  # noqa: E402
+from swarm.env import OBS_ROBOT, OBS_SLOT, parallel_env
 
 
 def test_pettingzoos_parallel_api_test_passes():

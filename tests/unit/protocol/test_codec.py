@@ -188,6 +188,56 @@ def test_corrupted_payloads_never_raise(msg, data):
     assert out is None or type(out) in MESSAGE_TYPES
 
 
+ALL_TAGS = [cls.TAG for cls in MESSAGE_TYPES]
+ANY_VALUE = st.recursive(
+    st.one_of(st.none(), st.booleans(), st.integers(-2**70, 2**70), st.floats(),
+              st.text(max_size=8), st.binary(max_size=8)),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=3), inner,
+                                                                max_size=3),
+    max_leaves=12)
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.sampled_from(ALL_TAGS), st.data())
+def test_structured_mutations_of_every_message_type_never_raise(tag, data):
+    """Any field of any message type replaced by a value of any shape (or fields dropped,
+    added, reordered): the decoder returns a valid message of that type or drops exactly
+    one, counted by reason; nothing escapes."""
+    fields = _fields(sample(tag))
+    for _ in range(data.draw(st.integers(1, 3))):
+        how = data.draw(st.sampled_from(["replace", "drop", "add", "swap"]))
+        if how == "replace" and fields:
+            fields[data.draw(st.integers(0, len(fields) - 1))] = data.draw(ANY_VALUE)
+        elif how == "drop" and fields:
+            fields.pop(data.draw(st.integers(0, len(fields) - 1)))
+        elif how == "add":
+            fields.insert(data.draw(st.integers(0, len(fields))), data.draw(ANY_VALUE))
+        elif how == "swap" and len(fields) > 1:
+            i = data.draw(st.integers(0, len(fields) - 1))
+            j = data.draw(st.integers(0, len(fields) - 1))
+            fields[i], fields[j] = fields[j], fields[i]
+    try:
+        raw = _payload(SCHEMA, tag, fields)
+    except (TypeError, ValueError, OverflowError):  # msgpack cannot even pack it
+        return
+    drops = DropCounter()
+    out = decode(raw, drops)
+    assert (out is None) == (drops.total == 1)
+    assert out is None or type(out).TAG == tag
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(ALL_TAGS), st.data())
+def test_corrupted_bytes_of_every_message_type_never_raise(tag, data):
+    raw = bytearray(encode(sample(tag)))
+    for _ in range(data.draw(st.integers(1, 4))):
+        raw[data.draw(st.integers(0, len(raw) - 1))] = data.draw(st.integers(0, 255))
+    drops = DropCounter()
+    out = decode(bytes(raw), drops)
+    assert (out is None) == (drops.total == 1)
+    assert out is None or type(out) in MESSAGE_TYPES
+
+
 @pytest.mark.parametrize("tag", ["coal", "state", "info"])
 def test_every_truncation_is_dropped_as_malformed(tag):
     data = encode(sample(tag))
