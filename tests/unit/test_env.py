@@ -55,7 +55,7 @@ def test_an_idle_agents_reward_is_the_team_utility_of_the_episode():
 def test_everyone_idle_earns_nothing_and_an_empty_slot_counts_as_invalid_idle():
     env = parallel_env(robots=12, steps=15)
     slots = env.action_space(env.possible_agents[0]).n - 1
-    total, invalid, _ = _play(env, 0, lambda a, o: slots)  # the last slot: mostly empty
+    _, invalid, _ = _play(env, 0, lambda a, o: slots)  # the last slot: mostly empty
     empty = [a for a in env.possible_agents if invalid[a] > 0]
     assert empty  # somebody named a slot it does not have
     idle_total, _, _ = _play(env, 0, lambda a, o: 0)
