@@ -46,6 +46,13 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--listen", default="tcp/0.0.0.0:7447",
                    help="the endpoint the router config listens on")
     p.add_argument("--force", action="store_true", help="overwrite credentials already there")
+    p.add_argument("--tls", action="store_true",
+                   help="also a throwaway CA, the router's certificate and one per user, and "
+                        "a config that takes only TLS with client certificates (mutual TLS; "
+                        "the `secure` extra)")
+    p.add_argument("--host", action="append", default=[],
+                   help="a name or IP address the routers' certificate must be valid for "
+                        "(repeatable; localhost and 127.0.0.1 always)")
     return {"credentials": cmd_credentials}
 
 
@@ -121,10 +128,18 @@ def acl_config(users_file: str, listen: str = "tcp/0.0.0.0:7447") -> dict[str, A
     }
 
 
-def write_credentials(out: Path, listen: str = "tcp/0.0.0.0:7447",
-                      force: bool = False) -> dict[str, str]:
-    """Make the credentials of every user in `out`; user -> password."""
-    from swarm.transport.zenoh import PASSWORD_ENV, USER_ENV  # (zenoh: only when used)
+def write_credentials(out: Path, listen: str = "tcp/0.0.0.0:7447", force: bool = False,
+                      tls: bool = False, hosts: tuple[str, ...] = ()) -> dict[str, str]:
+    """Make the credentials of every user in `out`; user -> password. With `tls`, also the
+    certificates (`write_certificates`), each user's in its `.env`, and a config that
+    listens on TLS with mutual authentication (`listen` should then be a `tls/` endpoint)."""
+    from swarm.transport.zenoh import (  # (zenoh: only when used)
+        CA_ENV,
+        CERT_ENV,
+        KEY_ENV,
+        PASSWORD_ENV,
+        USER_ENV,
+    )
 
     out.mkdir(parents=True, exist_ok=True)
     users = out / "users.txt"
@@ -132,13 +147,87 @@ def write_credentials(out: Path, listen: str = "tcp/0.0.0.0:7447",
         raise SwarmError(f"{users} exists: pass --force to replace those credentials")
     passwords = {u: secrets.token_urlsafe(24) for u in USERS}
     _private(users, "".join(f"{u}:{p}\n" for u, p in passwords.items()))
+    if tls:
+        write_certificates(out, hosts)
     for u, p in passwords.items():
-        _private(out / f"{u}.env", f"{USER_ENV}={u}\n{PASSWORD_ENV}={p}\n")
+        extra = (f"{CA_ENV}={(out / 'ca.pem').resolve()}\n"
+                 f"{CERT_ENV}={(out / f'{u}.pem').resolve()}\n"
+                 f"{KEY_ENV}={(out / f'{u}.key').resolve()}\n") if tls else ""
+        _private(out / f"{u}.env", f"{USER_ENV}={u}\n{PASSWORD_ENV}={p}\n{extra}")
     config = acl_config(str(users.resolve()), listen)
+    if tls:
+        config["transport"]["link"] = {"tls": {
+            "root_ca_certificate": str((out / "ca.pem").resolve()),
+            "listen_certificate": str((out / "router.pem").resolve()),
+            "listen_private_key": str((out / "router.key").resolve()),
+            "enable_mtls": True}}
     _private(out / "router-acl.json5",
              "// made by `swarm credentials` (swarm/commands/credentials.py)\n"
              + json.dumps(config, indent=2) + "\n")
     return passwords
+
+
+def write_certificates(out: Path, hosts: tuple[str, ...] = ()) -> None:
+    """A throwaway CA (`ca.pem`, its key `ca.key`), the routers' certificate
+    (`router.pem` / `router.key`, valid for localhost, 127.0.0.1 and `hosts`) and one per
+    user (`<user>.pem` / `<user>.key`, its user name as common name), ECDSA P-256, valid
+    for a year; keys readable by the owner only."""
+    import datetime
+    import ipaddress
+
+    try:
+        from cryptography import x509
+        from cryptography.hazmat.primitives import hashes, serialization
+        from cryptography.hazmat.primitives.asymmetric import ec
+        from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+    except ImportError:
+        raise SwarmError("--tls needs the cryptography package: pip install -e '.[secure]'") \
+            from None
+
+    now = datetime.datetime.now(datetime.UTC)
+
+    def name(cn: str) -> x509.Name:
+        return x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, cn)])
+
+    def builder(subject: str, issuer: x509.Name, public: Any) -> x509.CertificateBuilder:
+        return (x509.CertificateBuilder().subject_name(name(subject)).issuer_name(issuer)
+                .public_key(public).serial_number(x509.random_serial_number())
+                .not_valid_before(now - datetime.timedelta(minutes=5))
+                .not_valid_after(now + datetime.timedelta(days=365)))
+
+    def save(stem: str, key: Any, cert: x509.Certificate) -> None:
+        _private(out / f"{stem}.key", key.private_bytes(
+            serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+            serialization.NoEncryption()).decode())
+        (out / f"{stem}.pem").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
+
+    ca_key = ec.generate_private_key(ec.SECP256R1())
+    ca = (builder("swarm CA", name("swarm CA"), ca_key.public_key())
+          .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
+          .add_extension(x509.KeyUsage(digital_signature=True, content_commitment=False,
+                                       key_encipherment=False, data_encipherment=False,
+                                       key_agreement=False, key_cert_sign=True, crl_sign=True,
+                                       encipher_only=False, decipher_only=False),
+                         critical=True)
+          .sign(ca_key, hashes.SHA256()))
+    save("ca", ca_key, ca)
+    alt: list[x509.GeneralName] = [x509.DNSName("localhost"),
+                                   x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]
+    for h in hosts:
+        try:
+            alt.append(x509.IPAddress(ipaddress.ip_address(h)))
+        except ValueError:
+            alt.append(x509.DNSName(h))
+    for stem in ("router", *USERS):
+        key = ec.generate_private_key(ec.SECP256R1())
+        cert = (builder(stem, ca.subject, key.public_key())
+                .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+                .add_extension(x509.SubjectAlternativeName(alt), critical=False)
+                .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH,
+                                                      ExtendedKeyUsageOID.CLIENT_AUTH]),
+                               critical=False)
+                .sign(ca_key, hashes.SHA256()))
+        save(stem, key, cert)
 
 
 def _private(path: Path, text: str) -> None:
@@ -150,7 +239,10 @@ def _private(path: Path, text: str) -> None:
 
 def cmd_credentials(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    write_credentials(out, args.listen, args.force)
+    listen = args.listen
+    if args.tls and listen.startswith("tcp/"):
+        listen = "tls/" + listen[len("tcp/"):]
+    write_credentials(out, listen, args.force, args.tls, tuple(args.host))
     print(f"wrote {out / 'users.txt'}, one <user>.env per user ({', '.join(USERS)}) and "
           f"{out / 'router-acl.json5'} (readable by you only); start a router with "
           f"`swarm router --config {out / 'router-acl.json5'}`")

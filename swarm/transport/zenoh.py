@@ -70,12 +70,15 @@ def open_session(conf: zenoh.Config, what: str) -> zenoh.Session:
 
 
 USER_ENV, PASSWORD_ENV = "SWARM_ZENOH_USER", "SWARM_ZENOH_PASSWORD"
+# TLS with a client certificate (mutual TLS; `swarm credentials --tls` writes them)
+CA_ENV, CERT_ENV, KEY_ENV = "SWARM_ZENOH_CA", "SWARM_ZENOH_CERT", "SWARM_ZENOH_KEY"
 
 
 def client_session(connect: Sequence[str] | str) -> zenoh.Session:
     """A client session of the router(s) at `connect`. With SWARM_ZENOH_USER and
     SWARM_ZENOH_PASSWORD set, it authenticates (a router with access control:
-    deploy/router-acl.json5). Close it (`with client_session(...) as session:`): a process
+    `swarm credentials`); with SWARM_ZENOH_CA, SWARM_ZENOH_CERT and SWARM_ZENOH_KEY it
+    speaks TLS to `tls/` endpoints and shows its certificate (mutual TLS). Close it (`with client_session(...) as session:`): a process
     that exits with a session open can hang at interpreter exit."""
     eps = [connect] if isinstance(connect, str) else list(connect)
     conf = zenoh_config("client", connect=eps)
@@ -83,6 +86,12 @@ def client_session(connect: Sequence[str] | str) -> zenoh.Session:
     if user:
         conf.insert_json5("transport/auth/usrpwd", json.dumps(
             {"user": user, "password": os.environ.get(PASSWORD_ENV, "")}))
+    ca = os.environ.get(CA_ENV)
+    if ca:  # tls/ endpoints: check the router against this CA and show our certificate
+        tls = {"root_ca_certificate": ca, "enable_mtls": True,
+               "connect_certificate": os.environ.get(CERT_ENV, ""),
+               "connect_private_key": os.environ.get(KEY_ENV, "")}
+        conf.insert_json5("transport/link/tls", json.dumps(tls))
     return open_session(conf, f"cannot reach the Zenoh router at {', '.join(eps)} (is it "
                               f"running{'; are the user and password right' if user else ''}?)")
 

@@ -127,3 +127,50 @@ def test_no_credential_or_private_key_is_tracked_in_git():
         path = ROOT / t
         if t and path.is_file() and path.stat().st_size < 1_000_000:
             assert not pem.search(path.read_bytes()), f"{t} holds a private key"
+
+
+@pytest.fixture
+def tls_router(tmp_path):
+    pytest.importorskip("cryptography")
+    where = tmp_path / "tls"
+    passwords = write_credentials(where, listen="tls/127.0.0.1:0", tls=True)
+    ep = f"tls/127.0.0.1:{_port()}"
+    with Router(ep, config_file=str(where / "router-acl.json5")):
+        yield ep, where, passwords
+
+
+def _env(monkeypatch, where: Path, user: str, **override: str) -> None:
+    for line in (where / f"{user}.env").read_text().split():
+        name, value = line.split("=", 1)
+        monkeypatch.setenv(name, override.get(name, value))
+
+
+def test_mutual_tls_admits_the_generated_certificates_and_refuses_the_rest(tls_router,
+                                                                         monkeypatch,
+                                                                         tmp_path):
+    ep, where, _ = tls_router
+    _env(monkeypatch, where, "world")
+    world = client_session(ep)
+    _env(monkeypatch, where, "swat")
+    swat = client_session(ep)
+    try:  # TLS carries the same access control
+        heard = _heard({"world": world, "swat": swat}, {"swat": ["view/swat"]},
+                       [("world", "view/swat", b"world-over-tls")])
+        assert heard == {("swat", "world-over-tls")}
+    finally:
+        world.close()
+        swat.close()
+    # no client certificate, or one of another CA: refused before any password is read
+    _env(monkeypatch, where, "swat", SWARM_ZENOH_CERT="", SWARM_ZENOH_KEY="")
+    with pytest.raises(TransportError):
+        client_session(ep)
+    other = write_credentials(tmp_path / "other", tls=True)
+    assert other["swat"] != ""
+    _env(monkeypatch, where, "swat", SWARM_ZENOH_CERT=str(tmp_path / "other" / "swat.pem"),
+         SWARM_ZENOH_KEY=str(tmp_path / "other" / "swat.key"))
+    with pytest.raises(TransportError):
+        client_session(ep)
+    # and TLS without mutual authentication's other half: the router's CA unknown
+    _env(monkeypatch, where, "swat", SWARM_ZENOH_CA=str(tmp_path / "other" / "ca.pem"))
+    with pytest.raises(TransportError):
+        client_session(ep)
