@@ -67,9 +67,13 @@ def _reads(rid: str, keys: list[str]) -> list[dict[str, Any]]:
             _rule(f"{rid}-receive", ["egress"], ["put"], keys)]
 
 
-def _writes(rid: str, keys: list[str]) -> list[dict[str, Any]]:
-    """May put on `keys`."""
-    return [_rule(f"{rid}-put", ["ingress"], ["put"], keys)]
+def _writes(rid: str, keys: list[str], subscribed: list[str]) -> list[dict[str, Any]]:
+    """May put on `keys`, and be told of the subscriptions `subscribed` that take them (the
+    world server's `cmd/**`, `done/**`): a Zenoh client learns of matching subscriptions
+    from its router, and a publisher that knows of none sends nothing. A declaration is
+    let through only where the rule's key expression includes it whole."""
+    return [_rule(f"{rid}-put", ["ingress"], ["put"], keys),
+            _rule(f"{rid}-routes", ["egress"], ["declare_subscriber"], keys + subscribed)]
 
 
 def _token(rid: str, team: str) -> list[dict[str, Any]]:
@@ -89,20 +93,24 @@ def acl_config(users_file: str, listen: str = "tcp/0.0.0.0:7447") -> dict[str, A
         "everything": [_rule("everything", ["ingress", "egress"], ALL_MESSAGES, ["swarm/**"])],
         "run": [_rule("run-query", ["ingress"], ["query"],
                       ["swarm/*/world/info", "swarm/@router/sync"]),
+                _rule("run-queryables", ["egress"], ["declare_queryable"],
+                      ["swarm/*/world/info", "swarm/@router/sync"]),
                 _rule("run-reply", ["egress"], ["reply"],
                       ["swarm/*/world/info", "swarm/@router/sync"]),
                 *_reads("run-end", ["swarm/*/end"])],
         "watch": _reads("watch", ["swarm/*/world/state", "swarm/*/view/swat"])
         + _token("alive-viewer", "viewer"),
         "target": _reads("target-in", ["swarm/*/sense/target/*"])
-        + _writes("target-out", ["swarm/*/cmd/target/*"]) + _token("alive-target", "target"),
+        + _writes("target-out", ["swarm/*/cmd/target/*"], ["swarm/*/cmd/**"])
+        + _token("alive-target", "target"),
     }
     for team in DEFENDERS:
         radio = [f"swarm/*/coal/{team}/**"]
         grants[team] = (_reads(f"{team}-in", [f"swarm/*/view/{team}", f"swarm/*/go/{team}",
                                               *radio])
                         + _writes(f"{team}-out", [f"swarm/*/cmd/{team}/*",
-                                                  f"swarm/*/done/{team}/*", *radio])
+                                                  f"swarm/*/done/{team}/*", *radio],
+                                  ["swarm/*/cmd/**", "swarm/*/done/**"])
                         + _token(f"alive-{team}", team))
     rules = [r for group in grants.values() for r in group]
 
@@ -230,6 +238,16 @@ def write_certificates(out: Path, hosts: tuple[str, ...] = ()) -> None:
         save(stem, key, cert)
 
 
+def read_env(path: Path) -> dict[str, str]:
+    """The NAME=VALUE lines of a `.env` file `write_credentials` made."""
+    out = {}
+    for line in path.read_text().splitlines():
+        if "=" in line and not line.startswith("#"):
+            name, value = line.split("=", 1)
+            out[name.strip()] = value.strip()
+    return out
+
+
 def _private(path: Path, text: str) -> None:
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w") as f:
@@ -249,4 +267,4 @@ def cmd_credentials(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["USERS", "acl_config", "write_credentials"]
+__all__ = ["USERS", "acl_config", "read_env", "write_certificates", "write_credentials"]

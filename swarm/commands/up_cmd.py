@@ -33,7 +33,7 @@ from swarm.commands.common import nonneg, positive, print_episode
 from swarm.config import load_scenario
 from swarm.episode import EpisodeResult
 from swarm.errors import SwarmError
-from swarm.launch import call
+from swarm.launch import call, call_with_env
 from swarm.protocol.messages import CLOCKS, RADIOS
 from swarm.viz import cli as viz_cli
 from swarm.viz.cli import VIEWERS
@@ -74,6 +74,9 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--force", action="store_true",
                    help="start even where the memory and thread estimate says this machine "
                         "cannot hold the run")
+    p.add_argument("--secure", action="store_true",
+                   help="credentials made for this run (RUN_DIR/credentials), a router with "
+                        "mutual TLS and access control, every process its team's user")
     r = sub.add_parser("router", help="run a Zenoh router (one per host)")
     r.add_argument("--listen", action="append", default=None,
                    help="endpoint, e.g. tcp/192.168.1.10:7447 (repeatable; default loopback)")
@@ -95,18 +98,21 @@ class Swarm:
         self.agents: list[Any] = []
         self._logs: list[Any] = []
 
-    def spawn(self, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
+    def spawn(self, name: str, argv: list[str],
+              env: dict[str, str] | None = None) -> subprocess.Popen[bytes]:
         log = open(self.run_dir / f"{name}.log", "wb")  # noqa: SIM115 (closed in close())
         self._logs.append(log)
         proc = subprocess.Popen([sys.executable, *argv], stdout=log, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL)
+                                stdin=subprocess.DEVNULL,
+                                env=None if env is None else {**os.environ, **env})
         self.procs.append(proc)
         return proc
 
     def start_agents(self, robots: list[int], endpoint: str, run: str,
-                     program: str = AGENT) -> None:
+                     program: str = AGENT, env_of: Any = None) -> None:
         """One process per robot running `program`'s `main_process` (a defender's agent,
-        or `TARGET_AGENT`), forked from the fork server."""
+        or `TARGET_AGENT`), forked from the fork server; `env_of(robot)`: what to add to
+        its environment (its credentials), or None."""
         ctx = multiprocessing.get_context("forkserver")
         ctx.set_forkserver_preload([AGENT, TARGET_AGENT])
         stats = self.run_dir / "stats"
@@ -115,9 +121,11 @@ class Swarm:
         for old in (*stats.glob(f"{prefix}-*.json"), *stats.glob(f"{prefix}-*.pid")):
             old.unlink()  # a reused --run-dir: these files are this run's
         for r in robots:
-            p = ctx.Process(target=call, name=f"{prefix}-{r}", daemon=False,
-                            args=(program, "main_process", r, [endpoint], run, 120.0,
-                                  str(stats), str(self.run_dir / "agents.log")))
+            body = (program, "main_process", r, [endpoint], run, 120.0, str(stats),
+                    str(self.run_dir / "agents.log"))
+            p = ctx.Process(target=call if env_of is None else call_with_env,
+                            name=f"{prefix}-{r}", daemon=False,
+                            args=body if env_of is None else (env_of(r), *body))
             p.start()
             self.agents.append(p)
 
@@ -188,7 +196,18 @@ def cmd_up(args: argparse.Namespace) -> int:
         print(f"swarm up: the live run opens at {viz_cli.web_url(args.web_port)}",
               file=sys.stderr)
     swarm = Swarm(run_dir)
-    router = Router(endpoint)
+    envs: dict[str, dict[str, str]] = {}
+    config = None
+    if args.secure:
+        from swarm.commands.credentials import read_env, write_credentials
+
+        endpoint = f"tls/127.0.0.1:{args.port}"
+        where = run_dir / "credentials"
+        write_credentials(where, endpoint, force=True, tls=True)
+        envs = {u: read_env(where / f"{u}.env") for u in ("world", "viewer", "swat", "scout",
+                                                         "target")}
+        config = str(where / "router-acl.json5")
+    router = Router(endpoint, config_file=config)
     t0 = time.monotonic()
     try:
         scen = ["--scenario", args.scenario or "default"]
@@ -199,12 +218,15 @@ def cmd_up(args: argparse.Namespace) -> int:
             str(args.seed), "--steps", str(steps), "--clock", args.clock, "--radio", args.radio,
             "--algo", args.algo, "--deadline", str(args.deadline), "--summary", str(summary),
             "--viewers", "1", "--targets", "agents",
-            *(["--k", str(args.k)] if args.k else [])])
+            *(["--k", str(args.k)] if args.k else [])], envs.get("world"))
         bridge = swarm.spawn("viz", ["-m", "swarm.viz", "--connect", endpoint, "--run", run,
                                      "--viewer", viewer, "--rrd", str(rrd),
-                                     "--web-port", str(args.web_port)])
-        swarm.start_agents(defenders, endpoint, run)
-        swarm.start_agents(targets, endpoint, run, TARGET_AGENT)
+                                     "--web-port", str(args.web_port)], envs.get("viewer"))
+        n_swat = cfg.swat.count
+        swarm.start_agents(defenders, endpoint, run, env_of=(lambda r: envs[
+            "swat" if r < n_swat else "scout"]) if envs else None)
+        swarm.start_agents(targets, endpoint, run, TARGET_AGENT,
+                           env_of=(lambda r: envs["target"]) if envs else None)
         _follow(router, run, {"swat": cfg.swat.count, "scout": cfg.scout.count,
                               "target": cfg.target.count}, steps, world, t0)
         if world.returncode != 0:

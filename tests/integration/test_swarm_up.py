@@ -201,6 +201,29 @@ def test_baseline_agents_in_lockstep_equal_swarm_sim(up, tmp_path, algo):
 
 
 @pytest.mark.timeout(300)
+def test_a_secure_run_equals_the_plain_one(up, tmp_path):
+    """`--secure`: credentials made in the run directory, a router with mutual TLS and
+    access control, every process its team's user (TARGETs included); the same episode."""
+    pytest.importorskip("cryptography")
+    run = Up(tmp_path, "--steps", "20", "--clock", "lockstep", "--seed", "3", "--secure")
+    up.append(run)
+    got = run.finish()
+    _assert_nothing_left(run)
+    want, sim_tasks = in_process("ks2", 3, 20)
+    ep = got["episode"]
+    for key in ("captures", "score", "utility", "triggers", "messages", "packets", "rounds",
+                "score_trace"):
+        assert ep[key] == getattr(want, key), key
+    assert got["assignments"] == sim_tasks
+    assert got["server"]["late"] == {} and got["server"]["lost"] == []
+    creds = run.dir / "credentials"
+    assert {"ca.pem", "router-acl.json5", "swat.env", "target.key"} <= {f.name for f in creds.iterdir()}
+    assert all(f.stat().st_mode & 0o077 == 0 for f in creds.glob("*.key"))
+    targets = [json.loads(p.read_text()) for p in (run.dir / "stats").glob("target-*.json")]
+    assert len(targets) == TARGETS and all(t["steps"] == 20 for t in targets)
+
+
+@pytest.mark.timeout(300)
 def test_a_killed_target_process_stops_its_robot_and_the_episode_goes_on(up, tmp_path):
     run = Up(tmp_path, "--steps", "60", "--clock", "lockstep", "--seed", "1")
     up.append(run)
