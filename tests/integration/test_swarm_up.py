@@ -225,7 +225,7 @@ def test_a_secure_run_equals_the_plain_one(up, tmp_path):
 
 @pytest.mark.timeout(300)
 def test_a_killed_target_process_stops_its_robot_and_the_episode_goes_on(up, tmp_path):
-    run = Up(tmp_path, "--steps", "60", "--clock", "lockstep", "--seed", "1")
+    run = Up(tmp_path, "--steps", "150", "--clock", "lockstep", "--seed", "1")
     up.append(run)
     run.wait_live()
     victim = run.dir / "stats" / f"target-{AGENTS}.pid"  # the first TARGET robot
@@ -233,12 +233,12 @@ def test_a_killed_target_process_stops_its_robot_and_the_episode_goes_on(up, tmp
     while not victim.exists() and time.monotonic() < end:
         time.sleep(0.1)
     assert victim.exists(), "TARGET robot never started"
-    time.sleep(1.0)
+    time.sleep(0.5)  # (as the defender's test: the episode is under way, far from its end)
     os.kill(int(victim.read_text()), signal.SIGKILL)
     got = run.finish()
     _assert_nothing_left(run)
     assert got["server"]["lost"] == [AGENTS]
-    assert len(got["episode"]["score_trace"]) == 60 and got["target_agents"] == TARGETS
+    assert len(got["episode"]["score_trace"]) == 150 and got["target_agents"] == TARGETS
     assert "TARGET robot 8 lost" in (run.dir / "world_server.log").read_text()
 
 
