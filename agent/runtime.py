@@ -210,7 +210,7 @@ class Agent:
     def _check_view(self, msg: TeamView) -> None:
         """ValueError unless the view fits this run (its step, defenders and grids): a
         stray or garbled view must not become the step we follow. (A forged view that fits
-        is for access control to stop: deploy/README.md.)"""
+        is for access control to stop: docs/deploy.md.)"""
         w = self.cfg.world
         defenders = set(self.info.swat_ids) | set(self.info.scout_ids)
         if not 0 <= msg.step < self.info.steps:
