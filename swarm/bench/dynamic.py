@@ -16,6 +16,7 @@ from swarm.bench.harness import (
     machine,
     markdown_table,
     mean_std,
+    merge_owners,
     progress,
     pyplot,
     source_digest,
@@ -306,37 +307,29 @@ def merge_runs(runs: Sequence[dict[str, Any]], replace: bool = False) -> dict[st
         raise SwarmError("dynamic runs to merge must be of one scenario")
     out = dict(runs[0])
     out.pop("notes", None)  # a run's notes describe that run, not the merge
-    histories = [[dict(h) for h in r.get("runs", [{"command": r.get("command", ""),
-                                                   "machine": r.get("machine", {})}])]
-                 for r in runs]
-    # (case, method) -> (the run that gives it, its episodes); case None for dynamic
-    cells: dict[tuple[str | None, str], tuple[int, Any]] = {}
-    for n, r in enumerate(runs):
-        by_case = {None: r["episodes"]} if kind == "dynamic" else r["episodes"]
-        for case, by_algo in by_case.items():
-            for algo, eps in by_algo.items():
-                name = algo if case is None else f"{case}/{algo}"
-                if (case, algo) in cells:
-                    if not replace:
-                        raise SwarmError(f"{name} is in two of the runs (--replace: the "
-                                         f"later one's)")
-                    for h in histories[cells[case, algo][0]]:
-                        h.setdefault("replaced", []).append(name)
-                cells[case, algo] = (n, eps)
+
+    def by_case(r: dict[str, Any]) -> dict[str | None, dict[str, Any]]:
+        return {None: r["episodes"]} if kind == "dynamic" else r["episodes"]
+
+    # (case, method) -> the run that gives it; case None for dynamic
+    owner, history = merge_owners(
+        runs, lambda r: [((case, algo), algo if case is None else f"{case}/{algo}")
+                         for case, by_algo in by_case(r).items() for algo in by_algo],
+        replace)
+    cells = {key: by_case(runs[n])[key[0]][key[1]] for key, n in owner.items()}
     if kind == "dynamic":
-        episodes = {algo: eps for (_, algo), (_, eps) in cells.items()}
+        episodes = {algo: eps for (_, algo), eps in cells.items()}
         out["episodes"] = episodes
         out["summary"] = {a: summarise(e) for a, e in episodes.items()}
     else:
         novel: dict[str, dict[str, Any]] = {}
-        for (case, algo), (_, eps) in cells.items():
+        for (case, algo), eps in cells.items():
             novel.setdefault(str(case), {})[algo] = eps
         cases: dict[str, Any] = {}
         for r in runs:
             cases.update(r["cases"])
         out["cases"], out["episodes"] = cases, novel
         out["summary"] = {c: {a: summarise(e) for a, e in by.items()} for c, by in novel.items()}
-    history = [h for hs in histories for h in hs]
     out["runs"] = history
     out["command"] = "; ".join(h.get("command", "") for h in history)
     return out

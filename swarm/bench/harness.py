@@ -8,9 +8,9 @@ import platform
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Hashable, Iterable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -110,3 +110,33 @@ def pyplot() -> Any:
 def mean_std(values: Sequence[float]) -> tuple[float, float]:
     arr = np.asarray(values, dtype=float)
     return (float(arr.mean()), float(arr.std())) if len(arr) else (float("nan"), float("nan"))
+
+
+Cell = TypeVar("Cell", bound=Hashable)
+
+
+def merge_owners(runs: Sequence[dict[str, Any]],
+                 cells: Callable[[dict[str, Any]], Iterable[tuple[Cell, str]]],
+                 replace: bool) -> tuple[dict[Cell, int], list[dict[str, Any]]]:
+    """Which of `runs` gives each table cell, and the merged history (`swarm bench merge`).
+
+    `cells(run)` names the cells a run holds, as (key, label). A cell held by two runs is
+    an error (SwarmError naming its label), unless `replace`, where the later run's wins and
+    the history entries of the earlier run list the label under `replaced`. The history is
+    each run's own `runs` (or its command and machine), in order."""
+    from swarm.errors import SwarmError
+
+    histories = [[dict(h) for h in r.get("runs", [{"command": r.get("command", ""),
+                                                   "machine": r.get("machine", {})}])]
+                 for r in runs]
+    owner: dict[Cell, int] = {}
+    for n, r in enumerate(runs):
+        for key, label in cells(r):
+            if key in owner:
+                if not replace:
+                    raise SwarmError(f"{label} is in two of the runs (--replace: the later "
+                                     f"one's)")
+                for h in histories[owner[key]]:
+                    h.setdefault("replaced", []).append(label)
+            owner[key] = n
+    return owner, [h for hs in histories for h in hs]

@@ -13,7 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from swarm.bench.harness import machine, markdown_table, mean_std, pyplot, write_outputs
+from swarm.bench.harness import (
+    machine,
+    markdown_table,
+    mean_std,
+    merge_owners,
+    pyplot,
+    write_outputs,
+)
 from swarm.coalition.algorithms import solve
 from swarm.config import load_scenario
 from swarm.episode import snapshot_problem
@@ -120,27 +127,17 @@ def merge_static(runs: Sequence[dict[str, Any]], replace: bool = False) -> dict[
                 or [p["problem"] for p in r["problems"]] != [p["problem"] for p in first["problems"]]:
             raise SwarmError("static runs to merge must hold the same problems, rounds and "
                              "budget")
-    histories = [[dict(h) for h in r.get("runs", [{"command": r.get("command", ""),
-                                                   "machine": r.get("machine", {})}])]
-                 for r in runs]
     problems = [dict(p, runs={}) for p in first["problems"]]
-    owner: dict[str, int] = {}
-    for n, r in enumerate(runs):
-        for algo in r["problems"][0]["runs"] if r["problems"] else ():
-            if algo in owner:
-                if not replace:
-                    raise SwarmError(f"{algo} is in two of the runs (--replace: the later "
-                                     f"one's)")
-                for h in histories[owner[algo]]:
-                    h.setdefault("replaced", []).append(algo)
-            owner[algo] = n
+    owner, history = merge_owners(
+        runs, lambda r: [(algo, algo) for algo in (r["problems"][0]["runs"]
+                                                   if r["problems"] else ())], replace)
     for algo, n in owner.items():
         for mine, theirs in zip(problems, runs[n]["problems"]):
             mine["runs"][algo] = theirs["runs"][algo]
     out = {k: v for k, v in first.items() if k not in ("notes", "summary")}
     out["problems"] = problems
-    out["runs"] = [h for hs in histories for h in hs]
-    out["command"] = "; ".join(h.get("command", "") for h in out["runs"])
+    out["runs"] = history
+    out["command"] = "; ".join(h.get("command", "") for h in history)
     return out
 
 
