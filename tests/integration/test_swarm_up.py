@@ -73,16 +73,20 @@ def up(tmp_path: Path) -> Iterator[list[Up]]:
         r.kill()
 
 
-def in_process(algo: str, seed: int, steps: int, **kwargs: Any) -> tuple[Any, list[list[int]]]:
-    """`swarm sim`'s episode of the same run, and the task of every defender at each step
-    (as the world server's summary lists them)."""
+def _assert_same_episode(got: dict, algo: str, seed: int, steps: int, fields: tuple[str, ...],
+                         **kwargs: Any) -> tuple[Any, list[list[int]]]:
+    """The run's `fields` and every defender's task at each step equal `swarm sim`'s
+    episode of the same algorithm, seed and steps; that episode and those tasks."""
     cfg = load_scenario("default").scaled(ROBOTS)
     ids = list(range(cfg.swat.count + cfg.scout.count))
-    tasks: list[list[int]] = []
+    sim_tasks: list[list[int]] = []
     want = run_episode(cfg, algo, seed, steps=steps,
-                       on_assign=lambda s, t: tasks.append([t.get(i, -1) for i in ids]),
+                       on_assign=lambda s, t: sim_tasks.append([t.get(i, -1) for i in ids]),
                        **kwargs)
-    return want, tasks
+    for key in fields:
+        assert got["episode"][key] == getattr(want, key), key
+    assert got["assignments"] == sim_tasks
+    return want, sim_tasks
 
 
 def _assert_nothing_left(run: Up) -> None:
@@ -99,12 +103,10 @@ def test_lockstep_run_equals_swarm_sim_with_one_process_per_robot(up, tmp_path):
     got = run.finish()
     _assert_nothing_left(run)
 
-    want, sim_tasks = in_process("ks2", 3, 20)
-    ep = got["episode"]
-    for key in ("captures", "taken", "preserved", "score", "utility", "triggers", "messages",
-                "packets", "rounds", "converged", "score_trace"):
-        assert ep[key] == getattr(want, key), key
-    assert got["assignments"] == sim_tasks
+    _, sim_tasks = _assert_same_episode(
+        got, "ks2", 3, 20,
+        ("captures", "taken", "preserved", "score", "utility", "triggers", "messages",
+         "packets", "rounds", "converged", "score_trace"))
     assert any(t != -1 for step in sim_tasks for t in step)  # somebody did something
 
     stats_dir = run.dir / "stats"
@@ -147,11 +149,10 @@ def test_nac_agents_in_lockstep_equal_swarm_sim(up, tmp_path):
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
-    want, sim_tasks = in_process("nac", 2, 12, model=str(model))
-    for key in ("captures", "utility", "triggers", "messages", "packets", "rounds",
-                "converged"):
-        assert got["episode"][key] == getattr(want, key), key
-    assert got["assignments"] == sim_tasks
+    _assert_same_episode(
+        got, "nac", 2, 12,
+        ("captures", "utility", "triggers", "messages", "packets", "rounds", "converged"),
+        model=str(model))
     agents = [json.loads(p.read_text()) for p in (run.dir / "stats").glob("agent-*.json")]
     assert len(agents) == AGENTS
     assert all(a["heavy_modules"] == [] for a in agents), "an agent imported torch"
@@ -166,12 +167,10 @@ def test_hgan_agents_execute_the_shipped_networks_plan_as_swarm_sim_does(up, tmp
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
-    want, sim_tasks = in_process("hgan", 4, 12)
+    want, sim_tasks = _assert_same_episode(
+        got, "hgan", 4, 12,
+        ("captures", "score", "utility", "triggers", "messages", "packets", "score_trace"))
     ep = got["episode"]
-    for key in ("captures", "score", "utility", "triggers", "messages", "packets",
-                "score_trace"):
-        assert ep[key] == getattr(want, key), key
-    assert got["assignments"] == sim_tasks
     assert any(t != -1 for step in sim_tasks for t in step)
     assert ep["messages"] == 0 and ep["rounds"] == ep["triggers"] and want.rounds == 0
     agents = [json.loads(p.read_text()) for p in (run.dir / "stats").glob("agent-*.json")]
@@ -190,12 +189,11 @@ def test_baseline_agents_in_lockstep_equal_swarm_sim(up, tmp_path, algo):
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
-    want, sim_tasks = in_process(algo, 5, 15)
+    _, sim_tasks = _assert_same_episode(
+        got, algo, 5, 15,
+        ("captures", "score", "utility", "triggers", "messages", "packets", "rounds",
+         "converged", "score_trace"))
     ep = got["episode"]
-    for key in ("captures", "score", "utility", "triggers", "messages", "packets", "rounds",
-                "converged", "score_trace"):
-        assert ep[key] == getattr(want, key), key
-    assert got["assignments"] == sim_tasks
     assert ep["messages"] > 0 and any(t != -1 for step in sim_tasks for t in step)
     assert got["algo"] == algo
 
@@ -209,12 +207,10 @@ def test_a_secure_run_equals_the_plain_one(up, tmp_path):
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
-    want, sim_tasks = in_process("ks2", 3, 20)
-    ep = got["episode"]
-    for key in ("captures", "score", "utility", "triggers", "messages", "packets", "rounds",
-                "score_trace"):
-        assert ep[key] == getattr(want, key), key
-    assert got["assignments"] == sim_tasks
+    _assert_same_episode(
+        got, "ks2", 3, 20,
+        ("captures", "score", "utility", "triggers", "messages", "packets", "rounds",
+         "score_trace"))
     assert got["server"]["late"] == {} and got["server"]["lost"] == []
     creds = run.dir / "credentials"
     assert {"ca.pem", "router-acl.json5", "swat.env", "target.key"} <= {f.name for f in creds.iterdir()}

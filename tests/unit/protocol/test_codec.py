@@ -179,6 +179,12 @@ def test_random_bytes_are_dropped_and_counted(data):
 @SETTINGS
 @given(ANY_MESSAGE, st.data())
 def test_corrupted_payloads_never_raise(msg, data):
+    _corrupt_and_decode(msg, data)
+
+
+def _corrupt_and_decode(msg, data) -> None:
+    """1 to 4 bytes of `msg`'s encoding overwritten: decoded to some valid message, or
+    dropped with exactly one count; nothing raised."""
     raw = bytearray(encode(msg))
     for _ in range(data.draw(st.integers(1, 4))):
         raw[data.draw(st.integers(0, len(raw) - 1))] = data.draw(st.integers(0, 255))
@@ -229,13 +235,7 @@ def test_structured_mutations_of_every_message_type_never_raise(tag, data):
 @settings(max_examples=200, deadline=None)
 @given(st.sampled_from(ALL_TAGS), st.data())
 def test_corrupted_bytes_of_every_message_type_never_raise(tag, data):
-    raw = bytearray(encode(sample(tag)))
-    for _ in range(data.draw(st.integers(1, 4))):
-        raw[data.draw(st.integers(0, len(raw) - 1))] = data.draw(st.integers(0, 255))
-    drops = DropCounter()
-    out = decode(bytes(raw), drops)
-    assert (out is None) == (drops.total == 1)
-    assert out is None or type(out) in MESSAGE_TYPES
+    _corrupt_and_decode(sample(tag), data)
 
 
 @pytest.mark.parametrize("tag", ["coal", "state", "info"])
