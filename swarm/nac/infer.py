@@ -60,13 +60,16 @@ class NacModel:
             raise ValueError(f"{path} is not a {FORMAT} model file (no {missing[0]})")
         return model
 
-    def forward(self, graph: NacGraph) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(k (R,), edge_score (E,), idle_score (R,)), float32, as the torch network."""
+    def forward(self, graph: NacGraph, into: tuple[Segments, Segments] | None = None,
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(k (R,), edge_score (E,), idle_score (R,)), float32, as the torch network.
+        `into`: the graph's edges grouped by robot, then by task (`segments`), if the
+        caller has them."""
         p = self.params
         er = graph.edge_robot.astype(np.intp, copy=False)
         et = graph.edge_task.astype(np.intp, copy=False)
         attr = np.asarray(graph.edge_attr, dtype=np.float32)
-        into = (Segments(er, graph.n_robots), Segments(et, graph.n_tasks))
+        into = segments(graph) if into is None else into
         k_robot, _ = self._middle(_linear(p, "k_robot", graph.robot_onehot()),
                                   _linear(p, "k_task", graph.task_onehot()), er, et, attr, into)
         init_robot, init_task = self._middle(_linear(p, "init_robot", graph.robot_init),
@@ -83,11 +86,12 @@ class NacModel:
         best-scored edge (ties to the lowest task vertex), or -1 where its idle score is
         strictly higher than every edge's (or it has no edge). `outputs`: `forward(graph)`
         if the caller has it already."""
-        k, score, idle = self.forward(graph) if outputs is None else outputs
+        into = segments(graph)
+        k, score, idle = self.forward(graph, into) if outputs is None else outputs
         k_int = np.clip(np.rint(k), K_MIN, K_MAX).astype(np.int64)
         er = graph.edge_robot.astype(np.intp, copy=False)
         et = graph.edge_task.astype(np.int64, copy=False)
-        by_robot = Segments(er, graph.n_robots)
+        by_robot = into[0]
         best = by_robot.reduce(np.maximum, score, -np.inf)
         first = by_robot.reduce(np.minimum, np.where(score == best[er], et, graph.n_tasks),
                                 graph.n_tasks)
@@ -129,6 +133,12 @@ class Segments:
         if len(self.starts):
             out[self.present] = ufunc.reduceat(x[self.order], self.starts, axis=0)
         return out
+
+
+def segments(graph: NacGraph) -> tuple[Segments, Segments]:
+    """The graph's edges grouped by robot vertex, then by task vertex."""
+    return (Segments(graph.edge_robot.astype(np.intp, copy=False), graph.n_robots),
+            Segments(graph.edge_task.astype(np.intp, copy=False), graph.n_tasks))
 
 
 def _gatv2(p: dict[str, np.ndarray], name: str, heads: int, x_src: np.ndarray,
@@ -183,7 +193,7 @@ def _elu(x: np.ndarray) -> np.ndarray:
     return np.where(x > 0, x, np.expm1(np.minimum(x, 0.0)))
 
 
-__all__ = ["FORMAT", "NacModel", "Segments"]
+__all__ = ["FORMAT", "NacModel", "Segments", "segments"]
 
 
 # ------------------------------------------------------------------ what a solve asks of NAC

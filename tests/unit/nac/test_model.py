@@ -164,7 +164,7 @@ def test_predict_breaks_ties_to_the_lowest_task_and_idles_only_when_strictly_bes
     score = np.array([0.1, 0.7, 0.7, 0.3, 0.4], np.float32)
     idle = np.array([0.5, 0.3, 0.5, -5.0], np.float32)
     model = NacModel({}, {"heads": 1, "layers": 0}, {})
-    monkeypatch.setattr(model, "forward", lambda g: (k, score, idle))
+    monkeypatch.setattr(model, "forward", lambda g, into=None: (k, score, idle))
     k_int, choice = model.predict(graph)
     assert k_int.tolist() == [1, 2, 3, 3]
     assert choice.tolist() == [1, 0, -1, -1]
