@@ -11,13 +11,21 @@ Command = Callable[[argparse.Namespace], int]
 
 
 def _parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
-    from swarm.commands import bench_cmd, credentials, nac_cmd, problem_cmds, sim_cmd, up_cmd
+    from swarm.commands import (
+        bench_cmd,
+        credentials,
+        nac_cmd,
+        problem_cmds,
+        rl_cmd,
+        sim_cmd,
+        up_cmd,
+    )
 
     parser = argparse.ArgumentParser(
         prog="swarm", description="Distributed K-serial stable coalitions for robot teams.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     handlers: dict[str, Command] = {}
-    for module in (problem_cmds, sim_cmd, bench_cmd, nac_cmd, up_cmd, credentials):
+    for module in (problem_cmds, sim_cmd, bench_cmd, nac_cmd, rl_cmd, up_cmd, credentials):
         for name, handler in module.register(sub).items():
             handlers[name] = handler
     return parser, handlers

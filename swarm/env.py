@@ -18,15 +18,13 @@ strategy and keeps its task until the next trigger). No KS-COAL, no chains.
   in the problem's order (`slots` = the most a robot can have: `max_explore` for a SCOUT,
   `max_capture + max_defend` for a SWAT). An action naming an empty slot means idle (and
   is counted in `infos[agent]["invalid"]`).
-- Observation (float32, `OBS_ROBOT + slots * OBS_SLOT`): the robot's own view of its
-  capable tasks, from the trigger's coalition problem. Robot part: is SCOUT, speed
-  (m/s / 10), x and y over the workspace side. Per slot (zero-padded): present, the robot
-  alone on the task f({i}), its marginal on the task's coalition of the previous step
-  f(C + i) - f(C - i), whether it is on that task now, and the task's kind (one-hot over
-  `KINDS`). Utilities are in the units of f (the team utility is their mean over tasks).
-- Reward: over the steps of the env step, the team utility rho of each step plus the
-  robot's own marginal contribution on it, (f_m(C_m) - f_m(C_m - i)) / M for its task m
-  (0 when idle): the individual term and the group term of the paper's RL baseline.
+- Observation (float32, `obs_size(slots)`): the robot's own view of its capable tasks, from
+  the trigger's coalition problem; the layout is swarm.rl.observe's (the RL policy sees at
+  run time what it saw here).
+- Reward: over the steps of the env step, the team utility rho of each step (the group
+  term) plus the robot's own marginal contribution to it, (f_m(C_m) - f_m(C_m - i)) / M
+  for its task m (0 when idle; the individual term): the two terms of the paper's RL
+  baseline, weighted by the options `group` and `individual` (default 1 and 1).
 - `state()`: every robot's pose (x, y over the side, heading over pi) in world-id order,
   then captures, taken and resources kept over 100.
 - The episode ends (every agent truncated) after `steps` world steps.
@@ -44,10 +42,7 @@ from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import Coordination, Episode, InProcess, Sensed
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
-
-KINDS = ("explore", "capture_time", "capture", "defend", "other")
-OBS_ROBOT = 4  # is SCOUT, speed, x, y
-OBS_SLOT = 4 + len(KINDS)  # present, alone, marginal, on it, kind one-hot
+from swarm.rl.observe import KINDS, OBS_ROBOT, OBS_SLOT, obs_size, observe
 
 
 class _Chosen(InProcess):
@@ -69,10 +64,12 @@ class SwarmParallelEnv(ParallelEnv):  # type: ignore[misc]
     metadata: ClassVar[dict[str, Any]] = {"name": "swarm_coalition_v0", "render_modes": []}
 
     def __init__(self, scenario: str = "default", robots: int | None = None,
-                 steps: int | None = None) -> None:
+                 steps: int | None = None, group: float = 1.0,
+                 individual: float = 1.0) -> None:
         cfg = load_scenario(scenario)
         self.cfg = cfg.scaled(robots) if robots is not None else cfg
         self.steps = self.cfg.world.steps if steps is None else int(steps)
+        self.group, self.individual = float(group), float(individual)
         n_swat, n_scout = self.cfg.swat.count, self.cfg.scout.count
         self.ids = list(range(n_swat + n_scout))
         self.possible_agents = [("swat" if i < n_swat else "scout") + f"_{i}" for i in self.ids]
@@ -91,7 +88,7 @@ class SwarmParallelEnv(ParallelEnv):  # type: ignore[misc]
     # -------------------------------------------------------------- spaces
     @functools.cache  # noqa: B019 (one space object per agent, as PettingZoo asks)
     def observation_space(self, agent: str) -> spaces.Box:
-        return spaces.Box(-np.inf, np.inf, shape=(OBS_ROBOT + self.slots * OBS_SLOT,),
+        return spaces.Box(-np.inf, np.inf, shape=(obs_size(self.slots),),
                           dtype=np.float32)
 
     @functools.cache  # noqa: B019
@@ -170,7 +167,7 @@ class SwarmParallelEnv(ParallelEnv):  # type: ignore[misc]
         for k, r in enumerate(problem.robots):
             agent = self.possible_agents[r.id]
             if agent in rewards:
-                rewards[agent] += rho + _own_share(team, assign, k)
+                rewards[agent] += self.group * rho + self.individual * _own_share(team, assign, k)
         self._episode.advance(sensed, assign)
 
     def _run_until_trigger(self, rewards: dict[str, float]) -> None:
@@ -188,30 +185,14 @@ class SwarmParallelEnv(ParallelEnv):  # type: ignore[misc]
 
     def _observations(self) -> dict[str, np.ndarray]:
         assert self._sensed is not None
-        problem, team = self._sensed.problem, self._sensed.team
-        size = self.cfg.world.size
-        coalitions = team.coalitions(problem.initial)
+        problem = self._sensed.problem
+        rows = observe(problem, self._sensed.team, self.slots, self.cfg.world.size)
         out = {a: np.zeros(self.observation_space(a).shape, dtype=np.float32)
                for a in self.agents}
-        table = problem.table
         for k, r in enumerate(problem.robots):
             agent = self.possible_agents[r.id]
-            if agent not in out:
-                continue
-            o = out[agent]
-            o[:OBS_ROBOT] = (float(r.team == "scout"), _finite(table.speed[k]) / 10.0,
-                             _finite(table.pos[k, 0]) / size, _finite(table.pos[k, 1]) / size)
-            for s, m in enumerate(r.tasks[:self.slots]):
-                base = OBS_ROBOT + s * OBS_SLOT
-                c = set(coalitions[m])
-                with_i = tuple(sorted(c | {k}))
-                without = tuple(sorted(c - {k}))
-                o[base] = 1.0
-                o[base + 1] = team.f(m, (k,))
-                o[base + 2] = team.f(m, with_i) - (team.f(m, without) if without else 0.0)
-                o[base + 3] = float(problem.initial[k] == m)
-                kind = problem.tasks[m].kind
-                o[base + 4 + (KINDS.index(kind) if kind in KINDS else len(KINDS) - 1)] = 1.0
+            if agent in out:
+                out[agent] = rows[k]
         return out
 
 
@@ -225,13 +206,10 @@ def _own_share(team: TeamUtility, assign: np.ndarray, k: int) -> float:
     return (team.f(m, members) - (team.f(m, rest) if rest else 0.0)) / team.m
 
 
-def _finite(x: float) -> float:
-    return float(x) if np.isfinite(x) else 0.0
-
-
 def parallel_env(scenario: str = "default", **options: Any) -> SwarmParallelEnv:
     """The world as a PettingZoo ParallelEnv (module docstring). `options`: `robots` (the
-    scenario's team mix scaled to this many robots), `steps` (default the scenario's)."""
+    scenario's team mix scaled to this many robots), `steps` (default the scenario's),
+    `group` and `individual` (the reward's weights, default 1 and 1)."""
     return SwarmParallelEnv(scenario, **options)
 
 

@@ -13,7 +13,7 @@ from swarm.coalition.exact import solve_exact
 from swarm.coalition.fast_max_sum import run_fast_max_sum
 from swarm.coalition.greedy_ne import run_greedy_ne
 from swarm.coalition.result import SolveResult
-from swarm.coalition.runner import FMS_DAMPING, chain_budgets, nac_start, run_ks_coal
+from swarm.coalition.runner import FMS_DAMPING, chain_budgets, nac_start, rl_plan, run_ks_coal
 from swarm.errors import SwarmError
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
@@ -23,26 +23,25 @@ KS_FAMILY = ("ks", "ks1", "ks2", "ks3", "ks4", "random_k")
 # NAC (docs/nac.md): KS-COAL with the network's k_i and nu_0; NACK its k_i from the previous
 # solution; NACInit its nu_0 with random k_i; HGAN the network's nu_0 as it is, no KS-COAL
 NAC_FAMILY = ("nac", "nack", "nacinit", "hgan")
-AGENT_ALGOS = KS_FAMILY + NAC_FAMILY + ("greedy_ne", "fast_max_sum")  # agent processes
+# RL (docs/rl.md): each robot's task from the shared policy on its own observation
+LEARNED = NAC_FAMILY + ("rl",)  # the paper's learned methods (section V.B)
+AGENT_ALGOS = KS_FAMILY + LEARNED + ("greedy_ne", "fast_max_sum")  # agent processes
 ALGORITHMS = ("ks", "ks1", "ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum",
-              "exact", "idle") + NAC_FAMILY
-# the learned methods of the paper (section V.B); not in ALGORITHMS, so the CLI rejects them
-LEARNED = ("rl",)
+              "exact", "idle") + LEARNED
 
 
 def solve(problem: CoalitionProblem, algo: str, *, k: int | None = None, rounds: int = 200,
           seed: int = 0, initial: np.ndarray | None = None, team: TeamUtility | None = None,
           network: MemoryNetwork | None = None, refresh: int = 0, budget: int = 0,
-          model: str | Path | None = None) -> SolveResult:
+          model: str | Path | None = None, policy: str | Path | None = None) -> SolveResult:
     """Run `algo` on `problem`; the one entry point of the CLI, sim and benches.
 
     `k`, `refresh` and `budget` (chains extended per robot and round, 0: all) concern the KS
     family only; `seed` draws Random-K's budgets and
     FastMaxSum's tie-breaking preferences; max-sum ignores `initial`. `model` is the NAC
-    family's network file (default: the shipped one).
+    family's network file (default: the shipped one); RL's policy file is `policy`, else
+    $SWARM_RL_POLICY, else the shipped one.
     """
-    if algo in LEARNED:
-        raise SwarmError(f"algorithm {algo!r} is not implemented yet")
     if algo not in ALGORITHMS:
         raise SwarmError(f"unknown algorithm {algo!r} (known: {', '.join(ALGORITHMS)})")
     if k is not None and k < 1:
@@ -59,6 +58,8 @@ def solve(problem: CoalitionProblem, algo: str, *, k: int | None = None, rounds:
         return run_greedy_ne(problem, rounds, initial, network, team)
     if algo == "fast_max_sum":
         return run_fast_max_sum(problem, rounds, seed, network, team, damping=FMS_DAMPING)
+    if algo == "rl":
+        return _rl(problem, team, policy)
     if algo in NAC_FAMILY:
         return _nac(problem, algo, k, rounds, seed, initial, team, network, refresh, budget,
                     model)
@@ -84,5 +85,15 @@ def _nac(problem: CoalitionProblem, algo: str, k: int | None, rounds: int, seed:
     ids = [r.id for r in problem.robots]
     res.extra["k"] = {str(i): int(v) for i, v in zip(ids, ks)}
     res.extra["initial"] = {str(i): int(t) for i, t in problem.assignment_to_ids(start).items()}
+    res.extra["inference_s"] = think
+    return res
+
+
+def _rl(problem: CoalitionProblem, team: TeamUtility, policy: str | Path | None) -> SolveResult:
+    """The RL baseline: each robot's task chosen by the shared policy from its own
+    observation; no exchange, no rounds (like HGAN, it needs no message). The JSON adds
+    `inference_s`."""
+    assign, think = rl_plan(problem, team, policy)
+    res = SolveResult("rl", assign, team.rho(assign), 0, 0, 0, True, True, think)
     res.extra["inference_s"] = think
     return res

@@ -31,6 +31,7 @@ KS_FIXED = {"ks1": 1, "ks2": 2, "ks3": 3, "ks4": 4}
 NAC_KS = ("nac", "nack", "nacinit")  # the NAC family members that run KS-COAL (docs/nac.md)
 # where a NAC agent finds its model when none is given: every agent must hold the same file
 MODEL_ENV = "SWARM_NAC_MODEL"
+POLICY_ENV = "SWARM_RL_POLICY"  # the same for the RL policy
 
 
 def chain_budgets(problem: CoalitionProblem, algo: str, k: int | None, seed: int) -> np.ndarray:
@@ -69,6 +70,20 @@ def nac_start(problem: CoalitionProblem, algo: str, k: int | None, seed: int,
     prev = problem.initial if initial is None else np.asarray(initial, dtype=np.int64)
     start = prev if algo == "nack" else nu0
     return ks, start, k_net, nu0, think
+
+
+def rl_plan(problem: CoalitionProblem, team: TeamUtility,
+            policy: str | Path | None = None) -> tuple[np.ndarray, float]:
+    """(every robot's task as the RL policy chooses it, inference seconds); the policy file
+    is `policy`, else $SWARM_RL_POLICY, else the shipped one."""
+    from swarm.rl.policy import load_policy, plan
+
+    t0 = time.perf_counter()
+    try:
+        net = load_policy(policy if policy is not None else os.environ.get(POLICY_ENV) or None)
+    except (OSError, ValueError, KeyError) as e:
+        raise SwarmError(f"cannot load the RL policy: {e}") from None
+    return plan(problem, net, team), time.perf_counter() - t0
 
 
 def run_ks_coal(problem: CoalitionProblem, ks: np.ndarray, rounds: int = 200,
@@ -115,7 +130,7 @@ def run_ks_coal(problem: CoalitionProblem, ks: np.ndarray, rounds: int = 200,
 
 class PlanRobot:
     """A robot that executes a plan it computed alone, with no exchange: HGAN's, the
-    network's nu_0 (every robot that holds the problem computes the same). It answers
+    network's nu_0 (every robot that holds the problem computes the same), or RL's. It answers
     rounds as a `KsCoalRobot` does, sends nothing and is idle from the start, so a lockstep
     clock settles after one round and a realtime agent runs its rounds empty."""
 
@@ -141,7 +156,8 @@ def ks_robot(problem: CoalitionProblem, index: int, algo: str, k: int | None, se
     """Robot `index` of a KS-family or NAC-family run, built exactly as `solve` builds it
     in-process (same k_i, same start, same budget): what one agent process runs at a
     trigger. A NAC agent runs the network on the team graph of its own problem; an HGAN
-    agent executes the network's nu_0 (`PlanRobot`); a GreedyNE agent runs its
+    agent executes the network's nu_0 (`PlanRobot`), an RL agent the policy's choices
+    (each robot needs only its own, from its own observation); a GreedyNE agent runs its
     `GreedyNeRobot` (swarm.coalition.greedy_ne.gne_robot), a FastMaxSum agent its
     `FmsRobot` (damping `FMS_DAMPING`, as `solve` runs it)."""
     team = team or TeamUtility(problem)
@@ -152,6 +168,8 @@ def ks_robot(problem: CoalitionProblem, index: int, algo: str, k: int | None, se
     if algo == "hgan":
         _, _, _, nu0, _ = nac_start(problem, algo, k, seed, team, model)
         return PlanRobot(index, nu0)
+    if algo == "rl":
+        return PlanRobot(index, rl_plan(problem, team)[0])
     if algo in NAC_KS:
         ks, start, _, _, _ = nac_start(problem, algo, k, seed, team, model)
     else:

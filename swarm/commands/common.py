@@ -2,10 +2,13 @@
 from __future__ import annotations
 
 import argparse
+import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from swarm.episode import EpisodeResult
+from swarm.errors import SwarmError
 
 
 def at_least(minimum: int) -> Callable[[str], int]:
@@ -25,6 +28,21 @@ def at_least(minimum: int) -> Callable[[str], int]:
 positive = at_least(1)
 nonneg = at_least(0)
 MODEL_HELP = "the NAC family's model file (default: the one shipped in the package)"
+POLICY_HELP = ("the RL policy file (`swarm rl train`; default: $SWARM_RL_POLICY, else the one "
+               "shipped in the package)")
+
+
+def use_policy(path: str | None) -> None:
+    """--policy: every process of the run (this one, bench workers, agents) loads this RL
+    policy (swarm.coalition.runner.rl_plan reads $SWARM_RL_POLICY)."""
+    if path is None:
+        return
+    from swarm.coalition.runner import POLICY_ENV
+
+    p = Path(path).resolve()
+    if not p.is_file():
+        raise SwarmError(f"no RL policy file {path}")
+    os.environ[POLICY_ENV] = str(p)
 
 
 def format_totals(d: dict[str, Any]) -> str:

@@ -7,7 +7,7 @@ from collections import Counter
 from typing import Any
 
 from swarm.coalition.algorithms import ALGORITHMS, solve
-from swarm.commands.common import MODEL_HELP, nonneg, positive
+from swarm.commands.common import MODEL_HELP, POLICY_HELP, nonneg, positive
 from swarm.config import load_scenario, scenario_names
 from swarm.errors import SwarmError
 from swarm.model.problem import IDLE, CoalitionProblem
@@ -28,6 +28,7 @@ def register(sub: Any) -> dict[str, Any]:
                         "out (0 = all)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--model", default=None, help=MODEL_HELP)
+    p.add_argument("--policy", default=None, help=POLICY_HELP)
     c = sub.add_parser("check", help="validate a coalition-problem file and summarise it")
     c.add_argument("file")
     s = sub.add_parser("scenarios", help="list the shipped scenarios")
@@ -38,7 +39,7 @@ def register(sub: Any) -> dict[str, Any]:
 def cmd_solve(args: argparse.Namespace) -> int:
     problem = load_problem(args.file)
     res = solve(problem, args.algo, k=args.k, rounds=args.rounds, seed=args.seed,
-                budget=args.budget, model=args.model)
+                budget=args.budget, model=args.model, policy=args.policy)
     out = res.to_json(problem)
     if args.json:
         print(json.dumps(out))

@@ -8,7 +8,15 @@ from collections.abc import Callable
 from typing import Any
 
 from swarm.coalition.algorithms import ALGORITHMS
-from swarm.commands.common import MODEL_HELP, format_totals, nonneg, positive, print_episode
+from swarm.commands.common import (
+    MODEL_HELP,
+    POLICY_HELP,
+    format_totals,
+    nonneg,
+    positive,
+    print_episode,
+    use_policy,
+)
 from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import EpisodeResult, run_episode, snapshot_problem
 from swarm.errors import SwarmError
@@ -57,6 +65,7 @@ def register(sub: Any) -> dict[str, Any]:
                    help="scale the scenario's team mix to this many robots in all")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--model", default=None, help=MODEL_HELP)
+    p.add_argument("--policy", default=None, help=POLICY_HELP)
     s = sub.add_parser("snapshot", help="write the coalition problem of a simulation step")
     s.add_argument("--scenario", default="default")
     s.add_argument("--seed", type=nonneg, default=0)
@@ -85,6 +94,7 @@ def _ticker(bar: Any) -> Callable[[int], None]:
 
 def cmd_sim(args: argparse.Namespace) -> int:
     cfg = _scenario(args)
+    use_policy(args.policy)
     steps = args.steps or cfg.world.steps
     results: list[EpisodeResult] = []
     for seed in args.seeds:

@@ -29,7 +29,7 @@ from typing import Any
 from swarm.coalition.algorithms import AGENT_ALGOS
 from swarm.coalition.runner import MODEL_ENV
 from swarm.commands import capacity
-from swarm.commands.common import nonneg, positive, print_episode
+from swarm.commands.common import POLICY_HELP, nonneg, positive, print_episode, use_policy
 from swarm.config import load_scenario
 from swarm.episode import EpisodeResult
 from swarm.errors import SwarmError
@@ -59,6 +59,7 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--k", type=positive, default=None, help="chain budget for --algo ks")
     p.add_argument("--model", default=None,
                    help="the NAC model file every agent loads (default: the shipped one)")
+    p.add_argument("--policy", default=None, help=POLICY_HELP)
     p.add_argument("--viewer", choices=VIEWERS, default=None,
                    help="spawn a native viewer, serve the web viewer on localhost, or none "
                         "(default: spawn where there is a display, else none)")
@@ -189,6 +190,7 @@ def cmd_up(args: argparse.Namespace) -> int:
         if not model.is_file():
             raise SwarmError(f"no NAC model file {args.model}")
         os.environ[MODEL_ENV] = str(model)  # the agents' (swarm.coalition.runner.nac_start)
+    use_policy(args.policy)  # the agents' too (swarm.coalition.runner.rl_plan)
     print(f"swarm up: {cfg.name}, {cfg.swat.count} SWAT + {cfg.scout.count} SCOUT + "
           f"{cfg.target.count} TARGET agents (one process each), {steps} steps, "
           f"{args.clock} clock, {args.algo}; run {run}, logs in {run_dir}", file=sys.stderr)

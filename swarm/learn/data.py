@@ -16,7 +16,6 @@ were made, with the fingerprint of the code that defines the features (`fingerpr
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from collections.abc import Sequence
@@ -31,6 +30,7 @@ from swarm.coalition.algorithms import solve
 from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import Coordination, Episode, InProcess
 from swarm.errors import SwarmError
+from swarm.fingerprint import source_fingerprint
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.nac.graph import NacGraph, team_graph
@@ -41,7 +41,6 @@ K_LEVELS = (1, 2, 3)
 STARTS = ("previous", "idle")
 FIELDS = ("robots", "tasks", "robot_type", "task_kind", "edge_robot", "edge_task", "edge_attr",
           "robot_init", "task_init")
-ROOT = Path(__file__).resolve().parents[1]  # the swarm package
 # the code whose change changes what a feature means: the graph, the utilities, the tasks
 FINGERPRINTED = ("nac/graph.py", "model/utility.py", "model/team.py", "model/problem.py",
                  "tasks/*.py")
@@ -49,11 +48,7 @@ FINGERPRINTED = ("nac/graph.py", "model/utility.py", "model/team.py", "model/pro
 
 def fingerprint() -> str:
     """12 hex digits over the files that define the features (`FINGERPRINTED`)."""
-    h = hashlib.sha256()
-    for pattern in FINGERPRINTED:
-        for p in sorted(ROOT.glob(pattern)):
-            h.update(p.relative_to(ROOT).as_posix().encode() + b"\0" + p.read_bytes())
-    return h.hexdigest()[:12]
+    return source_fingerprint(FINGERPRINTED)
 
 
 def quantise_k(raising: np.ndarray) -> np.ndarray:

@@ -159,16 +159,18 @@ def test_nac_agents_in_lockstep_equal_swarm_sim(up, tmp_path):
 
 
 @pytest.mark.timeout(300)
-def test_hgan_agents_execute_the_shipped_networks_plan_as_swarm_sim_does(up, tmp_path):
+@pytest.mark.parametrize("algo", ["hgan", "rl"])
+def test_plan_agents_execute_the_shipped_networks_choice_as_swarm_sim_does(up, tmp_path, algo):
     """HGAN agents (the shipped model, numpy only) each compute the network's nu_0 and
-    execute it: no packet is sent, and the clock settles each trigger after one round
-    (in-process HGAN reports none)."""
-    run = Up(tmp_path, "--steps", "12", "--clock", "lockstep", "--seed", "4", "--algo", "hgan")
+    execute it; RL agents each the shipped policy's choice from their own observation: no
+    packet is sent, and the clock settles each trigger after one round (in-process, neither
+    reports a round)."""
+    run = Up(tmp_path, "--steps", "12", "--clock", "lockstep", "--seed", "4", "--algo", algo)
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
     want, sim_tasks = _assert_same_episode(
-        got, "hgan", 4, 12,
+        got, algo, 4, 12,
         ("captures", "score", "utility", "triggers", "messages", "packets", "score_trace"))
     ep = got["episode"]
     assert any(t != -1 for step in sim_tasks for t in step)

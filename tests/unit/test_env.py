@@ -52,6 +52,23 @@ def test_an_idle_agents_reward_is_the_team_utility_of_the_episode():
     assert sum(invalid.values()) == 0
 
 
+def test_the_reward_weights_scale_the_group_and_the_individual_terms():
+    """The same episode (the same actions) with the weights (1, 1), (1, 0) and (0, 3):
+    rewards add up as group * rho + individual * own share, agent by agent."""
+    def policy(agent, o):
+        return int(o[OBS_ROBOT] > 0)
+
+    both, _, _ = _play(parallel_env(robots=12, steps=30), 3, policy)
+    env = parallel_env(robots=12, steps=30, individual=0.0)
+    group, _, _ = _play(env, 3, policy)
+    own, _, _ = _play(parallel_env(robots=12, steps=30, group=0.0, individual=3.0), 3, policy)
+    utility = env._episode.result.utility
+    assert all(v == pytest.approx(utility, rel=1e-12) for v in group.values())
+    assert any(v > 0 for v in own.values())
+    for a in both:
+        assert both[a] == pytest.approx(group[a] + own[a] / 3.0, rel=1e-9, abs=1e-12)
+
+
 def test_everyone_idle_earns_nothing_and_an_empty_slot_counts_as_invalid_idle():
     env = parallel_env(robots=12, steps=15)
     slots = env.action_space(env.possible_agents[0]).n - 1

@@ -367,13 +367,12 @@ def test_exact_factor_messages_match_brute_force():
 
 def test_registry_names():
     assert {"greedy_ne", "fast_max_sum"} <= set(ALGORITHMS)
-    assert not set(LEARNED) & set(ALGORITHMS)
+    assert set(LEARNED) == {"nac", "nack", "nacinit", "hgan", "rl"} <= set(ALGORITHMS)
 
 
-@pytest.mark.parametrize("algo", LEARNED)
-def test_learned_algorithms_are_a_clear_error(algo):
-    with pytest.raises(SwarmError, match="not implemented yet"):
-        solve(trap_problem(), algo)
+def test_an_unknown_algorithm_is_a_clear_error():
+    with pytest.raises(SwarmError, match="unknown algorithm 'ppo'"):
+        solve(trap_problem(), "ppo")
 
 
 @pytest.mark.parametrize("algo", ["greedy_ne", "fast_max_sum"])
