@@ -4,6 +4,7 @@ and an episode."""
 from __future__ import annotations
 
 import json
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -24,7 +25,7 @@ SLOTS = 5
 def _policy(seed: int = 0, hidden: int = 8, slots: int = SLOTS) -> RlPolicy:
     rng = np.random.default_rng(seed)
     sizes = [obs_size(slots), hidden, hidden, 1 + slots]
-    layers = [(rng.normal(size=(a, b)), rng.normal(size=b)) for a, b in zip(sizes, sizes[1:])]
+    layers = [(rng.normal(size=(a, b)), rng.normal(size=b)) for a, b in pairwise(sizes)]
     return RlPolicy(layers, {"slots": slots, "side": 100.0})
 
 
