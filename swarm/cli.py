@@ -14,6 +14,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
     from swarm.commands import (
         bench_cmd,
         credentials,
+        lab_cmd,
         nac_cmd,
         problem_cmds,
         rl_cmd,
@@ -25,7 +26,8 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
         prog="swarm", description="Distributed K-serial stable coalitions for robot teams.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     handlers: dict[str, Command] = {}
-    for module in (problem_cmds, sim_cmd, bench_cmd, nac_cmd, rl_cmd, up_cmd, credentials):
+    for module in (problem_cmds, sim_cmd, bench_cmd, nac_cmd, rl_cmd, up_cmd, lab_cmd,
+                   credentials):
         for name, handler in module.register(sub).items():
             handlers[name] = handler
     return parser, handlers

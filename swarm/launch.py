@@ -22,3 +22,29 @@ def call_with_env(env: dict[str, str], module: str, function: str, *args: Any) -
     set before it opens its session)."""
     os.environ.update(env)
     return call(module, function, *args)
+
+
+CLONE_NEWNET = 0x40000000
+
+
+def join_netns(name: str) -> None:
+    """Move this process into the network namespace `name` (/run/netns/NAME, as `ip netns
+    add` makes it): call it in a fresh child, before any thread or socket exists. OSError
+    where the namespace is missing or the process may not (it needs CAP_SYS_ADMIN)."""
+    import ctypes
+
+    fd = os.open(f"/run/netns/{name}", os.O_RDONLY)
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.setns(fd, CLONE_NEWNET) != 0:
+            err = ctypes.get_errno()
+            raise OSError(err, f"setns into network namespace {name}: {os.strerror(err)}")
+    finally:
+        os.close(fd)
+
+
+def call_in_netns(netns: str, env: dict[str, str], module: str, function: str,
+                  *args: Any) -> Any:
+    """`call_with_env` inside the network namespace `netns` (a lab host, swarm lab up)."""
+    join_netns(netns)
+    return call_with_env(env, module, function, *args)

@@ -23,6 +23,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +35,7 @@ from swarm.commands.common import POLICY_HELP, nonneg, positive, print_episode, 
 from swarm.config import load_scenario
 from swarm.episode import EpisodeResult
 from swarm.errors import SwarmError
-from swarm.launch import call, call_with_env
+from swarm.launch import call, call_in_netns, call_with_env
 from swarm.protocol.messages import CLOCKS, RADIOS
 from swarm.viz import cli as viz_cli
 from swarm.viz.cli import VIEWERS
@@ -99,21 +101,27 @@ class Swarm:
         self.agents: list[Any] = []
         self._logs: list[Any] = []
 
-    def spawn(self, name: str, argv: list[str],
-              env: dict[str, str] | None = None) -> subprocess.Popen[bytes]:
+    def spawn(self, name: str, argv: list[str], env: dict[str, str] | None = None,
+              prefix: Sequence[str] = ()) -> subprocess.Popen[bytes]:
+        """`python argv` logging to RUN_DIR/NAME.log; `prefix` goes before python (`ip
+        netns exec NS` for a lab host)."""
         log = open(self.run_dir / f"{name}.log", "wb")  # noqa: SIM115 (closed in close())
         self._logs.append(log)
-        proc = subprocess.Popen([sys.executable, *argv], stdout=log, stderr=subprocess.STDOUT,
+        proc = subprocess.Popen([*prefix, sys.executable, *argv], stdout=log,
+                                stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL,
                                 env=None if env is None else {**os.environ, **env})
         self.procs.append(proc)
         return proc
 
-    def start_agents(self, robots: list[int], endpoint: str, run: str,
-                     program: str = AGENT, env_of: Any = None) -> None:
+    def start_agents(self, robots: list[int], endpoint: str | Callable[[int], str], run: str,
+                     program: str = AGENT, env_of: Any = None,
+                     netns_of: Callable[[int], str] | None = None) -> None:
         """One process per robot running `program`'s `main_process` (a defender's agent,
-        or `TARGET_AGENT`), forked from the fork server; `env_of(robot)`: what to add to
-        its environment (its credentials), or None."""
+        or `TARGET_AGENT`), forked from the fork server; `endpoint`: its router, or the
+        robot's router by robot; `env_of(robot)`: what to add to its environment (its
+        credentials), or None; `netns_of(robot)`: the network namespace it joins first (a
+        lab host), or None."""
         ctx = multiprocessing.get_context("forkserver")
         ctx.set_forkserver_preload([AGENT, TARGET_AGENT])
         stats = self.run_dir / "stats"
@@ -122,11 +130,17 @@ class Swarm:
         for old in (*stats.glob(f"{prefix}-*.json"), *stats.glob(f"{prefix}-*.pid")):
             old.unlink()  # a reused --run-dir: these files are this run's
         for r in robots:
-            body = (program, "main_process", r, [endpoint], run, 120.0, str(stats),
+            where = endpoint if isinstance(endpoint, str) else endpoint(r)
+            body = (program, "main_process", r, [where], run, 120.0, str(stats),
                     str(self.run_dir / "agents.log"))
-            p = ctx.Process(target=call if env_of is None else call_with_env,
-                            name=f"{prefix}-{r}", daemon=False,
-                            args=body if env_of is None else (env_of(r), *body))
+            env = {} if env_of is None else env_of(r)
+            target: Callable[..., Any] = call
+            args: tuple[Any, ...] = body
+            if netns_of is not None:
+                target, args = call_in_netns, (netns_of(r), env, *body)
+            elif env_of is not None:
+                target, args = call_with_env, (env, *body)
+            p = ctx.Process(target=target, name=f"{prefix}-{r}", daemon=False, args=args)
             p.start()
             self.agents.append(p)
 
@@ -164,9 +178,24 @@ def _display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-def cmd_up(args: argparse.Namespace) -> int:
-    from swarm.transport.zenoh import Router
+@dataclass(frozen=True)
+class Plan:
+    """What a run of `swarm up` (or `swarm lab up`) will start, from its arguments."""
 
+    cfg: Any  # ScenarioCfg
+    robots: int | None  # --robots as the world server takes it
+    defenders: list[int]
+    targets: list[int]
+    run: str
+    run_dir: Path
+    rrd: Path
+    steps: int
+    summary: Path
+
+
+def plan_run(args: argparse.Namespace, default_run: str) -> Plan:
+    """The scenario, the robots and the run's files; refuses (capacity) before anything
+    starts. Also hands --model and --policy to every process of the run."""
     cfg = load_scenario(args.scenario or "default")
     robots = args.robots if args.robots is not None else (None if args.scenario else DEFAULT_ROBOTS)
     if robots is not None:
@@ -174,15 +203,11 @@ def cmd_up(args: argparse.Namespace) -> int:
     defenders = list(range(cfg.swat.count + cfg.scout.count))
     targets = list(range(len(defenders), len(defenders) + cfg.target.count))
     capacity.check(len(defenders) + len(targets), args.force)  # before anything starts
-    run = args.run or f"up-{os.getpid()}"
+    run = args.run or default_run
     run_dir = Path(args.run_dir or tempfile.mkdtemp(prefix=f"swarm-{run}-"))
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "summary.json").unlink(missing_ok=True)
     rrd = Path(args.rrd) if args.rrd else run_dir / "swarm.rrd"
-    viewer = args.viewer or ("spawn" if _display() else "none")
-    endpoint = f"tcp/127.0.0.1:{args.port}"
-    steps = args.steps or cfg.world.steps
-    summary = run_dir / "summary.json"
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"  # for the fork server and the children (docs/runtime.md)
     if args.model:
@@ -191,8 +216,65 @@ def cmd_up(args: argparse.Namespace) -> int:
             raise SwarmError(f"no NAC model file {args.model}")
         os.environ[MODEL_ENV] = str(model)  # the agents' (swarm.coalition.runner.nac_start)
     use_policy(args.policy)  # the agents' too (swarm.coalition.runner.rl_plan)
+    return Plan(cfg, robots, defenders, targets, run, run_dir, rrd,
+                args.steps or cfg.world.steps, run_dir / "summary.json")
+
+
+def world_argv(args: argparse.Namespace, plan: Plan, endpoint: str) -> list[str]:
+    """The world server's command line (after python)."""
+    scen = ["--scenario", args.scenario or "default"]
+    if plan.robots is not None:
+        scen += ["--robots", str(plan.robots)]
+    return ["-m", "world_server", "--connect", endpoint, "--run", plan.run, *scen, "--seed",
+            str(args.seed), "--steps", str(plan.steps), "--clock", args.clock, "--radio",
+            args.radio, "--algo", args.algo, "--deadline", str(args.deadline), "--summary",
+            str(plan.summary), "--viewers", "1", "--targets", "agents",
+            *(["--k", str(args.k)] if args.k else [])]
+
+
+def bridge_argv(plan: Plan, endpoint: str, viewer: str, web_port: int) -> list[str]:
+    return ["-m", "swarm.viz", "--connect", endpoint, "--run", plan.run, "--viewer", viewer,
+            "--rrd", str(plan.rrd), "--web-port", str(web_port)]
+
+
+def wait_bridge(bridge: subprocess.Popen[bytes]) -> None:
+    try:
+        bridge.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        print("swarm up: the Rerun bridge did not finish within 60 s; stopping it",
+              file=sys.stderr)
+
+
+def report(args: argparse.Namespace, plan: Plan, where: str, extra: dict[str, Any]) -> int:
+    """Print the run's summary (one JSON object with --json) and return 0."""
+    data = json.loads(plan.summary.read_text())
+    if args.json:
+        print(json.dumps({**data, **extra, "recording": str(plan.rrd),
+                          "run_dir": str(plan.run_dir)}))
+        return 0
+    cfg = plan.cfg
+    ep = data["episode"]
+    res = EpisodeResult(**{k: ep[k] for k in EpisodeResult.__dataclass_fields__ if k in ep})
+    print_episode(res)
+    srv = data["server"]
+    print(f"episode finished: {cfg.name}, {cfg.swat.count} SWAT, {cfg.scout.count} SCOUT, "
+          f"{cfg.target.count} TARGET, {plan.steps} steps, coordination by {args.algo} over "
+          f"Zenoh ({len(plan.defenders) + len(plan.targets)} robot processes{where}, "
+          f"{args.clock} clock, {srv['steps_per_s']:.2f} steps/s, {len(srv['lost'])} agents "
+          f"lost)")
+    print(f"recording: {plan.rrd}" + ("" if plan.rrd.exists() else " (not written: see the viz log)"))
+    return 0
+
+
+def cmd_up(args: argparse.Namespace) -> int:
+    from swarm.transport.zenoh import Router
+
+    plan = plan_run(args, f"up-{os.getpid()}")
+    cfg, run, run_dir = plan.cfg, plan.run, plan.run_dir
+    viewer = args.viewer or ("spawn" if _display() else "none")
+    endpoint = f"tcp/127.0.0.1:{args.port}"
     print(f"swarm up: {cfg.name}, {cfg.swat.count} SWAT + {cfg.scout.count} SCOUT + "
-          f"{cfg.target.count} TARGET agents (one process each), {steps} steps, "
+          f"{cfg.target.count} TARGET agents (one process each), {plan.steps} steps, "
           f"{args.clock} clock, {args.algo}; run {run}, logs in {run_dir}", file=sys.stderr)
     if viewer == "web":
         print(f"swarm up: the live run opens at {viz_cli.web_url(args.web_port)}",
@@ -212,53 +294,27 @@ def cmd_up(args: argparse.Namespace) -> int:
     router = Router(endpoint, config_file=config)
     t0 = time.monotonic()
     try:
-        scen = ["--scenario", args.scenario or "default"]
-        if robots is not None:
-            scen += ["--robots", str(robots)]
-        world = swarm.spawn("world_server", [
-            "-m", "world_server", "--connect", endpoint, "--run", run, *scen, "--seed",
-            str(args.seed), "--steps", str(steps), "--clock", args.clock, "--radio", args.radio,
-            "--algo", args.algo, "--deadline", str(args.deadline), "--summary", str(summary),
-            "--viewers", "1", "--targets", "agents",
-            *(["--k", str(args.k)] if args.k else [])], envs.get("world"))
-        bridge = swarm.spawn("viz", ["-m", "swarm.viz", "--connect", endpoint, "--run", run,
-                                     "--viewer", viewer, "--rrd", str(rrd),
-                                     "--web-port", str(args.web_port)], envs.get("viewer"))
+        world = swarm.spawn("world_server", world_argv(args, plan, endpoint), envs.get("world"))
+        bridge = swarm.spawn("viz", bridge_argv(plan, endpoint, viewer, args.web_port),
+                             envs.get("viewer"))
         n_swat = cfg.swat.count
-        swarm.start_agents(defenders, endpoint, run, env_of=(lambda r: envs[
+        swarm.start_agents(plan.defenders, endpoint, run, env_of=(lambda r: envs[
             "swat" if r < n_swat else "scout"]) if envs else None)
-        swarm.start_agents(targets, endpoint, run, TARGET_AGENT,
+        swarm.start_agents(plan.targets, endpoint, run, TARGET_AGENT,
                            env_of=(lambda r: envs["target"]) if envs else None)
         _follow(router, run, {"swat": cfg.swat.count, "scout": cfg.scout.count,
-                              "target": cfg.target.count}, steps, world, t0)
+                              "target": cfg.target.count}, plan.steps, world, t0)
         if world.returncode != 0:
             raise SwarmError(f"the world server failed (exit {world.returncode}); see "
                              f"{run_dir / 'world_server.log'}")
-        try:
-            bridge.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            print("swarm up: the Rerun bridge did not finish within 60 s; stopping it",
-                  file=sys.stderr)
+        wait_bridge(bridge)
     except KeyboardInterrupt:
         print("\nswarm up: interrupted; stopping every process", file=sys.stderr)
         return 130
     finally:
         swarm.close()
         router.close()
-    data = json.loads(summary.read_text())
-    if args.json:
-        print(json.dumps({**data, "recording": str(rrd), "run_dir": str(run_dir)}))
-        return 0
-    ep = data["episode"]
-    res = EpisodeResult(**{k: ep[k] for k in EpisodeResult.__dataclass_fields__ if k in ep})
-    print_episode(res)
-    srv = data["server"]
-    print(f"episode finished: {cfg.name}, {cfg.swat.count} SWAT, {cfg.scout.count} SCOUT, "
-          f"{cfg.target.count} TARGET, {steps} steps, coordination by {args.algo} over Zenoh "
-          f"({len(defenders) + len(targets)} robot processes, {args.clock} clock, "
-          f"{srv['steps_per_s']:.2f} steps/s, {len(srv['lost'])} agents lost)")
-    print(f"recording: {rrd}" + ("" if rrd.exists() else " (not written: see the viz log)"))
-    return 0
+    return report(args, plan, "", {})
 
 
 def _follow(router: Any, run: str, teams: dict[str, int], steps: int,

@@ -1,0 +1,139 @@
+"""`swarm lab`: hosts as network namespaces on this machine (needs root, iproute2). A lab
+run equals `swarm up` with the same seed; nothing is left behind, after a run or a crash."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from swarm.commands import lab as labnet
+from tests.integration.procs import free_port, group_alive
+
+SWARM = [sys.executable, "-m", "swarm.cli"]
+
+pytestmark = pytest.mark.skipif(labnet.can_run() is not None,
+                                reason=labnet.can_run() or "")
+
+
+def _ours(lab_id: str) -> list[str]:
+    return [n for n in labnet.leftovers() if n.startswith(f"{labnet.PREFIX}{lab_id}-")]
+
+
+@pytest.fixture
+def lab_ids() -> Iterator[list[str]]:
+    """Lab ids a test uses; whatever they left is removed (and the test then fails on it)."""
+    ids: list[str] = []
+    yield ids
+    for i in ids:
+        labnet.remove(_ours(i))
+
+
+def _run(argv: list[str], timeout: float = 300) -> dict:
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    finally:
+        if group_alive(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 0, f"{argv[3:5]} failed ({proc.returncode}):\n{err[-3000:]}"
+    return json.loads(out.strip().splitlines()[-1])
+
+
+@pytest.mark.timeout(600)
+def test_a_lab_run_over_three_hosts_equals_swarm_up(tmp_path, lab_ids):
+    """12 robot processes over 3 namespaces (4 each), the world server on the hub: the
+    lockstep episode is `swarm up`'s with the same seed, step by step, and the lab leaves no
+    namespace and no process."""
+    lab_ids.append("7a01")
+    common = ["--robots", "12", "--steps", "15", "--seed", "2", "--json"]
+    lab = _run([*SWARM, "lab", "up", "--hosts", "3", "--id", "7a01", "--run-dir",
+                str(tmp_path / "lab"), *common])
+    up = _run([*SWARM, "up", "--viewer", "none", "--port", str(free_port()), "--run-dir",
+               str(tmp_path / "up"), *common])
+    assert _ours("7a01") == []
+    assert lab["lab"]["hosts"] == 3
+    assert sorted(set(lab["lab"]["placement"].values())) == [1, 2, 3]
+    for key in ("captures", "taken", "score", "utility", "triggers", "messages", "packets",
+                "rounds", "converged", "score_trace"):
+        assert lab["episode"][key] == up["episode"][key], key
+    assert lab["assignments"] == up["assignments"]
+    assert lab["episode"]["messages"] > 0 and lab["server"]["lost"] == []
+
+
+def test_lab_down_removes_what_a_crashed_lab_left(lab_ids):
+    lab_ids.append("7a02")
+    lab = labnet.Lab(2, "7a02")
+    lab.up()
+    assert len(_ours("7a02")) == 3
+    sleeper = subprocess.Popen(["ip", "netns", "exec", lab.host(1), "sleep", "600"],
+                               start_new_session=True)
+    try:
+        out = subprocess.run([*SWARM, "lab", "down"], capture_output=True, text=True,
+                             timeout=60, check=False)
+        assert out.returncode == 0 and "removed" in out.stdout
+        assert _ours("7a02") == []
+        assert sleeper.wait(timeout=10) is not None  # the process inside was stopped
+    finally:
+        if sleeper.poll() is None:
+            sleeper.kill()
+
+
+LISTEN = ("import socket, sys; s = socket.socket(); s.bind((sys.argv[1], 7999)); s.listen(8)\n"
+          "while True: s.accept()[0].close()")
+CONNECT = ("import socket, sys; socket.create_connection((sys.argv[1], 7999), timeout=1.5)")
+
+
+def test_the_lab_links_and_faults(lab_ids):
+    """Host i reaches the hub on its link (TCP); a blackhole partition cuts it silently
+    and healing restores it; a tbf cap is applied and removed."""
+    lab_ids.append("7a03")
+    lab = labnet.Lab(2, "7a03")
+    lab.up()
+    servers = [subprocess.Popen(["ip", "netns", "exec", lab.hub, sys.executable, "-c", LISTEN,
+                                 lab.hub_address(i)]) for i in (1, 2)]
+    try:
+        def reach(i: int) -> bool:
+            return subprocess.run(["ip", "netns", "exec", lab.host(i), sys.executable, "-c",
+                                   CONNECT, lab.hub_address(i)], capture_output=True,
+                                  check=False, timeout=30).returncode == 0
+
+        end = time.monotonic() + 10
+        while not reach(1) and time.monotonic() < end:  # the listeners are starting
+            time.sleep(0.2)
+        assert reach(1) and reach(2)
+        lab.partition(1)
+        assert not reach(1) and reach(2)
+        lab.heal(1)
+        assert reach(1)
+        lab.cap(2)
+        qdisc = subprocess.run(["ip", "netns", "exec", lab.host(2), "tc", "qdisc", "show"],
+                               capture_output=True, text=True, check=False).stdout
+        assert "tbf" in qdisc and "256Kbit" in qdisc
+        lab.uncap(2)
+        assert reach(2)
+    finally:
+        for srv in servers:
+            srv.kill()
+            srv.wait()
+        lab.down()
+    assert _ours("7a03") == []
+
+
+def test_the_lab_refuses_clearly_without_root(monkeypatch):
+    monkeypatch.setattr(os, "geteuid", lambda: 1000)
+    assert labnet.can_run() == "swarm lab needs root (network namespaces): run it with sudo"
+    from swarm.cli import main
+
+    assert main(["lab", "down"]) == 2
+
+
+def test_a_lab_with_no_hosts_is_refused():
+    with pytest.raises(Exception, match="--hosts must be in 1..250"):
+        labnet.Lab(0)
