@@ -33,6 +33,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--targets", choices=("world", "agents"), default="world",
                    help="TARGET robots decided here (world) or each by its own process "
                         "(`python -m agent --target --id I`; swarm up starts them)")
+    p.add_argument("--pace", type=float, default=0.0,
+                   help="lockstep: at most this many steps per wall second (0: as fast as the "
+                        "agents answer); the episode is the same, only slower")
     p.add_argument("--summary", default=None, help="write the episode summary (JSON) here")
     return p
 
@@ -50,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
                              steps=args.steps, clock=args.clock, radio=args.radio,
                              algo=args.algo, k=args.k, deadline=args.deadline,
                              join_timeout=args.join_timeout, viewers=args.viewers,
-                             targets=args.targets)
+                             targets=args.targets, pace=args.pace)
     except SwarmError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -47,6 +47,9 @@ class _Clock:
 
     def end(self, step: int, episode: Episode) -> None:
         self.server.publish_state(step, episode.tasks_by_id)
+        pace = self.server.pace
+        if pace > 0 and self.server.clock == "lockstep":  # no faster than `pace` steps/s
+            time.sleep(max(0.0, self.tick + 1.0 / pace - time.monotonic()))
 
     def _command_array(self, cmds: dict[int, VelocityCommand]) -> np.ndarray:
         """(D, 2) by defender: the commands received, zero (stand still) for the rest."""
@@ -94,6 +97,8 @@ class LockstepClock(_Clock):
             if converged:
                 break
         assign = np.array([own[r.id] for r in problem.robots], dtype=np.int64)
+        if converged:  # what the summary gives a checker (swarm.coalition.kss)
+            s.last_converged = (step, trigger, problem, assign)
         s.go(RoundGo(step, trigger, rounds, True,
                      tuple(IDLE if a == IDLE else problem.tasks[a].id
                            for a in assign.tolist()), ()))

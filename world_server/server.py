@@ -40,7 +40,7 @@ from swarm.coalition.algorithms import AGENT_ALGOS
 from swarm.config import ScenarioCfg, scenario_to_json
 from swarm.episode import Episode, EpisodeResult
 from swarm.errors import SwarmError
-from swarm.model.problem import IDLE
+from swarm.model.problem import IDLE, CoalitionProblem, problem_to_json
 from swarm.protocol import keys
 from swarm.protocol.codec import DropCounter, decode, encode
 from swarm.protocol.messages import (
@@ -76,6 +76,10 @@ class ServerStats:
 
     late: dict[int, int] = field(default_factory=dict)  # robot -> deadlines missed
     lost: list[int] = field(default_factory=list)  # robots whose token went, in order
+    # robots whose token came back after they were lost, in order
+    rejoined: list[int] = field(default_factory=list)
+    # {"time": unix s, "step", "event": "lost" | "rejoined", "robot"}: when, for fault figures
+    events: list[dict[str, Any]] = field(default_factory=list)
     joined_s: float = 0.0  # start until every expected agent was live
     live_at_start: int = 0
     steps_per_s: float = 0.0
@@ -88,7 +92,8 @@ class WorldServer:
     def __init__(self, cfg: ScenarioCfg, seed: int, *, run: str, connect: list[str],
                  steps: int | None = None, clock: str = "lockstep", radio: str = "sim",
                  algo: str = "ks2", k: int | None = None, deadline: float = 10.0,
-                 join_timeout: float = 60.0, viewers: int = 0, targets: str = "world") -> None:
+                 join_timeout: float = 60.0, viewers: int = 0, targets: str = "world",
+                 pace: float = 0.0) -> None:
         if clock not in CLOCKS:
             raise SwarmError(f"--clock must be one of {', '.join(CLOCKS)}, got {clock!r}")
         if radio not in RADIOS:
@@ -104,6 +109,9 @@ class WorldServer:
         self.steps = cfg.world.steps if steps is None else steps
         self.clock, self.radio, self.algo, self.k = clock, radio, algo, k
         self.deadline, self.join_timeout = deadline, join_timeout
+        if pace < 0:
+            raise SwarmError(f"--pace must be >= 0, got {pace}")
+        self.pace = pace  # lockstep: steps per wall second at most (0: no limit)
         self.viewers = viewers  # viewer bridges to wait for before the first step
         self.viewers_live: set[int] = set()
         clock_of = LockstepClock if clock == "lockstep" else RealtimeClock
@@ -118,6 +126,9 @@ class WorldServer:
         self.target_robots = [d + k for k in range(self.world.n_target)] \
             if targets == "agents" else []
         self.targets_live: set[int] = set()
+        # lockstep: (step, trigger, problem, executed assignment) of the last trigger whose
+        # rounds converged
+        self.last_converged: tuple[int, int, CoalitionProblem, np.ndarray] | None = None
         if self.target_robots:
             self.world.target_policy = self._target_policy
         self.stats = ServerStats()
@@ -183,11 +194,14 @@ class WorldServer:
             return
         if who is not None and who[0] == TARGET_TEAM and who[1] in self.target_robots:
             robot = who[1]
-            if alive:
+            if alive and robot not in self.targets_live:
                 self.targets_live.add(robot)
-            elif robot in self.targets_live:
+                if robot in self.stats.lost:
+                    self._event("rejoined", robot)
+                    log.info("TARGET robot %d rejoined at step %d", robot, self.world.step_count)
+            elif not alive and robot in self.targets_live:
                 self.targets_live.discard(robot)
-                self.stats.lost.append(robot)
+                self._event("lost", robot)
                 log.warning("TARGET robot %d lost (its liveliness token went) at step %d; "
                             "it stops where it is", robot, self.world.step_count)
             return
@@ -197,13 +211,20 @@ class WorldServer:
         robot = who[1]
         if alive and robot not in self.live:
             self.live.add(robot)
+            if robot in self.stats.lost:
+                self._event("rejoined", robot)
             if self.world.step_count:
                 log.info("robot %d joined at step %d", robot, self.world.step_count)
         elif not alive and robot in self.live:
             self.live.discard(robot)
-            self.stats.lost.append(robot)
+            self._event("lost", robot)
             log.warning("robot %d lost (its liveliness token went) at step %d; the team "
                         "carries on without it", robot, self.world.step_count)
+
+    def _event(self, event: str, robot: int) -> None:
+        (self.stats.lost if event == "lost" else self.stats.rejoined).append(robot)
+        self.stats.events.append({"time": time.time(), "step": self.world.step_count,
+                                  "event": event, "robot": robot})
 
     def wait_for(self, want: set[int], accept: Any, what: str, live: set[int] | None = None,
                  deadline: float | None = None) -> dict[int, Any]:
@@ -332,8 +353,13 @@ class WorldServer:
             tuple(defenders), tuple(int(tasks_by_id[r]) for r in defenders))))
 
     def summary(self) -> dict[str, Any]:
+        last = None
+        if self.last_converged is not None:
+            step, trigger, problem, assign = self.last_converged
+            last = {"step": step, "trigger": trigger, "problem": problem_to_json(problem),
+                    "assignment": [int(a) for a in assign]}
         return {"episode": self.result.as_dict(trace=True), "server": self.stats.__dict__,
-                "assignments": self.assignments,
+                "assignments": self.assignments, "last_converged": last,
                 "scenario": self.cfg.name, "swat": self.cfg.swat.count,
                 "scout": self.cfg.scout.count, "target": self.cfg.target.count,
                 "target_agents": len(self.target_robots),

@@ -20,6 +20,7 @@ from swarm.coalition.algorithms import AGENT_ALGOS
 from swarm.commands import lab as labnet
 from swarm.commands.common import POLICY_HELP, nonneg, positive
 from swarm.commands.up_cmd import (
+    PACE_HELP,
     TARGET_AGENT,
     Swarm,
     bridge_argv,
@@ -53,6 +54,7 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--policy", default=None, help=POLICY_HELP)
     p.add_argument("--deadline", type=float, default=10.0,
                    help="seconds the world server waits for an agent before going on")
+    p.add_argument("--pace", type=float, default=0.0, help=PACE_HELP)
     p.add_argument("--id", default=None, type=_lab_id,
                    help="the lab's id in its namespace names (4 hex digits; default random)")
     p.add_argument("--run", default=None)

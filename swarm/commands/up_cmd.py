@@ -44,6 +44,8 @@ AGENT = "agent.runtime"  # the agent program, started by name (`swarm.launch.cal
 TARGET_AGENT = "agent.target"  # a TARGET robot's program
 
 DEFAULT_ROBOTS = 170
+PACE_HELP = ("lockstep: at most this many steps per wall second (0: as fast as the agents "
+             "answer); the episode is the same, only slower")
 
 
 def register(sub: Any) -> dict[str, Any]:
@@ -73,6 +75,7 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--run-dir", default=None, help="logs, stats, summary (default: a temp dir)")
     p.add_argument("--deadline", type=float, default=10.0,
                    help="seconds the world server waits for an agent before going on")
+    p.add_argument("--pace", type=float, default=0.0, help=PACE_HELP)
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--force", action="store_true",
                    help="start even where the memory and thread estimate says this machine "
@@ -229,7 +232,8 @@ def world_argv(args: argparse.Namespace, plan: Plan, endpoint: str) -> list[str]
             str(args.seed), "--steps", str(plan.steps), "--clock", args.clock, "--radio",
             args.radio, "--algo", args.algo, "--deadline", str(args.deadline), "--summary",
             str(plan.summary), "--viewers", "1", "--targets", "agents",
-            *(["--k", str(args.k)] if args.k else [])]
+            *(["--k", str(args.k)] if args.k else []),
+            *(["--pace", str(args.pace)] if args.pace else [])]
 
 
 def bridge_argv(plan: Plan, endpoint: str, viewer: str, web_port: int) -> list[str]:
