@@ -20,7 +20,9 @@ control"). The isolation (`acl_config`):
   `end`, and declare liveliness tokens under its own `alive/<team>/*` only, so no team
   learns another's keys;
 - `viewer` reads `world/state` and `view/swat`; `world` (the world server) may do
-  everything.
+  everything; so may `router`, the user a router authenticates as when it connects to
+  another (each router checks its own clients; the link between routers carries what they
+  allowed).
 """
 from __future__ import annotations
 
@@ -33,7 +35,8 @@ from typing import Any
 
 from swarm.errors import SwarmError
 
-USERS = ("world", "swat", "scout", "target", "viewer")
+# the teams', the world server's, the viewer's, and the routers' own (router to router)
+USERS = ("world", "swat", "scout", "target", "viewer", "router")
 DEFENDERS = ("swat", "scout")
 ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
                 "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]
@@ -117,7 +120,11 @@ def acl_config(users_file: str, listen: str = "tcp/0.0.0.0:7447") -> dict[str, A
     def ids(*groups: str) -> list[str]:
         return [r["id"] for g in groups for r in grants[g]]
 
-    policies = [{"subjects": ["world"], "rules": ids("everything")},
+    # a router forwards what its own clients were allowed (it checked them): the link
+    # between two routers carries everything
+    # (`router-link`: the side that accepted a router-to-router link has no user name for
+    # it, only, with TLS, the other router's certificate)
+    policies = [{"subjects": ["world", "router", "router-link"], "rules": ids("everything")},
                 {"subjects": ["viewer"], "rules": ids("watch", "run")},
                 {"subjects": ["target"], "rules": ids("target", "run")}]
     policies += [{"subjects": [t], "rules": ids(t, "run")} for t in DEFENDERS]
@@ -130,7 +137,8 @@ def acl_config(users_file: str, listen: str = "tcp/0.0.0.0:7447") -> dict[str, A
             "enabled": True,
             "default_permission": "deny",
             "rules": rules,
-            "subjects": [{"id": u, "usernames": [u]} for u in USERS],
+            "subjects": [{"id": u, "usernames": [u]} for u in USERS]
+            + [{"id": "router-link", "cert_common_names": ["router"]}],
             "policies": policies,
         },
     }
@@ -163,11 +171,16 @@ def write_credentials(out: Path, listen: str = "tcp/0.0.0.0:7447", force: bool =
                  f"{KEY_ENV}={(out / f'{u}.key').resolve()}\n") if tls else ""
         _private(out / f"{u}.env", f"{USER_ENV}={u}\n{PASSWORD_ENV}={p}\n{extra}")
     config = acl_config(str(users.resolve()), listen)
+    # a router that connects to another authenticates as `router` (and with TLS shows
+    # the routers' certificate)
+    config["transport"]["auth"]["usrpwd"].update(user="router", password=passwords["router"])
     if tls:
         config["transport"]["link"] = {"tls": {
             "root_ca_certificate": str((out / "ca.pem").resolve()),
             "listen_certificate": str((out / "router.pem").resolve()),
             "listen_private_key": str((out / "router.key").resolve()),
+            "connect_certificate": str((out / "router.pem").resolve()),
+            "connect_private_key": str((out / "router.key").resolve()),
             "enable_mtls": True}}
     _private(out / "router-acl.json5",
              "// made by `swarm credentials` (swarm/commands/credentials.py)\n"
@@ -226,7 +239,7 @@ def write_certificates(out: Path, hosts: tuple[str, ...] = ()) -> None:
             alt.append(x509.IPAddress(ipaddress.ip_address(h)))
         except ValueError:
             alt.append(x509.DNSName(h))
-    for stem in ("router", *USERS):
+    for stem in USERS:  # "router" among them
         key = ec.generate_private_key(ec.SECP256R1())
         cert = (builder(stem, ca.subject, key.public_key())
                 .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)

@@ -55,6 +55,7 @@ class Lab:
     hosts: int
     lab_id: str = field(default_factory=lambda: os.urandom(2).hex())
     made: list[str] = field(default_factory=list)
+    scheme: str = "tcp"  # the routers' endpoints: tcp, or tls (swarm lab up --secure)
 
     def __post_init__(self) -> None:
         if not 1 <= self.hosts <= MAX_HOSTS:
@@ -76,11 +77,16 @@ class Lab:
         """The hub's address on host i's link."""
         return f"{SUBNET}.{i}.1"
 
+    def addresses(self) -> tuple[str, ...]:
+        """Every address of the lab (the routers' certificate names them)."""
+        return tuple(a for i in range(1, self.hosts + 1)
+                     for a in (self.hub_address(i), self.host_address(i)))
+
     def host_endpoint(self, i: int) -> str:
-        return f"tcp/{self.host_address(i)}:{PORT}"
+        return f"{self.scheme}/{self.host_address(i)}:{PORT}"
 
     def hub_endpoint(self, i: int = 1) -> str:
-        return f"tcp/{self.hub_address(i)}:{PORT}"
+        return f"{self.scheme}/{self.hub_address(i)}:{PORT}"
 
     def _veth(self, i: int) -> tuple[str, str]:
         """(host side, hub side) interface names (at most 15 characters)."""

@@ -62,6 +62,10 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--rrd", default=None)
     p.add_argument("--json", action="store_true")
     p.add_argument("--force", action="store_true", help="start past the capacity estimate")
+    p.add_argument("--secure", action="store_true",
+                   help="credentials and certificates made for this run (RUN_DIR/credentials), "
+                        "routers with mutual TLS (between them too) and access control, every "
+                        "process its team's user")
     steps.add_parser("down", help="remove every lab namespace left on this machine")
     return {"lab": cmd_lab}
 
@@ -98,29 +102,43 @@ def lab_up(args: argparse.Namespace) -> int:
     print(f"swarm lab up: {args.hosts} hosts + hub ({lab.hub}), {cfg.name}, {n} robot "
           f"processes, {plan.steps} steps, {args.clock} clock, {args.algo}; run {plan.run}, "
           f"logs in {run_dir}", file=sys.stderr)
+    envs: dict[str, dict[str, str]] = {}
+    config: list[str] = []
+    if args.secure:
+        from swarm.commands.credentials import USERS, read_env, write_credentials
+
+        lab.scheme = "tls"
+        where = run_dir / "credentials"
+        write_credentials(where, lab.hub_endpoint(1), force=True, tls=True,
+                          hosts=lab.addresses())
+        envs = {u: read_env(where / f"{u}.env") for u in USERS}
+        config = ["--config", str(where / "router-acl.json5")]
     swarm = Swarm(run_dir)
     t0 = time.monotonic()
     lab.up()
     try:
         hub = lab.exec_prefix(lab.hub)
-        swarm.spawn("router-hub", ["-m", "swarm", "router",
+        swarm.spawn("router-hub", ["-m", "swarm", "router", *config,
                                    *[a for i in range(1, args.hosts + 1)
                                      for a in ("--listen", lab.hub_endpoint(i))]], prefix=hub)
         for i in range(1, args.hosts + 1):
-            swarm.spawn(f"router-h{i}", ["-m", "swarm", "router", "--listen",
+            swarm.spawn(f"router-h{i}", ["-m", "swarm", "router", *config, "--listen",
                                          lab.host_endpoint(i), "--connect", lab.hub_endpoint(i)],
                         prefix=lab.exec_prefix(lab.host(i)))
         _wait_listening(lab, args.hosts, swarm)
         world = swarm.spawn("world_server", world_argv(args, plan, lab.hub_endpoint(1)),
-                            prefix=hub)
+                            envs.get("world"), prefix=hub)
         bridge = swarm.spawn("viz", bridge_argv(plan, lab.hub_endpoint(1), "none", 9090),
-                             prefix=hub)
-        hosts = args.hosts
+                             envs.get("viewer"), prefix=hub)
+        hosts, n_swat = args.hosts, cfg.swat.count
         swarm.start_agents(plan.defenders, lambda r: lab.host_endpoint(host_of(r, hosts)),
-                           plan.run, netns_of=lambda r: lab.host(host_of(r, hosts)))
+                           plan.run, netns_of=lambda r: lab.host(host_of(r, hosts)),
+                           env_of=(lambda r: envs["swat" if r < n_swat else "scout"])
+                           if envs else None)
         swarm.start_agents(plan.targets, lambda r: lab.host_endpoint(host_of(r, hosts)),
                            plan.run, TARGET_AGENT,
-                           netns_of=lambda r: lab.host(host_of(r, hosts)))
+                           netns_of=lambda r: lab.host(host_of(r, hosts)),
+                           env_of=(lambda r: envs["target"]) if envs else None)
         print(f"swarm lab up: {n} agents started over {hosts} hosts after "
               f"{time.monotonic() - t0:.1f} s", file=sys.stderr)
         _wait_world(world, plan.steps, t0)
@@ -136,7 +154,7 @@ def lab_up(args: argparse.Namespace) -> int:
         swarm.close()
         lab.down()
     return report(args, plan, f" on {args.hosts} hosts",
-                  {"lab": {"hosts": args.hosts, "hub": lab.hub,
+                  {"lab": {"hosts": args.hosts, "hub": lab.hub, "secure": args.secure,
                            "placement": {str(r): host_of(r, args.hosts)
                                          for r in plan.defenders + plan.targets}}})
 

@@ -47,24 +47,34 @@ def _run(argv: list[str], timeout: float = 300) -> dict:
 
 
 @pytest.mark.timeout(600)
-def test_a_lab_run_over_three_hosts_equals_swarm_up(tmp_path, lab_ids):
+def test_a_lab_run_over_three_hosts_plain_and_secure_equals_swarm_up(tmp_path, lab_ids):
     """12 robot processes over 3 namespaces (4 each), the world server on the hub: the
-    lockstep episode is `swarm up`'s with the same seed, step by step, and the lab leaves no
-    namespace and no process."""
-    lab_ids.append("7a01")
+    lockstep episode is `swarm up`'s with the same seed, step by step, plain and with
+    `--secure` (mutual TLS between every process and its router and between the routers,
+    access control on every router), and the lab leaves no namespace and no process."""
+    lab_ids += ["7a01", "7a04"]
     common = ["--robots", "12", "--steps", "15", "--seed", "2", "--json"]
     lab = _run([*SWARM, "lab", "up", "--hosts", "3", "--id", "7a01", "--run-dir",
                 str(tmp_path / "lab"), *common])
+    secure = _run([*SWARM, "lab", "up", "--hosts", "3", "--id", "7a04", "--secure",
+                   "--run-dir", str(tmp_path / "secure"), *common])
     up = _run([*SWARM, "up", "--viewer", "none", "--port", str(free_port()), "--run-dir",
                str(tmp_path / "up"), *common])
-    assert _ours("7a01") == []
-    assert lab["lab"]["hosts"] == 3
+    assert _ours("7a01") == [] and _ours("7a04") == []
+    assert lab["lab"]["hosts"] == 3 and not lab["lab"]["secure"] and secure["lab"]["secure"]
     assert sorted(set(lab["lab"]["placement"].values())) == [1, 2, 3]
-    for key in ("captures", "taken", "score", "utility", "triggers", "messages", "packets",
-                "rounds", "converged", "score_trace"):
-        assert lab["episode"][key] == up["episode"][key], key
-    assert lab["assignments"] == up["assignments"]
-    assert lab["episode"]["messages"] > 0 and lab["server"]["lost"] == []
+    for run in (lab, secure):
+        for key in ("captures", "taken", "score", "utility", "triggers", "messages", "packets",
+                    "rounds", "converged", "score_trace"):
+            assert run["episode"][key] == up["episode"][key], key
+        assert run["assignments"] == up["assignments"]
+        assert run["server"]["lost"] == []
+    assert lab["episode"]["messages"] > 0
+    # the secure lab's routers spoke TLS with client certificates and checked passwords
+    where = tmp_path / "secure" / "credentials"
+    config = (where / "router-acl.json5").read_text()
+    assert '"enable_mtls": true' in config and '"default_permission": "deny"' in config
+    assert all((where / f"{u}.pem").is_file() for u in ("router", "swat", "world"))
 
 
 def test_lab_down_removes_what_a_crashed_lab_left(lab_ids):
