@@ -10,6 +10,7 @@ TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "novel": "Novel scenarios (paper Table I)",
           "kpays": "Where k pays: KS1, KS2, KS3 against the exact optimum",
           "nac": "NAC training: HGAN-K and HGAN-Init (paper Fig. 7)",
+          "rl": "RL training: the shared policy's reward (paper Fig. 7, right)",
           "bench_nac": "NAC at a trigger: what one agent pays",
           "bench_ks_coal": "KS-COAL to convergence on the default snapshot",
           "bench_world": "Cost of a simulated step and of a utility evaluation"}
@@ -71,6 +72,26 @@ def _nac_table(data: dict[str, Any]) -> str:
                                   "K accuracy by k*", "Init top-1"], rows)
 
 
+def _rl_table(data: dict[str, Any]) -> str:
+    """The RL training run: its configuration, then the first and last episodes' means."""
+    from swarm.bench.harness import markdown_table
+
+    c, curve = data["config"], data["curve"]
+    n = max(1, min(20, len(curve) // 5))
+    rows = []
+    for label, part in ((f"first {n}", curve[:n]), (f"last {n}", curve[-n:])):
+        rows.append([label, f"{sum(e['reward'] for e in part) / len(part):.1f}",
+                     f"{sum(e['utility'] for e in part) / len(part):.1f}",
+                     f"{sum(e['score'] for e in part) / len(part):.1f}"])
+    head = (f"PPO, one actor-critic shared by all defenders (docs/rl.md): {len(curve)} "
+            f"episodes of the {data['scenario']} scene (seeds {curve[0]['seed']}.."
+            f"{curve[-1]['seed']}), {c['jobs']} rollout processes, hidden {c['hidden']}, lr "
+            f"{c['lr']}, individual weight {data['individual']:g}; {data['wall_s'] / 60:.1f} "
+            f"min; observation fingerprint {data['fingerprint']}.\n\n")
+    return head + markdown_table(["episodes", "reward (per robot)", "team utility", "score"],
+                                 rows)
+
+
 def _nac_cost_table(data: dict[str, Any]) -> str:
     from swarm.bench.harness import markdown_table
 
@@ -107,6 +128,8 @@ def build_report(results: Path, out: Path) -> Path:
             parts.append(_world_table(data))
         elif name == "nac":
             parts.append(_nac_table(data))
+        elif name == "rl":
+            parts.append(_rl_table(data))
         elif name == "bench_nac":
             parts.append(_nac_cost_table(data))
         png = results / f"{name}.png"

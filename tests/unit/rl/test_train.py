@@ -68,6 +68,17 @@ def test_quick_training_writes_a_policy_solve_uses(tmp_path, capsys):
     problem = snapshot_problem(load_scenario("default").scaled(12), 0, 10)
     res = solve(problem, "rl", policy=out)
     assert problem.is_valid(res.assignment) and res.messages == 0
+    # the results page gets a training section from the report and its curve
+    from swarm.bench.report import build_report
+
+    results = tmp_path / "results"
+    results.mkdir()
+    (results / "rl.json").write_text(out.with_suffix(".json").read_text())
+    (results / "rl.png").write_bytes(out.with_suffix(".png").read_bytes())
+    page = build_report(results, tmp_path / "results.md").read_text()
+    assert "## RL training: the shared policy's reward (paper Fig. 7, right)" in page
+    assert "4 episodes of the default scene (seeds 1000..1003)" in page
+    assert "![rl](results/rl.png)" in page and "swarm rl train --quick" in page
 
 
 def test_training_is_reproducible_from_its_seed(tmp_path):
