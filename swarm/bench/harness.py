@@ -22,7 +22,9 @@ def machine() -> dict[str, Any]:
     """What a figure was measured on (every results file carries it)."""
     info: dict[str, Any] = {"platform": platform.platform(), "python": sys.version.split()[0],
                             "numpy": np.__version__, "cpus": os.cpu_count(),
-                            "when": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
+                            "when": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+                            # the world's results depend on them (GMM fits, assignments)
+                            "libraries": _versions(("scipy", "scikit-learn"))}
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                              text=True, timeout=5, check=False)
@@ -40,6 +42,18 @@ def machine() -> dict[str, Any]:
     except OSError:
         pass
     return info
+
+
+def _versions(names: Sequence[str]) -> dict[str, str]:
+    from importlib import metadata
+
+    out = {}
+    for n in names:
+        try:
+            out[n] = metadata.version(n)
+        except metadata.PackageNotFoundError:
+            out[n] = "absent"
+    return out
 
 
 def source_digest(root: Path | None = None) -> str:

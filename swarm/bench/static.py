@@ -7,6 +7,8 @@ below), reported as mean and std over them.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -25,8 +27,14 @@ from swarm.coalition.algorithms import solve
 from swarm.config import load_scenario
 from swarm.episode import snapshot_problem
 from swarm.errors import SwarmError
-from swarm.model.problem import IDLE, CoalitionProblem, load_problem
+from swarm.model.problem import IDLE, CoalitionProblem, load_problem, problem_to_json
 from swarm.model.team import TeamUtility
+
+
+def problem_digest(problem: CoalitionProblem) -> str:
+    """12 hex digits of the problem's file form: two runs solved the same problem iff equal."""
+    text = json.dumps(problem_to_json(problem), sort_keys=True, default=float)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
 def static_problem(quick: bool, problem_file: str | None, seed: int, step: int,
@@ -89,7 +97,8 @@ def run_static(algos: Sequence[str], rounds: int, budget: int, quick: bool = Fal
                           "messages": res.messages, "packets": res.packets,
                           "wall_s": res.wall_s, "history": res.history}
         per.append({"problem": meta, "n_robots": problem.n_robots, "n_tasks": problem.n_tasks,
-                    "initial_utility": start_u, "runs": runs})
+                    "digest": problem_digest(problem), "initial_utility": start_u,
+                    "runs": runs})
     data = {"kind": "static", "machine": machine(), "command": command,
             "snapshot_rule": "default scene, (seed, step) in " + str(list(snapshots))
                              + f", driven by {SNAPSHOT_ALGO}; start {start}",
@@ -127,6 +136,13 @@ def merge_static(runs: Sequence[dict[str, Any]], replace: bool = False) -> dict[
                 or [p["problem"] for p in r["problems"]] != [p["problem"] for p in first["problems"]]:
             raise SwarmError("static runs to merge must hold the same problems, rounds and "
                              "budget")
+    for r in runs:  # the same snapshot rule made other problems (other code or libraries)
+        for mine, theirs in zip(first["problems"], r["problems"]):
+            if "digest" in mine and "digest" in theirs and mine["digest"] != theirs["digest"] \
+                    or (mine["n_robots"], mine["n_tasks"]) != (theirs["n_robots"],
+                                                               theirs["n_tasks"]):
+                raise SwarmError(f"static runs to merge hold different problems for "
+                                 f"{mine['problem']}: run them again at one commit")
     problems = [dict(p, runs={}) for p in first["problems"]]
     owner, history = merge_owners(
         runs, lambda r: [(algo, algo) for algo in (r["problems"][0]["runs"]

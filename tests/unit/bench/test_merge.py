@@ -101,3 +101,10 @@ def test_merged_static_runs_equal_one_run_and_the_ratio_is_to_the_best_of_all(tm
     assert "greedy_ne" in (tmp_path / "m" / "static.md").read_text()
     assert main(["bench", "merge", str(tmp_path / "a" / "static.json"),
                  str(tmp_path / "a" / "static.json"), "--out", str(tmp_path / "x")]) == 2
+    # the same snapshot rule at other code (another problem): refused, not mixed
+    other = json.loads((tmp_path / "b" / "static.json").read_text())
+    assert all(p["digest"] for p in other["problems"])
+    other["problems"][0]["digest"] = "0" * 12
+    (tmp_path / "c.json").write_text(json.dumps(other))
+    assert main(["bench", "merge", str(tmp_path / "a" / "static.json"), str(tmp_path / "c.json"),
+                 "--out", str(tmp_path / "y")]) == 2
