@@ -147,6 +147,19 @@ class Lab:
             _tc(ns, "qdisc", "del", "dev", dev, "root")
 
 
+def inventory(lab: Lab, placement: dict[int, int]) -> str:
+    """The lab as an inventory in deploy/inventory.toml's format: the hub as `base` (router,
+    world server, bridge) and each host with its address and the robots it carries."""
+    lines = [f"# The inventory of lab {lab.lab_id} (swarm lab up), as deploy/inventory.toml",
+             "[hosts.base]", f'address = "{lab.hub_address(1)}"',
+             'runs = ["router", "world_server", "viz"]']
+    for i in range(1, lab.hosts + 1):
+        robots = sorted(r for r, h in placement.items() if h == i)
+        lines += ["", f"[hosts.h{i}]", f'address = "{lab.host_address(i)}"',
+                  'runs = ["router", "agent"]', f"robots = {robots}"]
+    return "\n".join(lines) + "\n"
+
+
 def _tc(ns: str, *args: str) -> None:
     out = subprocess.run(["ip", "netns", "exec", ns, "tc", *args], capture_output=True,
                          text=True, check=False)

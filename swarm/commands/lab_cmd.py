@@ -113,6 +113,8 @@ def lab_up(args: argparse.Namespace) -> int:
                           hosts=lab.addresses())
         envs = {u: read_env(where / f"{u}.env") for u in USERS}
         config = ["--config", str(where / "router-acl.json5")]
+    placement = {r: host_of(r, args.hosts) for r in plan.defenders + plan.targets}
+    (run_dir / "inventory.toml").write_text(labnet.inventory(lab, placement))
     swarm = Swarm(run_dir)
     t0 = time.monotonic()
     lab.up()
@@ -155,8 +157,8 @@ def lab_up(args: argparse.Namespace) -> int:
         lab.down()
     return report(args, plan, f" on {args.hosts} hosts",
                   {"lab": {"hosts": args.hosts, "hub": lab.hub, "secure": args.secure,
-                           "placement": {str(r): host_of(r, args.hosts)
-                                         for r in plan.defenders + plan.targets}}})
+                           "placement": {str(r): h for r, h in placement.items()},
+                           "inventory": str(run_dir / "inventory.toml")}})
 
 
 def _wait_listening(lab: labnet.Lab, hosts: int, swarm: Swarm) -> None:

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -70,11 +71,47 @@ def test_a_lab_run_over_three_hosts_plain_and_secure_equals_swarm_up(tmp_path, l
         assert run["assignments"] == up["assignments"]
         assert run["server"]["lost"] == []
     assert lab["episode"]["messages"] > 0
+    # the placement as an inventory, in deploy/inventory.toml's format
+    import tomllib
+
+    inv = tomllib.loads(Path(lab["lab"]["inventory"]).read_text())
+    deploy = tomllib.loads((Path(__file__).parents[2] / "deploy" / "inventory.toml").read_text())
+    assert set(inv["hosts"]["h1"]) == set(deploy["hosts"]["ugv-00"]) == {"address", "runs",
+                                                                        "robots"}
+    assert inv["hosts"]["h2"]["robots"] == [1, 4, 7, 10]
+    assert inv["hosts"]["base"]["runs"] == ["router", "world_server", "viz"]
     # the secure lab's routers spoke TLS with client certificates and checked passwords
     where = tmp_path / "secure" / "credentials"
     config = (where / "router-acl.json5").read_text()
     assert '"enable_mtls": true' in config and '"default_permission": "deny"' in config
     assert all((where / f"{u}.pem").is_file() for u in ("router", "swat", "world"))
+
+
+@pytest.mark.timeout(300)
+def test_ctrl_c_stops_every_process_and_removes_the_hosts(tmp_path, lab_ids):
+    lab_ids.append("7a05")
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen([*SWARM, "lab", "up", "--hosts", "2", "--id", "7a05", "--robots",
+                             "12", "--steps", "2000", "--pace", "10", "--run-dir", str(run_dir)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        log = run_dir / "world_server.log"
+        end = time.monotonic() + 120
+        while "agents live" not in (log.read_text() if log.exists() else ""):
+            assert time.monotonic() < end and proc.poll() is None
+            time.sleep(0.1)
+        assert len(_ours("7a05")) == 3
+        os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C sends
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 130 and "interrupted" in err
+        end = time.monotonic() + 10
+        while group_alive(proc.pid) and time.monotonic() < end:
+            time.sleep(0.1)
+        assert not group_alive(proc.pid) and _ours("7a05") == []
+    finally:
+        if group_alive(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)
 
 
 def test_lab_down_removes_what_a_crashed_lab_left(lab_ids):
