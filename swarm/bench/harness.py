@@ -143,6 +143,13 @@ def merge_owners(runs: Sequence[dict[str, Any]],
     histories = [[dict(h) for h in r.get("runs", [{"command": r.get("command", ""),
                                                    "machine": r.get("machine", {})}])]
                  for r in runs]
+    # the same code on another processor gives other episodes (its SIMD and BLAS kernels
+    # round differently, and the episodes diverge): one table, one kind of machine
+    cpus = {h["machine"]["cpu"] for hs in histories for h in hs
+            if isinstance(h.get("machine"), dict) and "cpu" in h["machine"]}
+    if len(cpus) > 1:
+        raise SwarmError(f"the runs were made on different processors ({', '.join(sorted(cpus))}):"
+                         f" their episodes are not comparable; run them again on one")
     owner: dict[Cell, int] = {}
     for n, r in enumerate(runs):
         for key, label in cells(r):

@@ -108,3 +108,9 @@ def test_merged_static_runs_equal_one_run_and_the_ratio_is_to_the_best_of_all(tm
     (tmp_path / "c.json").write_text(json.dumps(other))
     assert main(["bench", "merge", str(tmp_path / "a" / "static.json"), str(tmp_path / "c.json"),
                  "--out", str(tmp_path / "y")]) == 2
+    # runs from two kinds of processor: refused
+    other = json.loads((tmp_path / "b" / "static.json").read_text())
+    other["machine"]["cpu"] = "another processor"
+    (tmp_path / "d.json").write_text(json.dumps(other))
+    assert main(["bench", "merge", str(tmp_path / "a" / "static.json"), str(tmp_path / "d.json"),
+                 "--out", str(tmp_path / "z")]) == 2
