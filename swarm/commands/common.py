@@ -5,10 +5,12 @@ import argparse
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from swarm.episode import EpisodeResult
 from swarm.errors import SwarmError
+
+if TYPE_CHECKING:  # the CLI must start fast: `swarm router` imports this module
+    from swarm.episode import EpisodeResult
 
 
 def at_least(minimum: int) -> Callable[[str], int]:

@@ -32,7 +32,8 @@ from swarm.commands.up_cmd import (
 from swarm.errors import SwarmError
 from swarm.protocol.messages import CLOCKS, RADIOS
 
-ROUTER_WAIT_S = 15.0
+ROUTER_WAIT_S = 60.0  # a loaded 2-core machine starts 4 routers in 10-20 s
+ROUTER = ["-m", "swarm.transport.router"]  # imports only the transport
 
 
 def register(sub: Any) -> dict[str, Any]:
@@ -120,11 +121,11 @@ def lab_up(args: argparse.Namespace) -> int:
     lab.up()
     try:
         hub = lab.exec_prefix(lab.hub)
-        swarm.spawn("router-hub", ["-m", "swarm", "router", *config,
+        swarm.spawn("router-hub", [*ROUTER, *config,
                                    *[a for i in range(1, args.hosts + 1)
                                      for a in ("--listen", lab.hub_endpoint(i))]], prefix=hub)
         for i in range(1, args.hosts + 1):
-            swarm.spawn(f"router-h{i}", ["-m", "swarm", "router", *config, "--listen",
+            swarm.spawn(f"router-h{i}", [*ROUTER, *config, "--listen",
                                          lab.host_endpoint(i), "--connect", lab.hub_endpoint(i)],
                         prefix=lab.exec_prefix(lab.host(i)))
         _wait_listening(lab, args.hosts, swarm)

@@ -18,7 +18,6 @@ import argparse
 import json
 import multiprocessing
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -437,14 +436,6 @@ class _Progress:
 
 # ---------------------------------------------------------------------- router, viz
 def cmd_router(args: argparse.Namespace) -> int:
-    from swarm.transport.zenoh import Router
+    from swarm.transport.router import serve
 
-    listen = args.listen or ["tcp/127.0.0.1:7447"]
-    with Router(listen, connect=args.connect, config_file=args.config):
-        print(f"zenoh router listening on {', '.join(listen)}; Ctrl-C stops it",
-              file=sys.stderr)
-        try:
-            signal.pause()
-        except KeyboardInterrupt:
-            pass
-    return 0
+    return serve(args.listen or ["tcp/127.0.0.1:7447"], args.connect, args.config)

@@ -172,11 +172,11 @@ def test_a_host_router_killed_and_restarted(tmp_path, runs, baseline):
     run = LabRun(tmp_path, "7c02")
     runs.append(run)
     t = run.wait_live()
-    (router,) = run.pids(2, "swarm router")
+    (router,) = run.pids(2, "swarm.transport.router")
     os.kill(router, signal.SIGKILL)
     time.sleep(3)
     lab = run.lab
-    subprocess.Popen([*lab.exec_prefix(lab.host(2)), sys.executable, "-m", "swarm", "router",
+    subprocess.Popen([*lab.exec_prefix(lab.host(2)), sys.executable, "-m", "swarm.transport.router",
                       "--listen", lab.host_endpoint(2), "--connect", lab.hub_endpoint(2)],
                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                      start_new_session=True)  # removed with the namespace
