@@ -42,7 +42,7 @@ from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import Coordination, Episode, InProcess, Sensed
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
-from swarm.rl.observe import KINDS, OBS_ROBOT, OBS_SLOT, obs_size, observe
+from swarm.rl.observe import KINDS, OBS_ROBOT, OBS_SLOT, obs_size, observe, slots_of
 
 
 class _Chosen(InProcess):
@@ -74,8 +74,7 @@ class SwarmParallelEnv(ParallelEnv):  # type: ignore[misc]
         self.ids = list(range(n_swat + n_scout))
         self.possible_agents = [("swat" if i < n_swat else "scout") + f"_{i}" for i in self.ids]
         self.agent_id = {a: i for a, i in zip(self.possible_agents, self.ids)}
-        self.slots = max(self.cfg.tasks.max_explore,
-                         self.cfg.tasks.max_capture + self.cfg.tasks.max_defend)
+        self.slots = slots_of(self.cfg)
         self.agents: list[str] = []
         self.render_mode = None
         self._episode: Episode | None = None

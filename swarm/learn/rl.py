@@ -44,7 +44,7 @@ from swarm.bench.harness import machine, progress, pyplot
 from swarm.config import load_scenario
 from swarm.errors import SwarmError
 from swarm.learn.rollout import rollout
-from swarm.rl.observe import obs_size
+from swarm.rl.observe import obs_size, slots_of, valid_actions
 from swarm.rl.policy import RlPolicy, fingerprint
 
 FIRST_SEED = 1000  # training episodes' seeds start here; the benches use 0..9
@@ -122,11 +122,9 @@ def train_policy(cfg: RlConfig, out: Path, command: str = "",
                  on_episode: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """Train (module docstring); write the policy to `out` (.npz), its report (.json) and
     its reward curve (.png) beside it; return the report."""
-    from swarm.rl.observe import valid_actions
-
     scen = load_scenario(cfg.scenario)
     scen = scen.scaled(cfg.robots) if cfg.robots is not None else scen
-    slots = max(scen.tasks.max_explore, scen.tasks.max_capture + scen.tasks.max_defend)
+    slots = slots_of(scen)
     n_obs, n_act = obs_size(slots), 1 + slots
     individual = (float(scen.swat.count + scen.scout.count) if cfg.individual is None
                   else cfg.individual)

@@ -1,5 +1,5 @@
-"""One training episode of the RL baseline, sampled with the numpy policy: what a rollout
-process of `swarm rl train` runs. No torch here, so the processes start light."""
+"""One training episode of the RL baseline, sampled with the numpy policy (what agents run):
+what a rollout process of `swarm rl train` runs. It needs no torch."""
 from __future__ import annotations
 
 from typing import Any
