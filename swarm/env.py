@@ -42,7 +42,8 @@ from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import Coordination, Episode, InProcess, Sensed
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
-from swarm.rl.observe import KINDS, OBS_ROBOT, OBS_SLOT, obs_size, observe, slots_of
+from swarm.rl.observe import KINDS, OBS_ROBOT, OBS_SLOT, obs_size, observe
+from swarm.rl.policy import slots_of
 
 
 class _Chosen(InProcess):

@@ -44,8 +44,8 @@ from swarm.bench.harness import machine, progress, pyplot
 from swarm.config import load_scenario
 from swarm.errors import SwarmError
 from swarm.learn.rollout import rollout
-from swarm.rl.observe import obs_size, slots_of, valid_actions
-from swarm.rl.policy import RlPolicy, fingerprint
+from swarm.rl.observe import obs_size, valid_actions
+from swarm.rl.policy import RlPolicy, fingerprint, slots_of
 
 FIRST_SEED = 1000  # training episodes' seeds start here; the benches use 0..9
 

@@ -18,19 +18,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm.config import ScenarioCfg
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
 
 KINDS = ("explore", "capture_time", "capture", "defend", "other")
 OBS_ROBOT = 4  # is SCOUT, speed, x, y
 OBS_SLOT = 4 + len(KINDS)  # present, alone, marginal, on it, kind one-hot
-
-
-def slots_of(cfg: ScenarioCfg) -> int:
-    """The most tasks a robot of `cfg` can be capable of: `max_explore` for a SCOUT,
-    `max_capture + max_defend` for a SWAT."""
-    return max(cfg.tasks.max_explore, cfg.tasks.max_capture + cfg.tasks.max_defend)
 
 
 def obs_size(slots: int) -> int:
@@ -73,4 +66,4 @@ def _finite(x: float) -> float:
     return float(x) if np.isfinite(x) else 0.0
 
 
-__all__ = ["KINDS", "OBS_ROBOT", "OBS_SLOT", "obs_size", "observe", "slots_of", "valid_actions"]
+__all__ = ["KINDS", "OBS_ROBOT", "OBS_SLOT", "obs_size", "observe", "valid_actions"]

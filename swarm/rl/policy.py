@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm.config import ScenarioCfg
 from swarm.fingerprint import source_fingerprint
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
@@ -29,6 +30,12 @@ SHIPPED = Path(__file__).with_name("rl.npz")
 FINGERPRINTED = ("rl/observe.py", "model/utility.py", "model/team.py", "model/problem.py",
                  "tasks/*.py")
 _LOADED: dict[Path, RlPolicy] = {}
+
+
+def slots_of(cfg: ScenarioCfg) -> int:
+    """The most tasks a robot of `cfg` can be capable of (a policy's slots): `max_explore`
+    for a SCOUT, `max_capture + max_defend` for a SWAT."""
+    return max(cfg.tasks.max_explore, cfg.tasks.max_capture + cfg.tasks.max_defend)
 
 
 def fingerprint() -> str:
@@ -142,5 +149,5 @@ def plan(problem: CoalitionProblem, policy: RlPolicy,
     return to_assignment(problem, policy.act(obs))
 
 
-__all__ = ["FORMAT", "SHIPPED", "RlPolicy", "fingerprint", "load_policy", "plan",
+__all__ = ["FORMAT", "SHIPPED", "RlPolicy", "fingerprint", "load_policy", "plan", "slots_of",
            "to_assignment"]
