@@ -21,7 +21,6 @@ from swarm.commands import lab as labnet
 from swarm.commands.common import POLICY_HELP, nonneg, positive
 from swarm.commands.up_cmd import (
     PACE_HELP,
-    TARGET_AGENT,
     Swarm,
     bridge_argv,
     plan_run,
@@ -133,16 +132,9 @@ def lab_up(args: argparse.Namespace) -> int:
                             envs.get("world"), prefix=hub)
         bridge = swarm.spawn("viz", bridge_argv(plan, lab.hub_endpoint(1), "none", 9090),
                              envs.get("viewer"), prefix=hub)
-        hosts, n_swat = args.hosts, cfg.swat.count
-        swarm.start_agents(plan.defenders, lambda r: lab.host_endpoint(host_of(r, hosts)),
-                           plan.run, netns_of=lambda r: lab.host(host_of(r, hosts)),
-                           env_of=(lambda r: envs["swat" if r < n_swat else "scout"])
-                           if envs else None)
-        swarm.start_agents(plan.targets, lambda r: lab.host_endpoint(host_of(r, hosts)),
-                           plan.run, TARGET_AGENT,
-                           netns_of=lambda r: lab.host(host_of(r, hosts)),
-                           env_of=(lambda r: envs["target"]) if envs else None)
-        print(f"swarm lab up: {n} agents started over {hosts} hosts after "
+        swarm.start_robots(plan, lambda r: lab.host_endpoint(placement[r]), envs,
+                           netns_of=lambda r: lab.host(placement[r]))
+        print(f"swarm lab up: {n} agents started over {args.hosts} hosts after "
               f"{time.monotonic() - t0:.1f} s", file=sys.stderr)
         _wait_world(world, plan.steps, t0)
         if world.returncode != 0:

@@ -146,6 +146,19 @@ class Swarm:
             p.start()
             self.agents.append(p)
 
+    def start_robots(self, plan: Plan, endpoint: str | Callable[[int], str],
+                     envs: dict[str, dict[str, str]],
+                     netns_of: Callable[[int], str] | None = None) -> None:
+        """Every robot of `plan`: the defenders' agents, then the TARGETs', each with its
+        team's entry of `envs` (user -> credentials; empty: none)."""
+        n_swat = plan.cfg.swat.count
+        self.start_agents(plan.defenders, endpoint, plan.run,
+                          env_of=(lambda r: envs["swat" if r < n_swat else "scout"])
+                          if envs else None, netns_of=netns_of)
+        self.start_agents(plan.targets, endpoint, plan.run, TARGET_AGENT,
+                          env_of=(lambda r: envs["target"]) if envs else None,
+                          netns_of=netns_of)
+
     def close(self, grace: float = 5.0) -> None:
         """Stop every process started here: SIGTERM, then SIGKILL after `grace` seconds."""
         alive = [p for p in self.procs if p.poll() is None]
@@ -300,11 +313,7 @@ def cmd_up(args: argparse.Namespace) -> int:
         world = swarm.spawn("world_server", world_argv(args, plan, endpoint), envs.get("world"))
         bridge = swarm.spawn("viz", bridge_argv(plan, endpoint, viewer, args.web_port),
                              envs.get("viewer"))
-        n_swat = cfg.swat.count
-        swarm.start_agents(plan.defenders, endpoint, run, env_of=(lambda r: envs[
-            "swat" if r < n_swat else "scout"]) if envs else None)
-        swarm.start_agents(plan.targets, endpoint, run, TARGET_AGENT,
-                           env_of=(lambda r: envs["target"]) if envs else None)
+        swarm.start_robots(plan, endpoint, envs)
         _follow(router, run, {"swat": cfg.swat.count, "scout": cfg.scout.count,
                               "target": cfg.target.count}, plan.steps, world, t0)
         if world.returncode != 0:
