@@ -167,11 +167,12 @@ def _tc(ns: str, *args: str) -> None:
         raise SwarmError(f"tc {' '.join(args)} in {ns}: {out.stderr.strip()}")
 
 
-def leftovers() -> list[str]:
-    """The lab namespaces on this machine (any lab's)."""
+def leftovers(lab_id: str = "") -> list[str]:
+    """The lab namespaces on this machine: any lab's, or lab `lab_id`'s."""
     out = _ip("netns", "list", check=False)
     names = [line.split()[0] for line in out.stdout.splitlines() if line.strip()]
-    return [n for n in names if n.startswith(PREFIX)]
+    prefix = f"{PREFIX}{lab_id}-" if lab_id else PREFIX
+    return [n for n in names if n.startswith(prefix)]
 
 
 def remove(namespaces: list[str], grace: float = 3.0) -> None:

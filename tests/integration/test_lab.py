@@ -23,7 +23,7 @@ pytestmark = pytest.mark.skipif(labnet.can_run() is not None,
 
 
 def _ours(lab_id: str) -> list[str]:
-    return [n for n in labnet.leftovers() if n.startswith(f"{labnet.PREFIX}{lab_id}-")]
+    return labnet.leftovers(lab_id)
 
 
 @pytest.fixture

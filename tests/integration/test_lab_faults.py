@@ -81,8 +81,7 @@ class LabRun:
             os.killpg(self.proc.pid, signal.SIGKILL)
         if self.proc.poll() is None:
             self.proc.wait(timeout=10)
-        labnet.remove([n for n in labnet.leftovers()
-                       if n.startswith(f"{labnet.PREFIX}{self.lab.lab_id}-")])
+        labnet.remove(labnet.leftovers(self.lab.lab_id))
 
 
 @pytest.fixture
@@ -216,7 +215,7 @@ def test_the_world_server_killed_ends_the_lab_with_one_error_and_nothing_left(tm
     while group_alive(run.proc.pid) and time.monotonic() < end:
         time.sleep(0.1)
     assert not group_alive(run.proc.pid), "the lab left processes behind"
-    assert [n for n in labnet.leftovers() if n.startswith(f"{labnet.PREFIX}7c04-")] == []
+    assert labnet.leftovers("7c04") == []
 
 
 def test_a_link_capped_to_256_kbit_s(tmp_path, runs, baseline):
