@@ -45,14 +45,8 @@ def _kill_group(pgid: int) -> None:
 
 
 @pytest.fixture(autouse=True)
-def terminal_sigint() -> Iterator[None]:
-    """Children get Ctrl-C as from a terminal. A test run launched in the background by a
-    non-interactive shell (`cmd &`) has SIGINT ignored, an exec'd child inherits that, and
-    Python then installs no KeyboardInterrupt handler, so a Ctrl-C test would test
-    nothing. A handler here (not SIG_IGN) is reset to the default in every child."""
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    yield
-    signal.signal(signal.SIGINT, previous)
+def _ctrl_c_as_from_a_terminal(terminal_sigint: None) -> None:
+    """Every test here may send Ctrl-C (conftest.terminal_sigint)."""
 
 
 class Script:

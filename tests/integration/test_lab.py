@@ -88,7 +88,7 @@ def test_a_lab_run_over_three_hosts_plain_and_secure_equals_swarm_up(tmp_path, l
 
 
 @pytest.mark.timeout(300)
-def test_ctrl_c_stops_every_process_and_removes_the_hosts(tmp_path, lab_ids):
+def test_ctrl_c_stops_every_process_and_removes_the_hosts(tmp_path, lab_ids, terminal_sigint):
     lab_ids.append("7a05")
     run_dir = tmp_path / "run"
     proc = subprocess.Popen([*SWARM, "lab", "up", "--hosts", "2", "--id", "7a05", "--robots",
