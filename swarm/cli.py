@@ -14,6 +14,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
     from swarm.commands import (
         bench_cmd,
         credentials,
+        fleet_cmd,
         lab_cmd,
         nac_cmd,
         problem_cmds,
@@ -27,7 +28,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     handlers: dict[str, Command] = {}
     for module in (problem_cmds, sim_cmd, bench_cmd, nac_cmd, rl_cmd, up_cmd, lab_cmd,
-                   credentials):
+                   credentials, fleet_cmd):
         for name, handler in module.register(sub).items():
             handlers[name] = handler
     return parser, handlers

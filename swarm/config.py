@@ -176,6 +176,18 @@ def load_scenario(name_or_path: str) -> ScenarioCfg:
     return _build(ScenarioCfg, data, "")
 
 
+def load_inventory(path: str | Path) -> dict[str, Any]:
+    """A deployment's inventory (deploy/inventory.toml's format) as a dict; its tables are
+    checked by their readers (the ROS 2 tables: swarm.protocol.ros2.ros_robots)."""
+    p = Path(path)
+    try:
+        return tomllib.loads(p.read_text())
+    except OSError as e:
+        raise ConfigError(f"{p}: cannot read the inventory ({e.strerror})") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{p}: not valid TOML ({e})") from None
+
+
 def scenario_to_json(cfg: ScenarioCfg) -> str:
     """The whole scenario as JSON (what a world server tells agents on other hosts)."""
     return json.dumps(dataclasses.asdict(cfg), sort_keys=True)

@@ -5,7 +5,7 @@ import argparse
 import logging
 import sys
 
-from swarm.config import load_scenario
+from swarm.config import load_inventory, load_scenario
 from swarm.errors import SwarmError
 from swarm.protocol.messages import CLOCKS, RADIOS
 
@@ -36,7 +36,16 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--pace", type=float, default=0.0,
                    help="lockstep: at most this many steps per wall second (0: as fast as the "
                         "agents answer); the episode is the same, only slower")
+    p.add_argument("--plant", choices=("sim", "ros2"), default="sim",
+                   help="who moves the bodies: this simulation (sim), or robots over ROS 2 "
+                        "(ros2: Twist out on each robot's cmd_vel, poses in; docs/hardware.md)")
+    p.add_argument("--inventory", default=None,
+                   help="a TOML inventory whose [ros2] tables give the robots' topics, pose "
+                        "types and domain (default: /<team>_<id>/pose, PoseStamped, domain 0)")
     p.add_argument("--summary", default=None, help="write the episode summary (JSON) here")
+    p.add_argument("--trajectory", default=None,
+                   help="write the run step by step (npz; `swarm export` reads it) here")
+    p.add_argument("--mcap", default=None, help="write an MCAP recording here while running")
     return p
 
 
@@ -49,11 +58,13 @@ def main(argv: list[str] | None = None) -> int:
         cfg = load_scenario(args.scenario)
         if args.robots is not None:
             cfg = cfg.scaled(args.robots)
+        inventory = load_inventory(args.inventory) if args.inventory else None
         server = WorldServer(cfg, args.seed, run=args.run, connect=[args.connect],
                              steps=args.steps, clock=args.clock, radio=args.radio,
                              algo=args.algo, k=args.k, deadline=args.deadline,
                              join_timeout=args.join_timeout, viewers=args.viewers,
-                             targets=args.targets, pace=args.pace)
+                             targets=args.targets, pace=args.pace, plant=args.plant,
+                             inventory=inventory, trajectory=args.trajectory, mcap=args.mcap)
     except SwarmError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -64,6 +75,9 @@ def main(argv: list[str] | None = None) -> int:
         logging.getLogger("world_server").info(
             "episode finished: captures %d, taken %d, score %d, utility %.2f",
             res.captures, res.taken, res.score, res.utility)
+    except SwarmError as e:  # e.g. the ROS 2 plant hears no robot
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         return 130
     finally:

@@ -41,7 +41,8 @@ from swarm.config import ScenarioCfg, scenario_to_json
 from swarm.episode import Episode, EpisodeResult
 from swarm.errors import SwarmError
 from swarm.model.problem import IDLE, CoalitionProblem, problem_to_json
-from swarm.protocol import keys
+from swarm.protocol import keys, ros2
+from swarm.protocol.bag import McapRecorder, Trajectory
 from swarm.protocol.codec import DropCounter, decode, encode
 from swarm.protocol.messages import (
     CLOCKS,
@@ -65,9 +66,11 @@ from swarm.world import targets as tg
 from swarm.world.sim import target_ranges
 from swarm.world.view import DefenderView
 from world_server.clocks import LockstepClock, RealtimeClock
+from world_server.plant import Ros2Plant
 
 log = logging.getLogger("world_server")
 TARGET_MODES = ("world", "agents")  # who decides the TARGETs: the world, or their processes
+PLANTS = ("sim", "ros2")  # who moves the bodies: this simulation, or robots over ROS 2
 
 
 @dataclass
@@ -93,7 +96,8 @@ class WorldServer:
                  steps: int | None = None, clock: str = "lockstep", radio: str = "sim",
                  algo: str = "ks2", k: int | None = None, deadline: float = 10.0,
                  join_timeout: float = 60.0, viewers: int = 0, targets: str = "world",
-                 pace: float = 0.0) -> None:
+                 pace: float = 0.0, plant: str = "sim", inventory: dict[str, Any] | None = None,
+                 trajectory: str | None = None, mcap: str | None = None) -> None:
         if clock not in CLOCKS:
             raise SwarmError(f"--clock must be one of {', '.join(CLOCKS)}, got {clock!r}")
         if radio not in RADIOS:
@@ -101,6 +105,8 @@ class WorldServer:
         if targets not in TARGET_MODES:
             raise SwarmError(f"--targets must be one of {', '.join(TARGET_MODES)}, got "
                              f"{targets!r}")
+        if plant not in PLANTS:
+            raise SwarmError(f"--plant must be one of {', '.join(PLANTS)}, got {plant!r}")
         if algo not in AGENT_ALGOS:
             raise SwarmError(f"agents run the KS family, the NAC family, GreedyNE and FastMaxSum "
                              f"({', '.join(AGENT_ALGOS)}); --algo {algo!r} runs in-process "
@@ -138,6 +144,23 @@ class WorldServer:
         self._q: queue.Queue[tuple[str, Any]] = queue.Queue()
         self.session = client_session(connect)
         self._open()
+        self.plant_kind = plant
+        self.plant: Ros2Plant | None = None
+        # every robot's ROS 2 name: the plant's topics, the recordings' topics
+        teams = ros2.teams_of(self.world.n_swat, self.world.n_scout, self.world.n_target)
+        self.ros_robots = ros2.ros_robots(teams, inventory) if plant == "ros2" else None
+        names = [ros2.robot_name(teams[r], r) for r in sorted(teams)]
+        if plant == "ros2":
+            try:
+                self.plant = Ros2Plant(self.session, self.ros_robots or [],
+                                       lockstep=clock == "lockstep", deadline=deadline)
+            except BaseException:
+                self.session.close()
+                raise
+            self.world.plant = self.plant
+        self.trajectory_path = trajectory
+        self.trajectory = Trajectory(names, d) if trajectory or mcap else None
+        self.mcap: McapRecorder | None = McapRecorder(mcap, names, d) if mcap else None
 
     # ------------------------------------------------------------------ zenoh
     def info(self) -> WorldInfo:
@@ -166,6 +189,8 @@ class WorldServer:
         sync(s)
 
     def close(self) -> None:
+        if self.mcap is not None:
+            self.mcap.close()
         if self.session.is_closed():
             return
         try:
@@ -278,6 +303,12 @@ class WorldServer:
         """Wait for the agents, then run the episode's steps (`swarm.episode.Episode`) with
         this server's clock as the coordinator; the agents are told it ended."""
         self.join()
+        if self.plant is not None:
+            self.plant.start(self.world, self.join_timeout)
+        start_ns = time.time_ns()
+        for rec in (self.trajectory, self.mcap):
+            if rec is not None:
+                rec.start_ns = start_ns
         self.episode.on_step = on_step
         res = self.episode.run()
         self.stats.steps_per_s = self.steps / res.wall_s if res.wall_s > 0 else 0.0
@@ -344,6 +375,14 @@ class WorldServer:
         d = w.n_defenders
         ids = self.ids.tolist()
         self.assignments.append([tasks_by_id.get(int(i), IDLE) for i in self.ids])
+        if self.trajectory is not None or self.mcap is not None:
+            score = (sc.captures, sc.taken, sc.score)
+            u = float(self.result.utility)
+            args = (w.time, w.pose, w.last_cmd, np.array(self.assignments[-1]))
+            if self.trajectory is not None:
+                self.trajectory.add(step, *args, *score, u)
+            if self.mcap is not None:
+                self.mcap.step(*args, score, u)
         defenders = sorted(tasks_by_id)
         self._pub_state.put(encode(WorldState(
             step, w.time, sc.captures, sc.taken, sc.preserved, sc.score,
@@ -362,7 +401,9 @@ class WorldServer:
                 "assignments": self.assignments, "last_converged": last,
                 "scenario": self.cfg.name, "swat": self.cfg.swat.count,
                 "scout": self.cfg.scout.count, "target": self.cfg.target.count,
-                "target_agents": len(self.target_robots),
+                "target_agents": len(self.target_robots), "plant": self.plant_kind,
+                "plant_drops": self.plant.drops if self.plant else {},
+                "plant_late": self.plant.late if self.plant else {},
                 "algo": self.algo, "clock": self.clock, "steps": self.steps}
 
 
@@ -379,6 +420,9 @@ def _ids(ids: list[int]) -> str:
 
 
 def write_summary(server: WorldServer, path: str) -> None:
+    """The summary (JSON) at `path`, and the trajectory beside it when one was asked."""
+    if server.trajectory is not None and server.trajectory_path:
+        server.trajectory.save(server.trajectory_path)
     with open(path + ".tmp", "w") as f:
         json.dump(server.summary(), f)
     os.replace(path + ".tmp", path)

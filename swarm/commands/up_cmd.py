@@ -31,6 +31,7 @@ from swarm.coalition.algorithms import AGENT_ALGOS
 from swarm.coalition.runner import MODEL_ENV
 from swarm.commands import capacity
 from swarm.commands.common import POLICY_HELP, nonneg, positive, print_episode, use_policy
+from swarm.commands.fleet_cmd import TRAJECTORY
 from swarm.config import load_scenario
 from swarm.episode import EpisodeResult
 from swarm.errors import SwarmError
@@ -43,6 +44,7 @@ AGENT = "agent.runtime"  # the agent program, started by name (`swarm.launch.cal
 TARGET_AGENT = "agent.target"  # a TARGET robot's program
 
 DEFAULT_ROBOTS = 170
+PLANTS = ("sim", "ros2")
 PACE_HELP = ("lockstep: at most this many steps per wall second (0: as fast as the agents "
              "answer); the episode is the same, only slower")
 
@@ -82,6 +84,17 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--secure", action="store_true",
                    help="credentials made for this run (RUN_DIR/credentials), a router with "
                         "mutual TLS and access control, every process its team's user")
+    p.add_argument("--plant", choices=PLANTS, default="sim",
+                   help="who moves the bodies: this simulation, or robots over ROS 2 "
+                        "(Twist on /<team>_<id>/cmd_vel out, poses in; docs/hardware.md)")
+    p.add_argument("--inventory", default=None,
+                   help="with --plant ros2: a TOML inventory whose [ros2] tables give each "
+                        "robot's topics, pose type and domain")
+    p.add_argument("--fleet", choices=("none", "fake"), default="none",
+                   help="with --plant ros2: also start `swarm fleet --fake` (simulated "
+                        "robots) instead of waiting for real ones")
+    p.add_argument("--mcap", default=None,
+                   help="write an MCAP recording (rosbag2 layout) of the run while it runs")
     r = sub.add_parser("router", help="run a Zenoh router (one per host)")
     r.add_argument("--listen", action="append", default=None,
                    help="endpoint, e.g. tcp/192.168.1.10:7447 (repeatable; default loopback)")
@@ -245,7 +258,20 @@ def world_argv(args: argparse.Namespace, plan: Plan, endpoint: str) -> list[str]
             args.radio, "--algo", args.algo, "--deadline", str(args.deadline), "--summary",
             str(plan.summary), "--viewers", "1", "--targets", "agents",
             *(["--k", str(args.k)] if args.k else []),
-            *(["--pace", str(args.pace)] if args.pace else [])]
+            *(["--pace", str(args.pace)] if args.pace else []),
+            "--trajectory", str(plan.run_dir / TRAJECTORY),
+            "--plant", getattr(args, "plant", "sim"),
+            *(["--inventory", str(args.inventory)] if getattr(args, "inventory", None) else []),
+            *(["--mcap", str(args.mcap)] if getattr(args, "mcap", None) else [])]
+
+
+def fleet_argv(args: argparse.Namespace, plan: Plan, endpoint: str) -> list[str]:
+    """The fake fleet's command line (after python), for --fleet fake."""
+    scen = ["--scenario", args.scenario or "default"]
+    if plan.robots is not None:
+        scen += ["--robots", str(plan.robots)]
+    return ["-m", "swarm.fleet", "--fake", "--connect", endpoint, *scen, "--clock", args.clock,
+            *(["--inventory", str(args.inventory)] if args.inventory else [])]
 
 
 def bridge_argv(plan: Plan, endpoint: str, viewer: str, web_port: int) -> list[str]:
@@ -285,6 +311,11 @@ def report(args: argparse.Namespace, plan: Plan, where: str, extra: dict[str, An
 def cmd_up(args: argparse.Namespace) -> int:
     from swarm.transport.zenoh import Router
 
+    if args.plant == "ros2" and args.secure:
+        raise SwarmError("--plant ros2 does not run with --secure yet: the access control has "
+                         "no rule for ROS 2 keys (docs/hardware.md)")
+    if args.plant != "ros2" and (args.fleet != "none" or args.inventory):
+        raise SwarmError("--fleet and --inventory go with --plant ros2")
     plan = plan_run(args, f"up-{os.getpid()}")
     cfg, run, run_dir = plan.cfg, plan.run, plan.run_dir
     viewer = args.viewer or ("spawn" if _display() else "none")
@@ -310,7 +341,10 @@ def cmd_up(args: argparse.Namespace) -> int:
     router = Router(endpoint, config_file=config)
     t0 = time.monotonic()
     try:
-        world = swarm.spawn("world_server", world_argv(args, plan, endpoint), envs.get("world"))
+        if args.fleet == "fake":
+            swarm.spawn("fleet", fleet_argv(args, plan, endpoint))
+        world = swarm.spawn("world_server", world_argv(args, plan, endpoint),
+                            envs.get("world"))
         bridge = swarm.spawn("viz", bridge_argv(plan, endpoint, viewer, args.web_port),
                              envs.get("viewer"))
         swarm.start_robots(plan, endpoint, envs)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -119,6 +120,32 @@ class Observation:
                            self.resource_pos[r])
 
 
+class Plant(Protocol):
+    """What moves the robots' bodies (docs/world.md, "Plants")."""
+
+    def move(self, pose: np.ndarray, cmd: np.ndarray, h: float) -> np.ndarray:
+        """The (N, 3) poses of every robot h seconds on, under (N, 2) commands (v, omega)
+        held over the h seconds, from the poses `pose`."""
+        ...
+
+    def place(self, robots: np.ndarray, poses: np.ndarray) -> None:
+        """Robots (world ids) are put at poses (a captured TARGET re-entering)."""
+        ...
+
+
+class SimPlant:
+    """The simulated plant: exact unicycles in the [0, size]^2 workspace."""
+
+    def __init__(self, size: float) -> None:
+        self.size = size
+
+    def move(self, pose: np.ndarray, cmd: np.ndarray, h: float) -> np.ndarray:
+        return unicycle_step(pose, cmd, h, self.size)
+
+    def place(self, robots: np.ndarray, poses: np.ndarray) -> None:
+        pass  # the world's pose array is the bodies
+
+
 def _team_array(cfg: ScenarioCfg, attr: str) -> np.ndarray:
     teams = (cfg.swat, cfg.scout, cfg.target)
     return np.concatenate([np.full(t.count, float(getattr(t, attr))) for t in teams])
@@ -154,6 +181,10 @@ class World:
         # who decides the targets' steering points and waypoints from the SWATs this step
         # (None: the team's rule here, `targets.target_goals`; the world server sets one)
         self.target_policy: Callable[[tg.Swats], tuple[np.ndarray, np.ndarray]] | None = None
+        # what moves the bodies: this simulation's unicycles, or real robots (the world
+        # server's ROS 2 plant, which reads their poses back)
+        self.plant: Plant = SimPlant(cfg.world.size)
+        self.last_cmd = np.zeros((n, 2))  # (N, 2) the last step's commands, for recordings
 
     def _initial_poses(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Defenders uniform in the workspace with uniform headings; targets entering at
@@ -214,10 +245,11 @@ class World:
         for _ in range(self.cfg.world.physics_hz):
             full[d:] = tg.target_commands(self.pose[d:], goal, self.speed[d:],
                                           self.turn_rate[d:], h)
-            self.pose = unicycle_step(self.pose, full, h, self.cfg.world.size)
+            self.pose = self.plant.move(self.pose, full, h)
             caught.append(self._capture(goal))
             taken += self._take()
         self.step_count += 1
+        self.last_cmd = full  # what each robot was commanded (targets: the last sub-step)
         new = self._generate()
         ids, by, spawned = (np.concatenate(x) for x in zip(*caught))
         return StepEvents(ids, by, spawned, taken, new)
@@ -256,6 +288,7 @@ class World:
         new = np.arange(self.next_target_id, self.next_target_id + len(hit), dtype=np.int64)
         self.next_target_id += len(hit)
         self.pose[d + hit], self.waypoints[hit], self.target_ids[hit] = poses, wps, new
+        self.plant.place(d + hit, poses)
         goal[hit] = wps
         self.captures += len(hit)
         return old, captor[hit], new
