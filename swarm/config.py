@@ -162,7 +162,7 @@ def scenario_names() -> list[str]:
 def load_scenario(name_or_path: str) -> ScenarioCfg:
     """A shipped scenario by name, or a TOML file by path."""
     path = Path(name_or_path)
-    if not path.suffix and not path.exists():
+    if not path.suffix and not path.is_file():  # a name (a directory of that name is not it)
         path = SCENARIO_DIR / f"{name_or_path}.toml"
         if not path.exists():
             raise ConfigError(f"unknown scenario {name_or_path!r} (known: "

@@ -74,8 +74,9 @@ def test_the_fake_fleet_gives_the_captures_of_the_simulated_plant(runs, tmp_path
     assert _mcap_counts(tmp_path / "x.mcap")[0] == counts
 
 
-def _inject(port: int, stop: threading.Event, sent: Counter[str]) -> None:
-    """Bad samples on swat_1's pose topic, over and over, until `stop`."""
+def _inject(port: int, stop: threading.Event, sent: Counter[str], tokens: set[str]) -> None:
+    """Bad samples on swat_1's pose topic, over and over, until `stop`; the ROS 2
+    liveliness tokens seen on the way (what `ros2 topic list` would read) into `tokens`."""
     from swarm.transport.zenoh import client_session
 
     end = time.monotonic() + 60
@@ -94,6 +95,10 @@ def _inject(port: int, stop: threading.Event, sent: Counter[str]) -> None:
     nan = ros2.encode_pose(ros2.POSE_STAMPED, math.nan, 50.0, 0.0, 10**18)
     try:
         while not stop.is_set():
+            if sent["wrong_hash"] % 25 == 0:  # every half second or so
+                for reply in session.liveliness().get("@ros2_lv/**", timeout=1.0):
+                    if reply.ok is not None:
+                        tokens.add(str(reply.ok.key_expr))
             for name, k, data, a in (("wrong_hash", wrong, good, att),
                                      ("no_attachment", key, good, None),
                                      ("bad_cdr", key, good[:30], att),
@@ -120,8 +125,8 @@ def test_bad_ros_input_is_dropped_and_counted_and_the_episode_goes_on(runs, tmp_
                               "--robots", str(ROBOTS), "--inventory", str(inv)],
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                              start_new_session=True)
-    stop, sent = threading.Event(), Counter()
-    injector = threading.Thread(target=_inject, args=(port, stop, sent), daemon=True)
+    stop, sent, tokens = threading.Event(), Counter(), set()
+    injector = threading.Thread(target=_inject, args=(port, stop, sent, tokens), daemon=True)
     injector.start()
     try:
         run = Up(tmp_path / "ros", "--steps", "60", "--seed", str(SEED), "--pace", "15",
@@ -141,6 +146,14 @@ def test_bad_ros_input_is_dropped_and_counted_and_the_episode_goes_on(runs, tmp_
     for reason in ("wrong_hash", "no_attachment", "bad_cdr", "non_finite"):
         assert sent[reason] > 0 and drops.get(reason, 0) > 0, (reason, drops, sent)
     assert got["plant_late"] == {}
+    # the nodes, publishers and subscriptions as rmw_zenoh announces them
+    kinds = {(t.split("/")[5], t.split("/")[8], t.split("/")[9] if len(t.split("/")) > 9
+              else "") for t in tokens}
+    assert ("NN", "swarm_world_server", "") in kinds and ("NN", "swarm_fake_fleet", "") in kinds
+    assert ("MP", "swarm_world_server", "%ugv0%cmd_vel") in kinds
+    assert ("MS", "swarm_world_server", "%ugv0%odom") in kinds
+    assert ("MP", "swarm_fake_fleet", "%target_11%pose") in kinds
+    assert ("MS", "swarm_fake_fleet", "%swat_1%reset_pose") in kinds
     cfg_want = Up(tmp_path / "sim", "--steps", "60", "--seed", str(SEED))
     runs.append(cfg_want)
     want = cfg_want.finish()

@@ -8,7 +8,7 @@ from swarm.errors import ConfigError
 
 
 def test_shipped_scenarios():
-    assert scenario_names() == ["case1", "case2", "case3", "case4", "default"]
+    assert scenario_names() == ["case1", "case2", "case3", "case4", "default", "lab11"]
     d = load_scenario("default")
     assert (d.swat.count, d.scout.count, d.target.count) == (100, 20, 50)
     assert (d.swat.speed, d.scout.speed, d.target.speed) == (1.0, 6.0, 0.9)
@@ -52,3 +52,11 @@ def test_scaled_keeps_the_mix():
     c = load_scenario("default").scaled(12)
     assert c.swat.count + c.scout.count + c.target.count == 12
     assert c.swat.count > c.target.count > 0 and c.scout.count >= 1
+
+
+def test_a_directory_named_like_a_scenario_does_not_hide_it(tmp_path, monkeypatch):
+    (tmp_path / "lab11").mkdir()  # e.g. a run directory
+    monkeypatch.chdir(tmp_path)
+    lab = load_scenario("lab11")
+    assert (lab.swat.count, lab.scout.count, lab.target.count) == (6, 3, 2)  # the paper's
+    assert (lab.world.size, lab.world.steps) == (10.0, 130)

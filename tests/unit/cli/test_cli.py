@@ -85,7 +85,7 @@ def test_exact_refuses_large(tmp_path, capsys):
 def test_scenarios_lists_all(capsys):
     assert main(["scenarios", "--json"]) == 0
     names = {r["name"] for r in json.loads(capsys.readouterr().out)}
-    assert names == {"default", "case1", "case2", "case3", "case4"}
+    assert names == {"default", "case1", "case2", "case3", "case4", "lab11"}
 
 
 def test_swarm_ups_progress_line_says_step_rate_eta_agents_per_team_and_score():

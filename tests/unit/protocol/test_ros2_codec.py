@@ -141,3 +141,14 @@ def test_robot_topics_default_and_from_the_inventory():
 def test_a_bad_inventory_is_one_clear_error(inv, why):
     with pytest.raises(SwarmError, match=why):
         ros2.ros_robots(ros2.teams_of(1, 0, 0), inv)
+
+
+def test_the_shipped_inventorys_ros2_tables_are_valid():
+    from pathlib import Path
+
+    from swarm.config import load_inventory
+
+    inv = load_inventory(Path(__file__).parents[3] / "deploy" / "inventory.toml")
+    robots = ros2.ros_robots(ros2.teams_of(100, 20, 50), inv)
+    assert len(robots) == 170 and robots[0].pose_type == ros2.ODOMETRY
+    assert robots[0].cmd_topic == "/ugv00/cmd_vel" and robots[1].pose_topic == "/swat_1/pose"
