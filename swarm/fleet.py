@@ -66,12 +66,14 @@ class FakeFleet:
         from swarm.transport.ros2 import RosNode  # (zenoh: not at `swarm --help`)
 
         self.node = RosNode(session, "swarm_fake_fleet", robots[0].domain if robots else 0)
-        self._pose_pub = [self.node.publisher(r.pose_topic, r.pose_type) for r in robots]
+        self._pose_pub = [self.node.publisher(r.pose_topic, r.pose_type, r.domain)
+                          for r in robots]
         for i, r in enumerate(robots):
-            self.node.subscribe(r.cmd_topic, ros2.TWIST, self._on(i, "cmd", ros2.decode_twist))
+            self.node.subscribe(r.cmd_topic, ros2.TWIST, self._on(i, "cmd", ros2.decode_twist),
+                                r.domain)
             self.node.subscribe(r.reset_topic, ros2.POSE_COV_STAMPED,
                                 self._on(i, "reset", lambda b: ros2.decode_pose(
-                                    b, ros2.POSE_COV_STAMPED)))
+                                    b, ros2.POSE_COV_STAMPED)), r.domain)
 
     def _on(self, i: int, kind: str, decode: Callable[[bytes], Any]) -> Any:
         def heard(cdr: bytes, att: ros2.Attachment) -> None:

@@ -71,11 +71,12 @@ class Ros2Plant:
         # again (a dead robot costs one deadline, not one a sub-step)
         self._stale: set[int] = set()
         self.t_ns = 0  # simulated time of the sub-step about to run
-        self._cmd = [self.node.publisher(r.cmd_topic, ros2.TWIST) for r in robots]
-        self._reset = [self.node.publisher(r.reset_topic, ros2.POSE_COV_STAMPED)
+        self._cmd = [self.node.publisher(r.cmd_topic, ros2.TWIST, r.domain) for r in robots]
+        self._reset = [self.node.publisher(r.reset_topic, ros2.POSE_COV_STAMPED, r.domain)
                        for r in robots]
         for r in robots:
-            self.node.subscribe(r.pose_topic, r.pose_type, self._heard(r.robot, r.pose_type))
+            self.node.subscribe(r.pose_topic, r.pose_type, self._heard(r.robot, r.pose_type),
+                                r.domain)
 
     @property
     def drops(self) -> dict[str, int]:

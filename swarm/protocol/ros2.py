@@ -285,7 +285,8 @@ def teams_of(n_swat: int, n_scout: int, n_target: int) -> dict[int, str]:
 def ros_robots(teams: dict[int, str], inventory: dict[str, Any] | None = None) -> list[RosRobot]:
     """Every robot's topics: world id -> team in `teams`, overridden by the inventory's
     `[ros2]` table (`domain`, `pose_type` = "pose" | "odometry") and its
-    `[ros2.robots.<name>]` tables (`pose`, `pose_type`, `cmd_vel`, `reset_pose`)."""
+    `[ros2.robots.<name>]` tables (`pose`, `pose_type`, `cmd_vel`, `reset_pose`,
+    `domain`)."""
     ros = dict((inventory or {}).get("ros2", {}))
     per = dict(ros.pop("robots", {}))
     unknown = set(ros) - {"domain", "pose_type"}
@@ -302,7 +303,7 @@ def ros_robots(teams: dict[int, str], inventory: dict[str, Any] | None = None) -
     for r, team in sorted(teams.items()):
         name = robot_name(team, r)
         own = dict(per.get(name, {}))
-        bad = set(own) - {"pose", "pose_type", "cmd_vel", "reset_pose"}
+        bad = set(own) - {"pose", "pose_type", "cmd_vel", "reset_pose", "domain"}
         if bad:
             raise SwarmError(f"inventory [ros2.robots.{name}]: unknown keys {sorted(bad)}")
         k = own.get("pose_type", kind)
@@ -310,7 +311,8 @@ def ros_robots(teams: dict[int, str], inventory: dict[str, Any] | None = None) -
             raise SwarmError(f"inventory: pose_type must be one of {sorted(POSE_TYPES)}, "
                              f"got {k!r} ({name})")
         default_pose = f"/{name}/" + ("odom" if k == "odometry" else "pose")
-        out.append(RosRobot(r, name, domain, check_topic(own.get("pose", default_pose)),
+        dom = _domain(own["domain"]) if "domain" in own else domain
+        out.append(RosRobot(r, name, dom, check_topic(own.get("pose", default_pose)),
                             POSE_TYPES[k], check_topic(own.get("cmd_vel", f"/{name}/cmd_vel")),
                             check_topic(own.get("reset_pose", f"/{name}/reset_pose"))))
     return out

@@ -20,9 +20,10 @@ from swarm.transport.zenoh import declare_token, publisher
 
 
 class RosPublisher:
-    def __init__(self, node: RosNode, topic: str, msgtype: str, entity: int) -> None:
-        self.key = ros2.topic_key(node.domain, topic, msgtype)
-        token = ros2.endpoint_token(node.domain, node.zid, node.node_id, entity, "MP",
+    def __init__(self, node: RosNode, topic: str, msgtype: str, entity: int,
+                 domain: int) -> None:
+        self.key = ros2.topic_key(domain, topic, msgtype)
+        token = ros2.endpoint_token(domain, node.zid, node.node_id, entity, "MP",
                                     node.namespace, node.name, topic, msgtype)
         self.gid = ros2.gid_of(token)
         self._token = declare_token(node.session, token)
@@ -44,7 +45,9 @@ class RosPublisher:
 
 
 class RosNode:
-    """One ROS 2 node (`name` in `namespace`, ROS domain `domain`) on a Zenoh session."""
+    """One ROS 2 node (`name` in `namespace`, ROS domain `domain`) on a Zenoh session.
+    A publisher or subscription may name another domain (robots of several domains): the
+    node is then announced in that domain too."""
 
     def __init__(self, session: Any, name: str, domain: int = 0, namespace: str = "",
                  node_id: int = 0) -> None:
@@ -54,26 +57,37 @@ class RosNode:
         self.drops = DropCounter()  # what the subscriptions refused, by reason
         self._drop_lock = threading.Lock()  # subscriptions call back on several threads
         self._entities = node_id
-        self._handles: list[Any] = [declare_token(session, ros2.node_token(
-            self.domain, self.zid, node_id, namespace, name))]
+        self._handles: list[Any] = []
+        self._domains: set[int] = set()
+        self._announce(self.domain)
+
+    def _announce(self, domain: int) -> int:
+        if domain not in self._domains:
+            self._domains.add(domain)
+            self._handles.append(declare_token(self.session, ros2.node_token(
+                domain, self.zid, self.node_id, self.namespace, self.name)))
+        return domain
 
     def _entity(self) -> int:
         self._entities += 1
         return self._entities
 
-    def publisher(self, topic: str, msgtype: str) -> RosPublisher:
-        pub = RosPublisher(self, topic, msgtype, self._entity())
+    def publisher(self, topic: str, msgtype: str, domain: int | None = None) -> RosPublisher:
+        dom = self._announce(self.domain if domain is None else int(domain))
+        pub = RosPublisher(self, topic, msgtype, self._entity(), dom)
         self._handles.append(pub)
         return pub
 
     def subscribe(self, topic: str, msgtype: str,
-                  on_sample: Callable[[bytes, ros2.Attachment], None]) -> None:
+                  on_sample: Callable[[bytes, ros2.Attachment], None],
+                  domain: int | None = None) -> None:
         """Call on_sample(cdr, attachment) for each sample of `topic` with the right type
         hash and a well-formed attachment; count the others as drops. on_sample may raise
         RosInputError (bad CDR, NaN): that sample is counted too."""
         want = ros2.type_hash(msgtype)
-        key = ros2.topic_key_any_hash(self.domain, topic, msgtype)
-        token = ros2.endpoint_token(self.domain, self.zid, self.node_id, self._entity(), "MS",
+        dom = self._announce(self.domain if domain is None else int(domain))
+        key = ros2.topic_key_any_hash(dom, topic, msgtype)
+        token = ros2.endpoint_token(dom, self.zid, self.node_id, self._entity(), "MS",
                                     self.namespace, self.name, topic, msgtype)
 
         def heard(sample: Any) -> None:

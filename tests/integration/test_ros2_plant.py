@@ -115,11 +115,11 @@ def _inject(port: int, stop: threading.Event, sent: Counter[str], tokens: set[st
 
 @pytest.mark.timeout(300)
 def test_bad_ros_input_is_dropped_and_counted_and_the_episode_goes_on(runs, tmp_path):
-    """A fleet of its own process, one robot on Odometry and its own topics (the
-    inventory), and a stream of bad samples on another robot's pose topic."""
+    """A fleet of its own process, one robot on Odometry, its own topics and ROS domain
+    (the inventory), and a stream of bad samples on another robot's pose topic."""
     inv = tmp_path / "inventory.toml"
     inv.write_text('[ros2]\ndomain = 0\n[ros2.robots.swat_0]\npose = "/ugv0/odom"\n'
-                   'pose_type = "odometry"\ncmd_vel = "/ugv0/cmd_vel"\n')
+                   'pose_type = "odometry"\ncmd_vel = "/ugv0/cmd_vel"\ndomain = 5\n')
     port = free_port()
     fleet = subprocess.Popen([*SWARM, "fleet", "--fake", "--connect", f"tcp/127.0.0.1:{port}",
                               "--robots", str(ROBOTS), "--inventory", str(inv)],
@@ -151,6 +151,7 @@ def test_bad_ros_input_is_dropped_and_counted_and_the_episode_goes_on(runs, tmp_
               else "") for t in tokens}
     assert ("NN", "swarm_world_server", "") in kinds and ("NN", "swarm_fake_fleet", "") in kinds
     assert ("MP", "swarm_world_server", "%ugv0%cmd_vel") in kinds
+    assert any(t.startswith("@ros2_lv/5/") and "%ugv0%cmd_vel" in t for t in tokens)
     assert ("MS", "swarm_world_server", "%ugv0%odom") in kinds
     assert ("MP", "swarm_fake_fleet", "%target_11%pose") in kinds
     assert ("MS", "swarm_fake_fleet", "%swat_1%reset_pose") in kinds

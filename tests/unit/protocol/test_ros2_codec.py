@@ -122,12 +122,13 @@ def test_robot_topics_default_and_from_the_inventory():
         ("target_3", "/target_3/pose", ros2.POSE_STAMPED, "/target_3/cmd_vel")]
     inv = {"ros2": {"domain": 7, "pose_type": "odometry",
                     "robots": {"swat_1": {"pose": "/ugv1/amcl_pose", "pose_type": "pose",
-                                          "cmd_vel": "/ugv1/cmd_vel"}}}}
+                                          "cmd_vel": "/ugv1/cmd_vel", "domain": 3}}}}
     got = {r.name: r for r in ros2.ros_robots(teams, inv)}
     assert got["swat_0"].pose_topic == "/swat_0/odom" and got["swat_0"].domain == 7
     assert got["swat_0"].pose_type == ros2.ODOMETRY
     assert (got["swat_1"].pose_topic, got["swat_1"].pose_type, got["swat_1"].cmd_topic) == (
         "/ugv1/amcl_pose", ros2.POSE_STAMPED, "/ugv1/cmd_vel")
+    assert got["swat_1"].domain == 3 and got["scout_2"].domain == 7
 
 
 @pytest.mark.parametrize("inv, why", [
