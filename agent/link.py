@@ -40,10 +40,11 @@ def log_to(log_file: str | None) -> None:
         os.close(fd)
 
 
-def messages(inbox: queue.Queue[bytes], timeout: float, drops: DropCounter, robot: int,
+def messages(inbox: queue.Queue[bytes | None], timeout: float, drops: DropCounter, robot: int,
              log: logging.Logger) -> Iterator[Message | None]:
     """The messages the world server sends this robot, decoded (None: one the codec
-    dropped), until none came for `timeout` seconds (then it says so and stops)."""
+    dropped), until none came for `timeout` seconds (then it says so and stops). A None on
+    the queue is a wake-up mark, not a message: skipped."""
     while True:
         try:
             data = inbox.get(timeout=timeout)
@@ -51,4 +52,5 @@ def messages(inbox: queue.Queue[bytes], timeout: float, drops: DropCounter, robo
             log.warning("robot %d: nothing from the world server for %.0f s; leaving",
                         robot, timeout)
             return
-        yield decode(data, drops)
+        if data is not None:
+            yield decode(data, drops)

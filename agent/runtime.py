@@ -42,7 +42,7 @@ from swarm.errors import SwarmError
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.protocol import keys
-from swarm.protocol.codec import DropCounter, encode
+from swarm.protocol.codec import DropCounter, decode, encode
 from swarm.protocol.messages import (
     CoalitionPacket,
     EpisodeEnd,
@@ -65,6 +65,12 @@ from swarm.world.view import DefenderView
 
 log = logging.getLogger("agent")
 PACKET_WAIT = 2.0  # seconds a round waits for an announced neighbour's packet
+RADIO_MARK = None  # on the agent's queue (realtime): the radio has a packet
+# realtime: a round waits for its neighbours' packets of the previous round at most
+# ROUND_WAIT_LATENCIES x the p90 packet latency measured, within [ROUND_WAIT_MIN, the step's
+# ROUND_WAIT_MAX_DT share]; a robot settles after SETTLED_ROUNDS quiet rounds
+ROUND_WAIT_LATENCIES, ROUND_WAIT_MIN, ROUND_WAIT_MAX_DT = 5.0, 0.01, 1.0
+SETTLED_ROUNDS = 2
 
 
 @dataclass
@@ -81,6 +87,10 @@ class AgentStats:
     packets_heard: int = 0
     stale_packets: int = 0  # of a finished round or trigger: arrived too late to be read
     missing_packets: int = 0  # announced by the clock, not heard within PACKET_WAIT
+    # realtime: views skipped because a newer one was already waiting; rounds started on
+    # the wait's timeout rather than on every expected neighbour's packet
+    views_overtaken: int = 0
+    round_timeouts: int = 0
     not_neighbour: int = 0  # heard from a robot the problem's radio graph does not link
     control_drops: int = 0  # control messages that failed to decode
     bad_messages: int = 0  # decoded but not actionable (inconsistent with the run)
@@ -111,6 +121,16 @@ class _Trigger:
     neighbours: frozenset[int]
     by_id: dict[int, int]  # world id -> problem index
     early: list[CoalitionPacket] = field(default_factory=list)  # of a later round
+    # realtime (`Agent._realtime_tick`): rounds run so far, when the last one ran, the
+    # packets heard since, and per neighbour (world id) the newest round it was heard in
+    # and whether that packet was empty (nothing to extend, no new best: settled)
+    round: int = 0
+    round_at: float = 0.0
+    inbox: list[CoalitionPacket] = field(default_factory=list)
+    heard: dict[int, int] = field(default_factory=dict)
+    quiet: dict[int, bool] = field(default_factory=dict)
+    quiet_rounds: int = 0
+    active: bool = True  # rounds running (False: settled, until a neighbour wakes it)
 
 
 class Agent:
@@ -120,7 +140,7 @@ class Agent:
                  timeout: float = 60.0) -> None:
         self.robot, self.run, self.timeout = robot, keys.check_name(run, "run id"), timeout
         self.session = client_session(connect)
-        self._q: queue.Queue[bytes] = queue.Queue()
+        self._q: queue.Queue[bytes | None] = queue.Queue()  # None: a radio packet came
         self.drops = DropCounter()
         self.info = self._world_info()
         self.cfg: ScenarioCfg = scenario_from_json(self.info.config)
@@ -134,9 +154,12 @@ class Agent:
                              f"{_span(self.info.swat_ids)}, SCOUT {_span(self.info.scout_ids)})")
         self.turn = comm.turn_rate
         self.stats = AgentStats(robot, self.team, os.getpid())
+        realtime = self.info.clock == "realtime"
         self.radio = ZenohRadio(self.session, run=run, team=self.team, robot=robot,
                                 position=(0.0, 0.0), radio_range=comm.comm_range,
-                                radio=self.info.radio)
+                                radio=self.info.radio,
+                                notify=(lambda: self._q.put(RADIO_MARK)) if realtime else None)
+        self._ahead: list[CoalitionPacket] = []  # realtime: of a trigger not seen yet
         self._subs = [self.session.declare_subscriber(k, self._arrive)
                       for k in (keys.team_view(run, self.team), keys.round_go(run, self.team),
                                 keys.episode_end(run))]
@@ -160,6 +183,8 @@ class Agent:
     # ------------------------------------------------------------------ main loop
     def run_forever(self) -> str:
         """Follow the episode until the world server ends it; the reason it ended."""
+        if self.info.clock == "realtime":
+            return self._run_realtime()
         for msg in messages(self._q, self.timeout, self.drops, self.robot, log):
             if msg is None:
                 self.stats.control_drops += 1
@@ -191,7 +216,9 @@ class Agent:
             problem = problem_from_view(view, self.cfg, previous=tasks_of(msg),
                                         skeleton=msg.trigger < 0)
         # nothing above changed our state: a view we cannot use leaves us as we were
-        self.msg, self.view, self.problem, self.trigger = msg, view, problem, None
+        self.msg, self.view, self.problem = msg, view, problem
+        if self.info.clock == "lockstep" or problem is None:
+            self.trigger = None  # (realtime: a trigger's rounds go on over the steps)
         self._goes = [g for g in self._goes if g.step >= msg.step]
         self.stats.steps += 1
         self.stats.cpu_view_s += time.thread_time() - c0
@@ -199,12 +226,14 @@ class Agent:
             return
         index = msg.ids.index(self.robot)
         self.radio.move(msg.pose[index][:2])
-        if msg.trigger < 0:
+        if self.info.clock == "realtime":
+            if msg.trigger >= 0:
+                self._start_trigger()
+            self._command(self._executed())
+        elif msg.trigger < 0:
             self._command(problem.initial)
-        elif self.info.clock == "lockstep":
-            self._start_trigger()
         else:
-            self._realtime_trigger()
+            self._start_trigger()
         self.stats.step_wall_s += time.perf_counter() - t0
 
     def _check_view(self, msg: TeamView) -> None:
@@ -356,33 +385,164 @@ class Agent:
         self._command(assign)
 
     # ------------------------------------------------------------------ realtime rounds
-    def _realtime_trigger(self) -> None:
-        """Rounds paced by this robot's wall clock; motion from its own best (there is no
-        clock to tell it what the others executed)."""
-        self._start_trigger()
+    def _run_realtime(self) -> str:
+        """The realtime loop: views and radio packets as they come; a trigger's rounds run
+        when they are due (`_realtime_tick`), over as many steps as they take.
+
+        The robot is anytime: at every view it commands the best it has (the previous
+        assignment at a trigger's first step), and again within the step whenever a round
+        changes its task. Rounds are complete where the radio allows: round r runs once
+        every neighbour still working has been heard in round r - 1, or when the wait
+        (a few times the measured packet latency) runs out; a robot whose neighbourhood has
+        settled stops until a neighbour has news. A view overtaken by a newer one waiting
+        behind it is skipped, so a slow robot catches up instead of falling behind."""
+        last = time.monotonic()
+        while True:
+            tr = self.trigger
+            wait = self.timeout if tr is None or not tr.active else self._round_due_in(tr)
+            try:
+                items = [self._q.get(timeout=max(wait, 0.0))]
+            except queue.Empty:
+                items = []
+            while True:
+                try:
+                    items.append(self._q.get_nowait())
+                except queue.Empty:
+                    break
+            view: TeamView | None = None
+            for data in items:
+                if data is RADIO_MARK:
+                    continue
+                last = time.monotonic()
+                msg = decode(data, self.drops)
+                if msg is None:
+                    self.stats.control_drops += 1
+                elif isinstance(msg, EpisodeEnd):
+                    return msg.reason
+                elif isinstance(msg, TeamView):
+                    if view is not None:
+                        self.stats.views_overtaken += 1
+                    view = msg if view is None or msg.step >= view.step else view
+            if view is not None:
+                try:
+                    self._on_view(view)
+                except (SwarmError, ValueError, IndexError, KeyError) as e:
+                    self.stats.bad_messages += 1
+                    log.warning("robot %d: dropped a view it cannot act on: %s", self.robot, e)
+            elif not items and tr is None and time.monotonic() - last >= self.timeout:
+                log.warning("robot %d: nothing from the world server for %.0f s; leaving",
+                            self.robot, self.timeout)
+                return "timeout"
+            if self.trigger is not None:
+                self._realtime_tick(self.trigger)
+
+    def _round_wait(self) -> float:
+        """How long a round waits for its neighbours: ROUND_WAIT_LATENCIES x the p90 of the
+        last packet latencies, within [ROUND_WAIT_MIN, ROUND_WAIT_MAX_DT x dt]."""
+        lat = self.radio.latencies
+        n = len(lat)
+        p90 = 0.0
+        if n:
+            recent = sorted(list(lat)[-200:] if n > 200 else lat)
+            p90 = recent[int(0.9 * (len(recent) - 1))]
+        return min(max(ROUND_WAIT_LATENCIES * p90, ROUND_WAIT_MIN),
+                   ROUND_WAIT_MAX_DT * self.cfg.world.dt)
+
+    def _round_due_in(self, tr: _Trigger) -> float:
+        """Seconds until the next round is due at the latest (its wait runs out)."""
+        if tr.round == 0:
+            return 0.0
+        return tr.round_at + self._round_wait() - time.monotonic()
+
+    def _ready(self, tr: _Trigger) -> bool:
+        """Round tr.round + 1 may run: every radio neighbour that was still working when
+        last heard has been heard in round tr.round (the first round needs nobody)."""
+        if tr.round == 0:
+            return True
+        by_index = [r.id for r in tr.problem.robots]
+        for j in tr.neighbours:
+            n = by_index[j]
+            if not tr.quiet.get(n, False) and tr.heard.get(n, 0) < tr.round:
+                return False
+        return True
+
+    def _realtime_tick(self, tr: _Trigger) -> None:
+        """Take the radio's packets for this trigger; run the next round if it is due."""
+        c0 = time.thread_time()
+        got = tr.early + self._ahead + self._packets()
+        tr.early, self._ahead = [], []
+        woke = False
+        for p in got:
+            if (p.step, p.trigger) == (tr.view.step, tr.view.trigger):
+                tr.inbox.append(p)
+                tr.heard[p.sender] = max(tr.heard.get(p.sender, 0), p.round)
+                empty = _empty(p)
+                tr.quiet[p.sender] = empty
+                woke = woke or not empty
+            elif p.step > tr.view.step:
+                self._ahead.append(p)  # a neighbour already at a trigger we have not seen
+            else:
+                self.stats.stale_packets += 1
+        self.stats.cpu_receive_s += time.thread_time() - c0
+        if not tr.active:
+            if not woke:
+                tr.inbox = []  # heartbeats of settled neighbours: nothing to do
+                return
+            tr.active, tr.quiet_rounds = True, 0
+        if tr.round >= self.cfg.coordination.rounds:
+            tr.active = False
+            return
+        if not self._ready(tr):
+            if time.monotonic() < tr.round_at + self._round_wait():
+                return
+            self.stats.round_timeouts += 1
+        inbox = self._envelopes(tr, tr.inbox)
+        news = any(not _empty(p) for p in tr.inbox)
+        tr.inbox = []
+        c1 = time.thread_time()
+        before = tr.robot.own_task
+        pkt = tr.robot.step(inbox)
+        c2 = time.thread_time()
+        self.stats.cpu_coalition_s += c2 - c1
+        tr.round += 1
+        tr.round_at = time.monotonic()
+        self.stats.rounds += 1
+        if pkt is None and isinstance(tr.robot, KsCoalRobot):
+            # a heartbeat: our neighbours learn that our round is done and we have nothing
+            pkt = KsPacket(tr.robot.key, tr.robot.best_u, None, ())
+        if pkt is not None:
+            sent = self.radio.counters.packets
+            self.radio.broadcast(*_wire(pkt, tr.view.step, tr.view.trigger, tr.round))
+            self.stats.packets_sent += self.radio.counters.packets - sent
+        self.stats.cpu_send_s += time.thread_time() - c2
+        tr.quiet_rounds = tr.quiet_rounds + 1 if tr.robot.idle and not news else 0
+        if tr.quiet_rounds >= SETTLED_ROUNDS or isinstance(tr.robot, PlanRobot):
+            tr.active = False
+        if tr.robot.own_task != before:
+            self._command(self._executed())  # within the step: the world takes the newest
+
+    def _executed(self) -> np.ndarray:
+        """What to execute now, over the current problem: the trigger's best, task by task
+        id (a robot or task the step's problem no longer has keeps the previous one)."""
+        p = self.problem
         tr = self.trigger
-        assert tr is not None and self.msg is not None
-        rounds = self.cfg.coordination.rounds
-        period = min(0.05, 0.5 * self.cfg.world.dt / max(rounds, 1))
-        # robots' ticks are phase-offset within the period, so that 170 radios do not all
-        # send at once (docs/runtime.md: p99 latency 23 ms offset, 76 ms together)
-        phase = (self.robot * 0.6180339887498949) % 1.0
-        start = time.monotonic()
-        for r in range(1, rounds + 1):
-            time.sleep(max(0.0, start + (r - 1 + phase) * period - time.monotonic()))
-            got = tr.early + self._packets()
-            tr.early = [p for p in got if p.step == tr.view.step and p.round >= r]
-            now = [p for p in got if p.step == tr.view.step and p.trigger == tr.view.trigger
-                   and p.round < r]
-            self.stats.stale_packets += len(got) - len(now) - len(tr.early)
-            pkt = tr.robot.step(self._envelopes(tr, now))
-            if pkt is not None:
-                sent = self.radio.counters.packets
-                self.radio.broadcast(*_wire(pkt, tr.view.step, tr.view.trigger, r))
-                self.stats.packets_sent += self.radio.counters.packets - sent
-            self.stats.rounds += 1
-        self.trigger = None
-        self._command(tr.robot.best)
+        assert p is not None
+        if tr is None:
+            return p.initial
+        best = tr.robot.best
+        if tr.problem is p:
+            return best
+        tasks_now = {t.id: j for j, t in enumerate(p.tasks)}
+        out = p.initial.copy()
+        for i, r in enumerate(p.robots):
+            k = tr.by_id.get(r.id)
+            if k is None:
+                continue
+            j = int(best[k])
+            jj = IDLE if j == IDLE else tasks_now.get(tr.problem.tasks[j].id)
+            if jj is not None and (jj == IDLE or p.capable[i, jj]):
+                out[i] = jj
+        return out
 
     # ------------------------------------------------------------------ motion
     def _command(self, assign: np.ndarray) -> None:
@@ -425,6 +585,11 @@ def _wire(pkt: KsPacket | GnePacket | FmsPacket, step: int, trigger: int,
         return fast_max_sum.to_wire(pkt, step=step, trigger=trigger,
                                     round=rnd), len(pkt.messages)
     return CoalitionPacket.from_ks(pkt, step=step, trigger=trigger, round=rnd), pkt.messages
+
+
+def _empty(p: RadioPacket) -> bool:
+    """A packet that says only "my round is done": no chain, no best (a KS heartbeat)."""
+    return isinstance(p, CoalitionPacket) and not p.chains and p.best is None
 
 
 def _span(ids: tuple[int, ...]) -> str:

@@ -68,7 +68,7 @@ class TargetAgent:
         self.robot, self.run, self.timeout = robot, keys.check_name(run, "run id"), timeout
         self.session = client_session(connect)
         self.drops = DropCounter()
-        self._q: queue.Queue[bytes] = queue.Queue()
+        self._q: queue.Queue[bytes | None] = queue.Queue()
         self.info = world_info(self.session, self.run, timeout, self.drops)
         if robot not in self.info.target_ids:
             self.session.close()

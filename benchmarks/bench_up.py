@@ -1,4 +1,4 @@
-"""`swarm up --robots 170 --steps 50 --clock lockstep` on this machine, measured.
+"""`swarm up --robots 170 --steps 50 --clock lockstep` (or realtime) on this machine, measured.
 
 Prints and writes (docs/results/bench_up.json): time until every agent is live, total
 proportional (PSS) and resident (RSS) memory of every process of the run, sampled once a
@@ -6,7 +6,14 @@ second (peak), packet latency p50/p99 (radio arrival minus the sender's send tim
 agents' own records), simulated steps per wall second, dropped and late packets, and the
 agents' CPU time. The run is its own process group, killed at the end.
 
-    python benchmarks/bench_up.py [--robots 170] [--steps 50] [-o docs/results/bench_up.json]
+    python benchmarks/bench_up.py [--robots 170] [--steps 50] [--seed 0]
+        [--clock lockstep|realtime] [-o FILE]
+
+With `--clock realtime` it also reports the agents' rounds per trigger, the rounds started on
+their wait's timeout, the views skipped as overtaken, and the accumulated utility against
+the lockstep run's with the same seed and steps (computed in-process by `swarm sim`'s
+loop, which the lockstep run equals: tests/integration/test_swarm_up.py); the default
+output is then docs/results/bench_up_realtime.json.
 """
 from __future__ import annotations
 
@@ -70,11 +77,17 @@ def main() -> int:
     ap.add_argument("--robots", type=int, default=170)
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--algo", default="ks2")
-    ap.add_argument("-o", "--output", default="docs/results/bench_up.json")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    ap.add_argument("-o", "--output", default=None)
     args = ap.parse_args()
+    if args.output is None:
+        args.output = "docs/results/bench_up" + \
+            ("_realtime" if args.clock == "realtime" else "") + ".json"
     run_dir = Path(tempfile.mkdtemp(prefix="bench-up-"))
     argv = [sys.executable, "-m", "swarm.cli", "up", "--robots", str(args.robots), "--steps",
-            str(args.steps), "--clock", "lockstep", "--viewer", "none", "--algo", args.algo,
+            str(args.steps), "--clock", args.clock, "--seed", str(args.seed), "--viewer",
+            "none", "--algo", args.algo,
             "--port", str(_free_port()), "--run-dir", str(run_dir), "--json"]
     t0 = time.monotonic()
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -130,7 +143,21 @@ def main() -> int:
                                  for k in ("main", "view", "receive", "coalition", "send")},
         "total_wall_s": wall,
         "score": ep["score"], "utility": ep["utility"], "run_dir": str(run_dir),
+        "clock": args.clock, "seed": args.seed,
+        "agent_rounds": sum(a["rounds"] for a in agents),
+        "agent_triggers": sum(a["triggers"] for a in agents),
+        "round_timeouts": sum(a.get("round_timeouts", 0) for a in agents),
+        "views_overtaken": sum(a.get("views_overtaken", 0) for a in agents),
     }
+    if args.clock == "realtime":
+        from swarm.config import load_scenario
+        from swarm.episode import run_episode
+
+        cfg = load_scenario("default").scaled(args.robots)
+        want = run_episode(cfg, args.algo, args.seed, steps=args.steps)
+        result["lockstep_utility"] = want.utility
+        result["lockstep_captures"] = want.captures
+        result["utility_vs_lockstep"] = ep["utility"] / want.utility if want.utility else None
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     Path(args.output).write_text(json.dumps(result, indent=1) + "\n")
     gib = 1024 ** 3
@@ -145,6 +172,14 @@ def main() -> int:
           f"{result['agent_cpu_s']:.0f} s, main thread by phase "
           f"{ {k: round(v, 1) for k, v in result['agent_cpu_by_phase_s'].items()} }; "
           f"wrote {args.output}")
+    if args.clock == "realtime":
+        per = result["agent_rounds"] / max(result["agent_triggers"], 1)
+        print(f"realtime, seed {args.seed}, {args.steps} steps: utility {ep['utility']:.2f} "
+              f"(captures {ep['captures']}) against lockstep {result['lockstep_utility']:.2f} "
+              f"(captures {result['lockstep_captures']}): "
+              f"{100 * (result['utility_vs_lockstep'] or 0):.0f}%; {per:.1f} rounds per "
+              f"agent and trigger, {result['round_timeouts']} rounds on timeout, "
+              f"{result['views_overtaken']} views overtaken")
     return 0
 
 

@@ -44,6 +44,8 @@ class _Clock:
     def begin(self, step: int, view: DefenderView, problem: CoalitionProblem, trigger: int,
               previous: dict[int, int]) -> None:
         self.server.publish_view(view, trigger, previous)
+        if self.server.clock == "realtime":
+            self.server.senses_early()
 
     def end(self, step: int, episode: Episode) -> None:
         self.server.publish_state(step, episode.tasks_by_id)

@@ -132,6 +132,8 @@ class WorldServer:
         self.target_robots = [d + k for k in range(self.world.n_target)] \
             if targets == "agents" else []
         self.targets_live: set[int] = set()
+        self._target_cmds: dict[int, TargetCommand] = {}  # robot -> its newest answer
+        self._sensed_at = -1  # realtime: the step whose senses went out with its view
         # lockstep: (step, trigger, problem, executed assignment) of the last trigger whose
         # rounds converged
         self.last_converged: tuple[int, int, CoalitionProblem, np.ndarray] | None = None
@@ -210,6 +212,8 @@ class WorldServer:
             self._alive(*data)
             return "alive"
         msg = decode(data, self.drops)
+        if isinstance(msg, TargetCommand):  # kept, whoever was waiting for something else
+            self._target_cmds[msg.robot] = msg
         return msg if msg is not None else "drop"
 
     def _alive(self, key: str, alive: bool) -> None:
@@ -337,12 +341,10 @@ class WorldServer:
                 got[r] = m
         return got
 
-    def _target_policy(self, swats: tg.Swats) -> tuple[np.ndarray, np.ndarray]:
-        """The TARGET robots' decisions of this step (`World.target_policy`): each live one
-        is sent what it senses and answers its steering point and waypoint; one that is
-        gone or late holds where it is (its waypoint kept)."""
+    def publish_senses(self, swats: tg.Swats) -> None:
+        """Send each live TARGET robot what it senses now (SWATs as `swats` give them)."""
         w, d = self.world, self.world.n_defenders
-        step, size = w.step_count, self.cfg.world.size
+        step = w.step_count
         pose = w.pose[d:]
         sensing, threat, close = target_ranges(self.cfg)
         shares = tg.senses(pose[:, :2], swats, w.pool.pos, sensing, threat, close)
@@ -354,10 +356,38 @@ class WorldServer:
                     as_points(w.waypoints[k:k + 1])[0], as_points(w.pool.pos[ri]),
                     as_poses(np.column_stack([swats.xy[si], swats.heading[si]])),
                     tuple(float(v) for v in swats.speed[si]))))
-        wait = self.deadline if self.clock == "lockstep" else min(self.deadline,
-                                                                  0.5 * self.cfg.world.dt)
-        got = self.wait_for(set(self.target_robots), lambda m: _target_command_of(m, step),
-                            "TARGET command", self.targets_live, wait)
+        self._sensed_at = step
+
+    def senses_early(self) -> None:
+        """Realtime: the TARGETs' senses go out with the step's view (SWAT speeds of the
+        last commands), so that they answer within the step's period, beside the
+        defenders, instead of after it."""
+        if self.target_robots:
+            w = self.world
+            s = w.n_swat
+            self.publish_senses(tg.Swats(w.pose[:s, :2], w.pose[:s, 2], w.last_cmd[:s, 0]))
+
+    def _target_policy(self, swats: tg.Swats) -> tuple[np.ndarray, np.ndarray]:
+        """The TARGET robots' decisions of this step (`World.target_policy`): each live one
+        is sent what it senses and answers its steering point and waypoint; one that is
+        gone or late holds where it is (its waypoint kept). Lockstep waits for every live
+        one; realtime sent the senses with the view (`senses_early`) and takes the answers
+        that came within the step."""
+        w, d = self.world, self.world.n_defenders
+        step, size = w.step_count, self.cfg.world.size
+        pose = w.pose[d:]
+        if self._sensed_at == step and self.clock == "realtime":
+            while self._pump(0.0) is not None:  # what is already here
+                pass
+            got = {r: m for r, m in self._target_cmds.items() if m.step == step}
+            late = [r for r in self.targets_live if r not in got]
+            for r in late:
+                self.stats.late[r] = self.stats.late.get(r, 0) + 1
+        else:
+            self.publish_senses(swats)
+            got = self.wait_for(set(self.target_robots),
+                                lambda m: _target_command_of(m, step), "TARGET command",
+                                self.targets_live)
         goal, waypoints = pose[:, :2].copy(), w.waypoints.copy()
         for k, robot in enumerate(self.target_robots):
             if robot in got:

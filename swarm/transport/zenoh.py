@@ -193,11 +193,14 @@ class ZenohRadio:
     `TeamCfg.comm_range`) means team-wide
     (publish on cell (0, 0), hear the whole team). `radio="real"` keeps the cell keys for
     publishing but hears the whole team with no range check: the physical network decides.
-    The radio owns `session` only if it opened it (`ZenohRadio.connect`)."""
+    The radio owns `session` only if it opened it (`ZenohRadio.connect`). `notify`, if
+    given, is called on zenoh's thread after each arriving sample is queued (keep it short:
+    the realtime agent puts a wake-up mark on its own queue)."""
 
     def __init__(self, session: zenoh.Session, *, run: str, team: str, robot: int,
                  position: Iterable[float], radio_range: float | None = None,
-                 radio: str = "sim", buffer: int = 4096, owns_session: bool = False) -> None:
+                 radio: str = "sim", buffer: int = 4096, owns_session: bool = False,
+                 notify: Callable[[], None] | None = None) -> None:
         if radio not in RADIOS:
             raise ValueError(f"radio must be one of {RADIOS}, got {radio!r}")
         self.session, self._owns = session, owns_session
@@ -210,6 +213,7 @@ class ZenohRadio:
         self._subs: dict[str, Any] = {}
         self._inq: deque[tuple[float, bytes]] = deque()
         self._data = threading.Event()  # set when a sample arrives
+        self._notify = notify  # also called then (an agent's loop wakes on it)
         self._latencies: deque[float] = deque(maxlen=100_000)  # seconds, newest kept
         self._recipients = 1  # neighbours a broadcast is counted for (`reach`)
         self._pub: Any = None
@@ -290,6 +294,8 @@ class ZenohRadio:
             self.counters.dropped += 1
         self._inq.append((time.time(), sample.payload.to_bytes()))
         self._data.set()
+        if self._notify is not None:
+            self._notify()
 
     def wait(self, timeout: float) -> bool:
         """Block until a sample may have arrived since the last `receive` (or timeout)."""

@@ -260,14 +260,24 @@ def test_a_killed_agent_is_noticed_and_the_episode_goes_on(up, tmp_path):
 
 @pytest.mark.timeout(300)
 def test_realtime_clock_runs_on_the_wall_clock(up, tmp_path):
-    run = Up(tmp_path, "--steps", "4", "--clock", "realtime")
+    """The world steps on the wall clock; the agents coordinate on their own (rounds with
+    packets heard, more than one round a trigger) and every command is taken."""
+    run = Up(tmp_path, "--steps", "6", "--clock", "realtime")
     up.append(run)
     t0 = time.monotonic()
     got = run.finish()
     _assert_nothing_left(run)
-    assert got["clock"] == "realtime" and len(got["episode"]["score_trace"]) == 4
-    assert got["episode"]["wall_s"] >= 4 * 0.9  # dt = 1 s per step
-    assert time.monotonic() - t0 >= 4
+    assert got["clock"] == "realtime" and len(got["episode"]["score_trace"]) == 6
+    assert got["episode"]["wall_s"] >= 6 * 0.9  # dt = 1 s per step
+    assert time.monotonic() - t0 >= 6
+    stats = [json.loads(p.read_text()) for p in (run.dir / "stats").glob("agent-*.json")]
+    assert len(stats) == AGENTS
+    triggers = sum(a["triggers"] for a in stats)
+    assert triggers >= 2 * AGENTS  # steps 0 and 5
+    assert sum(a["rounds"] for a in stats) > triggers
+    assert sum(a["packets_heard"] for a in stats) > 0
+    # every defender's command came within its step
+    assert not set(got["server"]["late"]) & {str(r) for r in range(AGENTS)}
 
 
 @pytest.mark.timeout(300)
