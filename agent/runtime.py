@@ -19,6 +19,7 @@ packets are dropped and counted by the codec and the radio, never raised.
 """
 from __future__ import annotations
 
+import itertools
 import json
 import logging
 import math
@@ -160,6 +161,7 @@ class Agent:
                                 radio=self.info.radio,
                                 notify=(lambda: self._q.put(RADIO_MARK)) if realtime else None)
         self._ahead: list[CoalitionPacket] = []  # realtime: of a trigger not seen yet
+        self._wait = ROUND_WAIT_MIN  # realtime: how long the next round waits at most
         self._subs = [self.session.declare_subscriber(k, self._arrive)
                       for k in (keys.team_view(run, self.team), keys.round_go(run, self.team),
                                 keys.episode_end(run))]
@@ -429,7 +431,7 @@ class Agent:
                 except (SwarmError, ValueError, IndexError, KeyError) as e:
                     self.stats.bad_messages += 1
                     log.warning("robot %d: dropped a view it cannot act on: %s", self.robot, e)
-            elif not items and tr is None and time.monotonic() - last >= self.timeout:
+            elif time.monotonic() - last >= self.timeout:  # (radio chatter does not count)
                 log.warning("robot %d: nothing from the world server for %.0f s; leaving",
                             self.robot, self.timeout)
                 return "timeout"
@@ -438,13 +440,10 @@ class Agent:
 
     def _round_wait(self) -> float:
         """How long a round waits for its neighbours: ROUND_WAIT_LATENCIES x the p90 of the
-        last packet latencies, within [ROUND_WAIT_MIN, ROUND_WAIT_MAX_DT x dt]."""
-        lat = self.radio.latencies
-        n = len(lat)
-        p90 = 0.0
-        if n:
-            recent = sorted(list(lat)[-200:] if n > 200 else lat)
-            p90 = recent[int(0.9 * (len(recent) - 1))]
+        last 200 packet latencies, within [ROUND_WAIT_MIN, ROUND_WAIT_MAX_DT x dt]
+        (computed once a round: `_realtime_tick` keeps it in `self._wait`)."""
+        recent = sorted(itertools.islice(reversed(self.radio.latencies), 200))
+        p90 = recent[int(0.9 * (len(recent) - 1))] if recent else 0.0
         return min(max(ROUND_WAIT_LATENCIES * p90, ROUND_WAIT_MIN),
                    ROUND_WAIT_MAX_DT * self.cfg.world.dt)
 
@@ -452,7 +451,7 @@ class Agent:
         """Seconds until the next round is due at the latest (its wait runs out)."""
         if tr.round == 0:
             return 0.0
-        return tr.round_at + self._round_wait() - time.monotonic()
+        return tr.round_at + self._wait - time.monotonic()
 
     def _ready(self, tr: _Trigger) -> bool:
         """Round tr.round + 1 may run: every radio neighbour that was still working when
@@ -493,7 +492,7 @@ class Agent:
             tr.active = False
             return
         if not self._ready(tr):
-            if time.monotonic() < tr.round_at + self._round_wait():
+            if time.monotonic() < tr.round_at + self._wait:
                 return
             self.stats.round_timeouts += 1
         inbox = self._envelopes(tr, tr.inbox)
@@ -506,6 +505,7 @@ class Agent:
         self.stats.cpu_coalition_s += c2 - c1
         tr.round += 1
         tr.round_at = time.monotonic()
+        self._wait = self._round_wait()
         self.stats.rounds += 1
         if pkt is None and isinstance(tr.robot, KsCoalRobot):
             # a heartbeat: our neighbours learn that our round is done and we have nothing

@@ -7,7 +7,7 @@ import sys
 
 from swarm.config import load_inventory, load_scenario
 from swarm.errors import SwarmError
-from swarm.protocol.messages import CLOCKS, RADIOS
+from swarm.protocol.messages import CLOCKS, PLANTS, RADIOS
 
 
 def parser() -> argparse.ArgumentParser:
@@ -36,7 +36,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--pace", type=float, default=0.0,
                    help="lockstep: at most this many steps per wall second (0: as fast as the "
                         "agents answer); the episode is the same, only slower")
-    p.add_argument("--plant", choices=("sim", "ros2"), default="sim",
+    p.add_argument("--plant", choices=PLANTS, default="sim",
                    help="who moves the bodies: this simulation (sim), or robots over ROS 2 "
                         "(ros2: Twist out on each robot's cmd_vel, poses in; docs/hardware.md)")
     p.add_argument("--inventory", default=None,

@@ -62,7 +62,8 @@ class Ros2Plant:
         n = len(robots)
         self._cv = threading.Condition()
         self._pose = np.full((n, 3), np.nan)  # newest reported pose per robot
-        self._stamp = np.full(n, -1, dtype=np.int64)  # its stamp, ns
+        # its stamp: ns of simulated time (lockstep), its arrival number (realtime)
+        self._stamp = np.full(n, -1, dtype=np.int64)
         self._taken = np.full(n, -1, dtype=np.int64)  # stamp of the pose last used
         # robot -> (the pose it was placed at, the placement's stamp)
         self._transit: dict[int, tuple[np.ndarray, int]] = {}
@@ -71,6 +72,7 @@ class Ros2Plant:
         # again (a dead robot costs one deadline, not one a sub-step)
         self._stale: set[int] = set()
         self.t_ns = 0  # simulated time of the sub-step about to run
+        self._arrivals = 0  # realtime: poses heard, the order that stands for stamps
         self._cmd = [self.node.publisher(r.cmd_topic, ros2.TWIST, r.domain) for r in robots]
         self._reset = [self.node.publisher(r.reset_topic, ros2.POSE_COV_STAMPED, r.domain)
                        for r in robots]
@@ -86,7 +88,11 @@ class Ros2Plant:
         def heard(cdr: bytes, att: ros2.Attachment) -> None:
             stamp, x, y, yaw = ros2.decode_pose(cdr, msgtype)  # RosInputError: counted
             with self._cv:
-                if stamp < self._stamp[robot]:
+                if not self.lockstep:
+                    # a robot's clock may step back (NTP): order of arrival, not stamps
+                    self._arrivals += 1
+                    stamp = self._arrivals
+                elif stamp < self._stamp[robot]:
                     self.node.drop("old_pose")
                     return
                 self._pose[robot] = (x, y, yaw)

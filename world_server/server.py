@@ -47,6 +47,7 @@ from swarm.protocol.codec import DropCounter, decode, encode
 from swarm.protocol.messages import (
     CLOCKS,
     DEFENDER_TEAMS,
+    PLANTS,
     RADIOS,
     TARGET_TEAM,
     EpisodeEnd,
@@ -70,7 +71,6 @@ from world_server.plant import Ros2Plant
 
 log = logging.getLogger("world_server")
 TARGET_MODES = ("world", "agents")  # who decides the TARGETs: the world, or their processes
-PLANTS = ("sim", "ros2")  # who moves the bodies: this simulation, or robots over ROS 2
 
 
 @dataclass

@@ -36,7 +36,7 @@ from swarm.config import load_scenario
 from swarm.episode import EpisodeResult
 from swarm.errors import SwarmError
 from swarm.launch import call, call_in_netns, call_with_env
-from swarm.protocol.messages import CLOCKS, RADIOS
+from swarm.protocol.messages import CLOCKS, PLANTS, RADIOS
 from swarm.viz import cli as viz_cli
 from swarm.viz.cli import VIEWERS
 
@@ -44,7 +44,6 @@ AGENT = "agent.runtime"  # the agent program, started by name (`swarm.launch.cal
 TARGET_AGENT = "agent.target"  # a TARGET robot's program
 
 DEFAULT_ROBOTS = 170
-PLANTS = ("sim", "ros2")
 PACE_HELP = ("lockstep: at most this many steps per wall second (0: as fast as the agents "
              "answer); the episode is the same, only slower")
 

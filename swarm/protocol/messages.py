@@ -23,6 +23,7 @@ Pose = tuple[float, float, float]  # (x, y, heading), metres and radians
 
 CLOCKS = ("lockstep", "realtime")
 RADIOS = ("sim", "real")
+PLANTS = ("sim", "ros2")  # who moves the bodies: the simulation, or robots over ROS 2
 DEFENDER_TEAMS = ("swat", "scout")  # the teams of agents; each has its own keys
 
 

@@ -241,7 +241,7 @@ class ZenohRadio:
         return self._header.robot
 
     @property
-    def latencies(self) -> Collection[float]:
+    def latencies(self) -> Sequence[float]:
         return self._latencies
 
     @property
