@@ -412,6 +412,7 @@ class Agent:
                 except queue.Empty:
                     break
             view: TeamView | None = None
+            trigger_view: TeamView | None = None  # the newest trigger view among them
             for data in items:
                 if data is RADIO_MARK:
                     continue
@@ -425,13 +426,21 @@ class Agent:
                     if view is not None:
                         self.stats.views_overtaken += 1
                     view = msg if view is None or msg.step >= view.step else view
-            if view is not None:
+                    if msg.trigger >= 0 and (trigger_view is None
+                                             or msg.step >= trigger_view.step):
+                        trigger_view = msg
+            # an overtaken trigger is still started (its rounds go on over the steps)
+            todo = [] if view is None else [view]
+            if trigger_view is not None and trigger_view is not view:
+                todo.insert(0, trigger_view)
+            for v in todo:
                 try:
-                    self._on_view(view)
+                    self._on_view(v)
                 except (SwarmError, ValueError, IndexError, KeyError) as e:
                     self.stats.bad_messages += 1
                     log.warning("robot %d: dropped a view it cannot act on: %s", self.robot, e)
-            elif time.monotonic() - last >= self.timeout:  # (radio chatter does not count)
+            # nothing from the world server for `timeout` (radio chatter does not count)
+            if view is None and time.monotonic() - last >= self.timeout:
                 log.warning("robot %d: nothing from the world server for %.0f s; leaving",
                             self.robot, self.timeout)
                 return "timeout"
@@ -478,7 +487,7 @@ class Agent:
                 empty = _empty(p)
                 tr.quiet[p.sender] = empty
                 woke = woke or not empty
-            elif p.step > tr.view.step:
+            elif self.msg is not None and p.step > self.msg.step:
                 self._ahead.append(p)  # a neighbour already at a trigger we have not seen
             else:
                 self.stats.stale_packets += 1

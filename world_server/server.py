@@ -134,6 +134,7 @@ class WorldServer:
         self.targets_live: set[int] = set()
         self._target_cmds: dict[int, TargetCommand] = {}  # robot -> its newest answer
         self._sensed_at = -1  # realtime: the step whose senses went out with its view
+        self._sensed_waypoints = np.empty((0, 2))  # the waypoints those senses carried
         # lockstep: (step, trigger, problem, executed assignment) of the last trigger whose
         # rounds converged
         self.last_converged: tuple[int, int, CoalitionProblem, np.ndarray] | None = None
@@ -357,6 +358,7 @@ class WorldServer:
                     as_poses(np.column_stack([swats.xy[si], swats.heading[si]])),
                     tuple(float(v) for v in swats.speed[si]))))
         self._sensed_at = step
+        self._sensed_waypoints = w.waypoints.copy()
 
     def senses_early(self) -> None:
         """Realtime: the TARGETs' senses go out with the step's view (SWAT speeds of the
@@ -389,8 +391,14 @@ class WorldServer:
                                 lambda m: _target_command_of(m, step), "TARGET command",
                                 self.targets_live)
         goal, waypoints = pose[:, :2].copy(), w.waypoints.copy()
+        # realtime: a waypoint the world redrew after the senses went out (the target had
+        # reached it) stands, and the target heads for it; its answer was about the old one
+        redrawn = (w.waypoints != self._sensed_waypoints).any(axis=1) \
+            if self.clock == "realtime" else np.zeros(len(waypoints), dtype=bool)
         for k, robot in enumerate(self.target_robots):
-            if robot in got:
+            if redrawn[k]:
+                goal[k] = w.waypoints[k]
+            elif robot in got:
                 goal[k] = got[robot].goal
                 waypoints[k] = np.clip(got[robot].waypoint, 0.0, size)
         return goal, waypoints
