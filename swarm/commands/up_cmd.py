@@ -32,7 +32,7 @@ from swarm.coalition.runner import MODEL_ENV
 from swarm.commands import capacity
 from swarm.commands.common import POLICY_HELP, nonneg, positive, print_episode, use_policy
 from swarm.commands.fleet_cmd import TRAJECTORY
-from swarm.config import load_scenario
+from swarm.config import load_inventory, load_scenario
 from swarm.episode import EpisodeResult
 from swarm.errors import SwarmError
 from swarm.launch import call, call_in_netns, call_with_env
@@ -317,6 +317,11 @@ def cmd_up(args: argparse.Namespace) -> int:
         raise SwarmError("--fleet and --inventory go with --plant ros2")
     plan = plan_run(args, f"up-{os.getpid()}")
     cfg, run, run_dir = plan.cfg, plan.run, plan.run_dir
+    if args.inventory:  # a bad inventory is one line here, before anything starts
+        from swarm.protocol import ros2
+
+        ros2.ros_robots(ros2.teams_of(cfg.swat.count, cfg.scout.count, cfg.target.count),
+                        load_inventory(args.inventory))
     viewer = args.viewer or ("spawn" if _display() else "none")
     endpoint = f"tcp/127.0.0.1:{args.port}"
     print(f"swarm up: {cfg.name}, {cfg.swat.count} SWAT + {cfg.scout.count} SCOUT + "

@@ -97,3 +97,25 @@ def test_swarm_ups_progress_line_says_step_rate_eta_agents_per_team_and_score():
     assert "live swat 100/100 scout 19/20" in line
     assert line.endswith("score 48 (captures 49, taken 1)")
     assert "-- steps/s" in progress_line(1, 200, None, {}, {"swat": 3}, 0, 0, 0)
+
+
+@pytest.mark.parametrize("text, why", [
+    (None, "cannot read the inventory"),
+    ('[ros2.robots.swat_99]\npose = "/x/pose"\n', "no robot named 'swat_99'"),
+    ("[ros2\n", "not valid TOML"),
+])
+def test_swarm_up_refuses_a_bad_ros2_inventory_before_starting(tmp_path, capsys, text, why):
+    inv = tmp_path / "inventory.toml"
+    if text is not None:
+        inv.write_text(text)
+    args = ["up", "--plant", "ros2", "--inventory", str(inv), "--robots", "12", "--viewer",
+            "none", "--run-dir", str(tmp_path / "run")]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert why in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "run" / "world_server.log").exists()  # nothing was started
+
+
+def test_fleet_and_inventory_go_with_the_ros2_plant(capsys):
+    assert main(["up", "--fleet", "fake", "--robots", "12"]) == 2
+    assert "go with --plant ros2" in capsys.readouterr().err
