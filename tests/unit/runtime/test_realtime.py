@@ -1,0 +1,69 @@
+"""The realtime agent's rules, on real problems of consecutive steps: what it executes when a
+trigger's best outlives its step, and when its next round may run."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from agent.runtime import Agent
+from swarm.config import load_scenario
+from swarm.episode import Episode, InProcess
+from swarm.model.problem import IDLE
+
+
+def _problems(first: int, second: int):
+    cfg = load_scenario("default").scaled(40)
+    ep = Episode(cfg, 0, InProcess(cfg, "ks2", 0), algo="ks2")
+    got = {}
+    while ep.step_count <= second:
+        ep.step()
+        if ep.step_count - 1 in (first, second):
+            got[ep.step_count - 1] = (ep.problem, ep.assignment)
+    return got[first], got[second]
+
+
+def test_a_triggers_best_is_executed_on_a_later_steps_problem_by_task_id():
+    (p5, a5), (p8, _) = _problems(5, 8)
+    tr = SimpleNamespace(problem=p5, robot=SimpleNamespace(best=a5),
+                         by_id={r.id: i for i, r in enumerate(p5.robots)})
+    out = Agent._executed(SimpleNamespace(problem=p8, trigger=tr))
+    assert out.shape == (len(p8.robots),)
+    ids_now = {t.id: j for j, t in enumerate(p8.tasks)}
+    kept = vanished = 0
+    for i, r in enumerate(p8.robots):
+        k = tr.by_id.get(r.id)
+        j = IDLE if k is None else int(a5[k])
+        want_id = None if j == IDLE else p5.tasks[j].id
+        if k is None or (j != IDLE and (want_id not in ids_now
+                                        or not p8.capable[i, ids_now[want_id]])):
+            assert out[i] == p8.initial[i]  # nothing to carry over: the previous task
+            vanished += k is not None
+        elif j == IDLE:
+            assert out[i] == IDLE
+        else:
+            assert p8.tasks[int(out[i])].id == want_id  # the same task, by its id
+            kept += 1
+    assert kept > 0
+    assert p8.is_valid(out)
+    # on the trigger's own problem the best is executed as it is
+    same = Agent._executed(SimpleNamespace(problem=p5, trigger=tr))
+    assert np.array_equal(same, a5)
+
+
+def test_a_round_waits_for_every_neighbour_still_working():
+    robots = [SimpleNamespace(id=i) for i in (10, 11, 12, 13)]
+    tr = SimpleNamespace(round=0, neighbours=frozenset({1, 2, 3}),
+                         problem=SimpleNamespace(robots=robots), heard={}, quiet={})
+    assert Agent._ready(None, tr)  # the first round needs nobody
+    tr.round = 2
+    assert not Agent._ready(None, tr)  # nobody heard in round 2 yet
+    tr.heard = {11: 2, 12: 2}
+    assert not Agent._ready(None, tr)  # 13 still missing
+    tr.quiet = {13: True}  # 13's last packet was a heartbeat: it has settled
+    assert Agent._ready(None, tr)
+    tr.quiet = {13: False}
+    tr.heard[13] = 1  # heard, but only in round 1
+    assert not Agent._ready(None, tr)
+    tr.heard[13] = 3  # ahead of us
+    assert Agent._ready(None, tr)
