@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import signal
 from collections.abc import Iterator
+from typing import Any
 
 import pytest
 
@@ -16,3 +17,13 @@ def terminal_sigint() -> Iterator[None]:
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     yield
     signal.signal(signal.SIGINT, previous)
+
+
+@pytest.fixture
+def up() -> Iterator[list[Any]]:
+    """The `swarm up` runs a test starts (tests.integration.test_swarm_up.Up), each killed
+    with its process group at the test's end, whatever happens."""
+    runs: list[Any] = []
+    yield runs
+    for r in runs:
+        r.kill()

@@ -11,7 +11,6 @@ import subprocess
 import threading
 import time
 from collections import Counter
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -26,14 +25,6 @@ pytest.importorskip("mcap_ros2")
 SEED, STEPS = 6, 100  # 12 robots, seed 6: 3 captures in 100 steps under KS2
 
 
-@pytest.fixture
-def runs(tmp_path: Path) -> Iterator[list[Up]]:
-    got: list[Up] = []
-    yield got
-    for r in got:
-        r.kill()
-
-
 def _mcap_counts(path: Path) -> tuple[Counter[str], dict[str, str]]:
     from mcap.reader import make_reader
 
@@ -46,14 +37,14 @@ def _mcap_counts(path: Path) -> tuple[Counter[str], dict[str, str]]:
 
 
 @pytest.mark.timeout(300)
-def test_the_fake_fleet_gives_the_captures_of_the_simulated_plant(runs, tmp_path):
+def test_the_fake_fleet_gives_the_captures_of_the_simulated_plant(up, tmp_path):
     common = ("--steps", str(STEPS), "--seed", str(SEED))
     sim = Up(tmp_path / "sim", *common)
-    runs.append(sim)
+    up.append(sim)
     want = sim.finish()
     mcap = tmp_path / "live.mcap"
     ros = Up(tmp_path / "ros", *common, "--plant", "ros2", "--fleet", "fake", "--mcap", str(mcap))
-    runs.append(ros)
+    up.append(ros)
     got = ros.finish()
     assert want["plant"] == "sim" and got["plant"] == "ros2"
     assert want["episode"]["captures"] >= 3
@@ -114,7 +105,7 @@ def _inject(port: int, stop: threading.Event, sent: Counter[str], tokens: set[st
 
 
 @pytest.mark.timeout(300)
-def test_bad_ros_input_is_dropped_and_counted_and_the_episode_goes_on(runs, tmp_path):
+def test_bad_ros_input_is_dropped_and_counted_and_the_episode_goes_on(up, tmp_path):
     """A fleet of its own process, one robot on Odometry, its own topics and ROS domain
     (the inventory), and a stream of bad samples on another robot's pose topic."""
     inv = tmp_path / "inventory.toml"
@@ -131,7 +122,7 @@ def test_bad_ros_input_is_dropped_and_counted_and_the_episode_goes_on(runs, tmp_
     try:
         run = Up(tmp_path / "ros", "--steps", "60", "--seed", str(SEED), "--pace", "15",
                  "--plant", "ros2", "--inventory", str(inv), port=port)
-        runs.append(run)
+        up.append(run)
         got = run.finish()
     finally:
         stop.set()
@@ -156,7 +147,7 @@ def test_bad_ros_input_is_dropped_and_counted_and_the_episode_goes_on(runs, tmp_
     assert ("MP", "swarm_fake_fleet", "%target_11%pose") in kinds
     assert ("MS", "swarm_fake_fleet", "%swat_1%reset_pose") in kinds
     cfg_want = Up(tmp_path / "sim", "--steps", "60", "--seed", str(SEED))
-    runs.append(cfg_want)
+    up.append(cfg_want)
     want = cfg_want.finish()
     for key in ("captures", "taken", "score"):
         assert got["episode"][key] == want["episode"][key], key

@@ -12,7 +12,6 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -63,14 +62,6 @@ class Up:
             os.killpg(self.proc.pid, signal.SIGKILL)
         if self.proc.poll() is None:
             self.proc.wait(timeout=10)
-
-
-@pytest.fixture
-def up(tmp_path: Path) -> Iterator[list[Up]]:
-    runs: list[Up] = []
-    yield runs
-    for r in runs:
-        r.kill()
 
 
 def _assert_same_episode(got: dict, algo: str, seed: int, steps: int, fields: tuple[str, ...],
