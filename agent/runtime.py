@@ -121,6 +121,7 @@ class _Trigger:
     robot: KsCoalRobot | PlanRobot | GreedyNeRobot | FmsRobot
     neighbours: frozenset[int]
     by_id: dict[int, int]  # world id -> problem index
+    neighbour_ids: tuple[int, ...]  # the neighbours' world ids, in problem order
     early: list[CoalitionPacket] = field(default_factory=list)  # of a later round
     # realtime (`Agent._realtime_tick`): rounds run so far, when the last one ran, the
     # packets heard since, and per neighbour (world id) the newest round it was heard in
@@ -262,8 +263,9 @@ class Agent:
                       trigger_seed(self.info.seed, self.msg.step),
                       self.cfg.coordination.chains_per_round, team)
         neighbours = frozenset(p.neighbors[index])
-        self.trigger = _Trigger(self.msg, p, index, rb, neighbours, by_id)
-        self.radio.reach([p.robots[j].id for j in sorted(neighbours)])
+        ids = tuple(p.robots[j].id for j in sorted(neighbours))
+        self.trigger = _Trigger(self.msg, p, index, rb, neighbours, by_id, ids)
+        self.radio.reach(ids)
         self.stats.triggers += 1
 
     # ------------------------------------------------------------------ lockstep rounds
@@ -467,12 +469,8 @@ class Agent:
         last heard has been heard in round tr.round (the first round needs nobody)."""
         if tr.round == 0:
             return True
-        by_index = [r.id for r in tr.problem.robots]
-        for j in tr.neighbours:
-            n = by_index[j]
-            if not tr.quiet.get(n, False) and tr.heard.get(n, 0) < tr.round:
-                return False
-        return True
+        return all(tr.quiet.get(n, False) or tr.heard.get(n, 0) >= tr.round
+                   for n in tr.neighbour_ids)
 
     def _realtime_tick(self, tr: _Trigger) -> None:
         """Take the radio's packets for this trigger; run the next round if it is due."""

@@ -52,9 +52,7 @@ def test_a_triggers_best_is_executed_on_a_later_steps_problem_by_task_id():
 
 
 def test_a_round_waits_for_every_neighbour_still_working():
-    robots = [SimpleNamespace(id=i) for i in (10, 11, 12, 13)]
-    tr = SimpleNamespace(round=0, neighbours=frozenset({1, 2, 3}),
-                         problem=SimpleNamespace(robots=robots), heard={}, quiet={})
+    tr = SimpleNamespace(round=0, neighbour_ids=(11, 12, 13), heard={}, quiet={})
     assert Agent._ready(None, tr)  # the first round needs nobody
     tr.round = 2
     assert not Agent._ready(None, tr)  # nobody heard in round 2 yet
