@@ -151,11 +151,10 @@ class WorldServer:
         self.plant: Ros2Plant | None = None
         # every robot's ROS 2 name: the plant's topics, the recordings' topics
         teams = ros2.teams_of(self.world.n_swat, self.world.n_scout, self.world.n_target)
-        self.ros_robots = ros2.ros_robots(teams, inventory) if plant == "ros2" else None
         names = [ros2.robot_name(teams[r], r) for r in sorted(teams)]
         if plant == "ros2":
             try:
-                self.plant = Ros2Plant(self.session, self.ros_robots or [],
+                self.plant = Ros2Plant(self.session, ros2.ros_robots(teams, inventory),
                                        lockstep=clock == "lockstep", deadline=deadline)
             except BaseException:
                 self.session.close()

@@ -247,12 +247,16 @@ def plan_run(args: argparse.Namespace, default_run: str) -> Plan:
                 args.steps or cfg.world.steps, run_dir / "summary.json")
 
 
+def scenario_argv(args: argparse.Namespace, plan: Plan) -> list[str]:
+    """--scenario and --robots as the world server and the fake fleet take them."""
+    scen = ["--scenario", args.scenario or "default"]
+    return scen + (["--robots", str(plan.robots)] if plan.robots is not None else [])
+
+
 def world_argv(args: argparse.Namespace, plan: Plan, endpoint: str) -> list[str]:
     """The world server's command line (after python)."""
-    scen = ["--scenario", args.scenario or "default"]
-    if plan.robots is not None:
-        scen += ["--robots", str(plan.robots)]
-    return ["-m", "world_server", "--connect", endpoint, "--run", plan.run, *scen, "--seed",
+    return ["-m", "world_server", "--connect", endpoint, "--run", plan.run,
+            *scenario_argv(args, plan), "--seed",
             str(args.seed), "--steps", str(plan.steps), "--clock", args.clock, "--radio",
             args.radio, "--algo", args.algo, "--deadline", str(args.deadline), "--summary",
             str(plan.summary), "--viewers", "1", "--targets", "agents",
@@ -266,10 +270,8 @@ def world_argv(args: argparse.Namespace, plan: Plan, endpoint: str) -> list[str]
 
 def fleet_argv(args: argparse.Namespace, plan: Plan, endpoint: str) -> list[str]:
     """The fake fleet's command line (after python), for --fleet fake."""
-    scen = ["--scenario", args.scenario or "default"]
-    if plan.robots is not None:
-        scen += ["--robots", str(plan.robots)]
-    return ["-m", "swarm.fleet", "--fake", "--connect", endpoint, *scen, "--clock", args.clock,
+    return ["-m", "swarm.fleet", "--fake", "--connect", endpoint, *scenario_argv(args, plan),
+            "--clock", args.clock,
             *(["--inventory", str(args.inventory)] if args.inventory else [])]
 
 

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 from functools import cache
 from typing import Any
 
+import numpy as np
+
 from swarm.errors import SwarmError
 
 TWIST = "geometry_msgs/msg/Twist"
@@ -201,8 +203,6 @@ def pose_message(msgtype: str, x: float, y: float, yaw: float, stamp_ns: int,
                  frame: str = "map", child: str = "base_link") -> Any:
     """A PoseStamped, an Odometry (zero twist, zero covariance) or a
     PoseWithCovarianceStamped of a planar pose."""
-    import numpy as np
-
     header, pose = _header(stamp_ns, frame), _pose(x, y, yaw)
     types = _store().types
     if msgtype == POSE_STAMPED:
