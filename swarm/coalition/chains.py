@@ -16,7 +16,6 @@ from swarm.model.team import TeamUtility
 from swarm.protocol.coalition import Delta
 
 EMPTY: Delta = ()
-_UNTOUCHED: dict[int, frozenset[int]] = {}  # `GainEvaluator.after` of the empty delta
 
 
 def assignment_key(assign: np.ndarray) -> int:
@@ -56,7 +55,7 @@ class GainEvaluator:
         self.rho = sum(self._values) / team.m
         self._memo: dict[Delta, float] = {}
         self._task_memo: dict[tuple[int, frozenset[int], frozenset[int]], float] = {}
-        self._after: dict[Delta, dict[int, frozenset[int]]] = {}
+        self._after: dict[Delta, dict[int, tuple[frozenset[int], float]]] = {}
         self._solo: dict[tuple[int, int, bool], float] = {}
         self._joins: dict[int, dict[int, float]] = {}
 
@@ -109,9 +108,9 @@ class GainEvaluator:
         return g
 
 
-    def after(self, delta: Delta) -> dict[int, frozenset[int]]:
-        """The members, once `delta` is applied, of each task that it touches (memoised:
-        a chain broadcast to a robot's neighbours is extended by each of them)."""
+    def after(self, delta: Delta) -> dict[int, tuple[frozenset[int], float]]:
+        """The members, once `delta` is applied, of each task that it touches, and f_m of
+        them (memoised: a chain broadcast to a robot's neighbours is extended by each)."""
         got = self._after.get(delta)
         if got is not None:
             return got
@@ -130,7 +129,11 @@ class GainEvaluator:
                 if members is None:
                     members = work[old] = set(coalitions[old])
                 members.discard(r)
-        got = self._after[delta] = {m: frozenset(c) for m, c in work.items()}
+        fs = self.team.f_set
+        got = self._after[delta] = {}
+        for m, c in work.items():
+            frozen = frozenset(c)
+            got[m] = (frozen, fs(m, frozen))
         return got
 
     def joins(self, robot: int, options: tuple[int, ...]) -> dict[int, float]:
@@ -139,27 +142,41 @@ class GainEvaluator:
         got = self._joins.get(robot)
         if got is None:
             got = self._joins[robot] = {
-                m: self.task_change(_UNTOUCHED, m, robot, True) for m in options if m != IDLE}
+                m: self._solo_change(m, robot, True) for m in options if m != IDLE}
         return got
 
-    def task_change(self, after: dict[int, frozenset[int]], m: int, robot: int,
-                    add: bool) -> float:
-        """Change of f_m / M when `robot` joins (add) or leaves task m, on top of a delta
-        whose touched tasks' members are `after` (see `after`)."""
-        members = after.get(m)
-        if members is None:  # a task the delta leaves alone: the same on every chain
-            key = (m, robot, add)
-            got = self._solo.get(key)
-            if got is None:
-                coal = self.coalitions[m]
-                changed = coal | {robot} if add else coal - {robot}
-                got = self._solo[key] = (self._f(m, changed) - self._values[m]) / self.team.m
-            return got
-        changed = members | {robot} if add else members - {robot}
-        return (self._f(m, changed) - self._f(m, members)) / self.team.m
+    def moves(self, delta: Delta, robot: int, cur: int,
+              options: frozenset[int]) -> tuple[float, dict[int, float]]:
+        """What `robot`'s switches on top of `delta` change, with `robot` now on `cur`: the
+        change of f_m / M when it leaves `cur` (0 when idle), and the change when it joins
+        each task of its `options` that the delta touches (for the others see `joins`).
+        One call per extended chain: the hot path of KS-COAL."""
+        after = self.after(delta)
+        fs = self.team.f_set
+        mm = self.team.m
+        leave = 0.0
+        if cur != IDLE:
+            got = after.get(cur)
+            if got is None:  # a task the delta leaves alone
+                leave = self._solo_change(cur, robot, False)
+            else:
+                leave = (fs(cur, got[0] - {robot}) - got[1]) / mm
+        touched: dict[int, float] = {}
+        for m, (members, value) in after.items():
+            if m != cur and m in options:
+                touched[m] = (fs(m, members | {robot}) - value) / mm
+        return leave, touched
 
-    def _f(self, m: int, members: frozenset[int]) -> float:
-        return self.team.f_set(m, members)
+    def _solo_change(self, m: int, robot: int, add: bool) -> float:
+        """Change of f_m / M when `robot` joins (add) or leaves task m as it stands in the
+        base: the same on every chain that leaves m alone (memoised)."""
+        key = (m, robot, add)
+        got = self._solo.get(key)
+        if got is None:
+            coal = self.coalitions[m]
+            changed = coal | {robot} if add else coal - {robot}
+            got = self._solo[key] = (self.team.f_set(m, changed) - self._values[m]) / self.team.m
+        return got
 
 
 class BaseCache:

@@ -61,6 +61,7 @@ class KsCoalRobot:
         self.i = index
         self.k = int(k)
         self.options = problem.options(index)
+        self.option_set = frozenset(self.options)
         self.problem = problem
         self.team = team
         self.bases = bases or BaseCache(team)
@@ -112,6 +113,10 @@ class KsCoalRobot:
         is spliced in at its place."""
         left = remaining - 1
         seen = self.seen
+        if seen.get(delta, -1) >= left:
+            # `delta` already ended here with at least `left` switches left, and every
+            # switch of ours on it was produced then, with as many left: all dominated
+            return
         ev = self.evaluator
         i = self.i
         base_task = ev.base_list[i]
@@ -122,31 +127,64 @@ class KsCoalRobot:
                 cur = t
                 rest = delta[:pos] + delta[pos + 1:]
                 break
+        leave, touched = ev.moves(delta, i, cur, self.option_set)
+        joins = ev.joins(i, self.options)
+        if left == 0:
+            self._last(delta, gain, cur, base_task, rest, leave, touched, joins)
+            return
         pos = bisect_left(rest, (i, IDLE - 1))
         lo, hi = rest[:pos], rest[pos:]
-        after = ev.after(delta)
-        leave = ev.task_change(after, cur, i, False) if cur != IDLE else 0.0
-        joins = ev.joins(i, self.options)
+        pending = self.pending
         for m in self.options:
             if m == cur:
                 d2, g2 = delta, gain
-                if seen.get(d2, -1) >= left:
-                    continue
             else:
                 d2 = lo + ((i, m),) + hi if m != base_task else rest
                 if seen.get(d2, -1) >= left:
                     continue
                 if m == IDLE:
                     g2 = gain + leave + 0.0
-                elif m in after:
-                    g2 = gain + leave + ev.task_change(after, m, i, True)
+                elif m in touched:
+                    g2 = gain + leave + touched[m]
                 else:
                     g2 = gain + leave + joins[m]
             seen[d2] = left
             if g2 > self.cand_gain:
                 self.cand, self.cand_gain = d2, g2
-            if left > 0:
-                self.pending.append((d2, left, g2))
+            pending.append((d2, left, g2))
+
+    def _last(self, delta: Delta, gain: float, cur: int, base_task: int, rest: Delta,
+              leave: float, touched: dict[int, float], joins: dict[int, float]) -> None:
+        """`_extend` of a chain with one switch left, which `_extend` found undominated: its
+        results are evaluated but not passed on, so a result's delta is built only when it
+        beats the candidate. `delta` itself is marked as ended here with none left (all our
+        switches on it are now evaluated: what the dominance test of `_extend` needs)."""
+        seen = self.seen
+        i = self.i
+        base_g = gain + leave
+        for m in self.options:
+            if m == cur:  # our no-op switch: the chain as it came
+                g2 = gain
+            elif m == IDLE:
+                g2 = base_g + 0.0
+            elif m in touched:
+                g2 = base_g + touched[m]
+            else:
+                g2 = base_g + joins[m]
+            if g2 <= self.cand_gain:
+                continue
+            if m == cur:
+                d2 = delta
+            elif m == base_task:
+                d2 = rest
+            else:
+                pos = bisect_left(rest, (i, IDLE - 1))
+                d2 = rest[:pos] + ((i, m),) + rest[pos:]
+            if seen.get(d2, -1) >= 0:
+                continue
+            seen[d2] = 0
+            self.cand, self.cand_gain = d2, g2
+        seen[delta] = 0
 
     @property
     def own_task(self) -> int:
@@ -173,10 +211,7 @@ class KsCoalRobot:
                 self._enqueue(pkt.chains)
                 continue
             for chain in pkt.chains:
-                if self._well_formed(chain):
-                    self._extend(*chain)
-                else:
-                    self.rejected += 1
+                self._receive(chain)
         if self.budget:
             self._take(self.budget)
         while self.cand_gain > EPS:
@@ -230,6 +265,27 @@ class KsCoalRobot:
             extended.add(state)
             budget -= 1
             self._extend(*chain)
+
+    def _receive(self, chain: Any) -> None:
+        """Extend a received chain unless it is dominated (see `_extend`) or malformed
+        (dropped and counted). The dominance test comes before the check of the chain's
+        switches: a dominated chain is dropped whatever it holds, since a delta equal to
+        one already extended here adds nothing (on KS3 44% of received chains are)."""
+        try:
+            delta, remaining, gain = chain
+            if not (type(remaining) is int and 0 < remaining <= MAX_CHAIN
+                    and type(gain) is float and math.isfinite(gain)):
+                self.rejected += 1
+                return
+            if self.seen.get(delta, -1) >= remaining - 1:
+                return
+        except (TypeError, ValueError):  # not a triple, or an unhashable delta
+            self.rejected += 1
+            return
+        if self._well_formed(chain):
+            self._extend(delta, remaining, gain)
+        else:
+            self.rejected += 1
 
     def _well_formed(self, chain: Any) -> bool:
         """A received chain names real robots on options they have, in robot order and

@@ -381,6 +381,43 @@ def test_extend_gains_and_deltas_match_fresh_rho(data):
 
 
 @FAST
+@given(st.data())
+def test_last_switch_keeps_the_best_exact_result(data):
+    """A chain with one switch left is only evaluated: nothing is queued, the candidate is
+    the best of its results if that beats the one held (within rounding of the exact
+    rho), the chain's delta is marked as ended here, and the same chain again is dropped
+    before anything is evaluated."""
+    problem = data.draw(odd_problems(max_robots=5, graph="complete"))
+    team = TeamUtility(problem)
+    base = assignments(data, problem)
+    delta = deltas(data, problem, base)
+    i = data.draw(st.integers(0, problem.n_robots - 1))
+    rb = KsCoalRobot(i, problem, team, 5, base)
+    held = data.draw(st.sampled_from([EPS, 0.05, -1.0]))
+    rb.pending, rb.seen, rb.cand, rb.cand_gain = [], {}, ((-1, -1),), held
+    rho0 = team.rho(base)
+    rb._extend(delta, 1, team.rho(apply(delta, base)) - rho0)
+    assert rb.pending == [] and rb.seen.get(delta) == 0
+    exact = {}
+    for m in problem.options(i):
+        d = dict(delta)
+        d[i] = m
+        if m == base[i]:
+            del d[i]
+        d2 = tuple(sorted(d.items()))
+        exact[d2] = team.rho(apply(d2, base)) - rho0
+    top = max(exact.values())
+    if top > held + 1e-9:
+        assert rb.cand in exact and exact[rb.cand] >= top - 1e-9
+        assert abs(rb.cand_gain - exact[rb.cand]) <= 1e-9
+    elif top < held - 1e-9:
+        assert rb.cand == ((-1, -1),) and rb.cand_gain == held
+    rb.cand, rb.cand_gain = ((-1, -1),), -10.0
+    rb._extend(delta, 1, 0.0)  # dominated: not even the no-op is looked at
+    assert rb.cand == ((-1, -1),)
+
+
+@FAST
 @given(odd_problems(max_robots=5, max_k=4, graph="connected"))
 def test_every_emitted_gain_is_exact_with_revisits(problem):
     """drive() checks every packet's deltas and gains against rho recomputed."""
