@@ -151,20 +151,29 @@ class GainEvaluator:
         change of f_m / M when it leaves `cur` (0 when idle), and the change when it joins
         each task of its `options` that the delta touches (for the others see `joins`).
         One call per extended chain: the hot path of KS-COAL."""
-        after = self.after(delta)
-        fs = self.team.f_set
-        mm = self.team.m
+        after = self._after.get(delta)
+        if after is None:
+            after = self.after(delta)
+        team = self.team
+        values = team.set_values  # f_set's memo, read here without the call
+        mm = team.m
         leave = 0.0
         if cur != IDLE:
             got = after.get(cur)
             if got is None:  # a task the delta leaves alone
-                leave = self._solo_change(cur, robot, False)
+                leave = self._solo.get((cur, robot, False))  # type: ignore[assignment]
+                if leave is None:
+                    leave = self._solo_change(cur, robot, False)
             else:
-                leave = (fs(cur, got[0] - {robot}) - got[1]) / mm
+                c = got[0] - {robot}
+                v = values.get((cur, c))
+                leave = ((team.f_set(cur, c) if v is None else v) - got[1]) / mm
         touched: dict[int, float] = {}
         for m, (members, value) in after.items():
             if m != cur and m in options:
-                touched[m] = (fs(m, members | {robot}) - value) / mm
+                c = members | {robot}
+                v = values.get((m, c))
+                touched[m] = ((team.f_set(m, c) if v is None else v) - value) / mm
         return leave, touched
 
     def _solo_change(self, m: int, robot: int, add: bool) -> float:

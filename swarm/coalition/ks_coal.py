@@ -96,6 +96,9 @@ class KsCoalRobot:
         self._reroot()
 
     def _reroot(self) -> None:
+        # what joining each option adds on a chain that leaves it alone, on this base
+        self._joins = self.evaluator.joins(self.i, self.options)
+        self._base_task = self.evaluator.base_list[self.i]
         self.seen: dict[Delta, int] = {}
         self.cand: Delta = EMPTY
         self.cand_gain = EPS
@@ -112,25 +115,59 @@ class KsCoalRobot:
         computed. Deltas are sorted by robot with one entry each (`_well_formed`), so ours
         is spliced in at its place."""
         left = remaining - 1
-        seen = self.seen
-        if seen.get(delta, -1) >= left:
+        if self.seen.get(delta, -1) >= left:
             # `delta` already ended here with at least `left` switches left, and every
             # switch of ours on it was produced then, with as many left: all dominated
             return
-        ev = self.evaluator
-        i = self.i
-        base_task = ev.base_list[i]
-        cur = base_task
-        rest = delta
-        for pos, (r, t) in enumerate(delta):
-            if r == i:
-                cur = t
-                rest = delta[:pos] + delta[pos + 1:]
+        own = -1
+        for pos, (r, _) in enumerate(delta):
+            if r == self.i:
+                own = pos
                 break
-        leave, touched = ev.moves(delta, i, cur, self.option_set)
-        joins = ev.joins(i, self.options)
+        self._grow(delta, left, gain, own)
+
+    def _grow(self, delta: Delta, left: int, gain: float, own: int) -> None:
+        """`_extend` of an undominated chain; `own` is the position of our switch in
+        `delta` (-1: none).
+
+        A chain with one switch left (`left` 0) is evaluated but not passed on, so a
+        result's delta is built only when it beats the candidate, and only `delta` is
+        marked as ended here with none left: every switch of ours on it has now been
+        evaluated, which is what the dominance test needs."""
+        i = self.i
+        base_task = self._base_task
+        if own < 0:
+            cur, rest = base_task, delta
+        else:
+            cur, rest = delta[own][1], delta[:own] + delta[own + 1:]
+        leave, touched = self.evaluator.moves(delta, i, cur, self.option_set)
+        joins = self._joins
+        seen = self.seen
         if left == 0:
-            self._last(delta, gain, cur, base_task, rest, leave, touched, joins)
+            base_g = gain + leave
+            for m in self.options:
+                if m == cur:  # our no-op switch: the chain as it came
+                    g2 = gain
+                elif m == IDLE:
+                    g2 = base_g + 0.0
+                elif m in touched:
+                    g2 = base_g + touched[m]
+                else:
+                    g2 = base_g + joins[m]
+                if g2 <= self.cand_gain:
+                    continue
+                if m == cur:
+                    d2 = delta
+                elif m == base_task:
+                    d2 = rest
+                else:
+                    pos = bisect_left(rest, (i, IDLE - 1))
+                    d2 = rest[:pos] + ((i, m),) + rest[pos:]
+                if seen.get(d2, -1) >= 0:
+                    continue
+                seen[d2] = 0
+                self.cand, self.cand_gain = d2, g2
+            seen[delta] = 0
             return
         pos = bisect_left(rest, (i, IDLE - 1))
         lo, hi = rest[:pos], rest[pos:]
@@ -152,39 +189,6 @@ class KsCoalRobot:
             if g2 > self.cand_gain:
                 self.cand, self.cand_gain = d2, g2
             pending.append((d2, left, g2))
-
-    def _last(self, delta: Delta, gain: float, cur: int, base_task: int, rest: Delta,
-              leave: float, touched: dict[int, float], joins: dict[int, float]) -> None:
-        """`_extend` of a chain with one switch left, which `_extend` found undominated: its
-        results are evaluated but not passed on, so a result's delta is built only when it
-        beats the candidate. `delta` itself is marked as ended here with none left (all our
-        switches on it are now evaluated: what the dominance test of `_extend` needs)."""
-        seen = self.seen
-        i = self.i
-        base_g = gain + leave
-        for m in self.options:
-            if m == cur:  # our no-op switch: the chain as it came
-                g2 = gain
-            elif m == IDLE:
-                g2 = base_g + 0.0
-            elif m in touched:
-                g2 = base_g + touched[m]
-            else:
-                g2 = base_g + joins[m]
-            if g2 <= self.cand_gain:
-                continue
-            if m == cur:
-                d2 = delta
-            elif m == base_task:
-                d2 = rest
-            else:
-                pos = bisect_left(rest, (i, IDLE - 1))
-                d2 = rest[:pos] + ((i, m),) + rest[pos:]
-            if seen.get(d2, -1) >= 0:
-                continue
-            seen[d2] = 0
-            self.cand, self.cand_gain = d2, g2
-        seen[delta] = 0
 
     @property
     def own_task(self) -> int:
@@ -210,8 +214,7 @@ class KsCoalRobot:
             if self.budget:
                 self._enqueue(pkt.chains)
                 continue
-            for chain in pkt.chains:
-                self._receive(chain)
+            self._receive(pkt.chains)
         if self.budget:
             self._take(self.budget)
         while self.cand_gain > EPS:
@@ -266,26 +269,49 @@ class KsCoalRobot:
             budget -= 1
             self._extend(*chain)
 
-    def _receive(self, chain: Any) -> None:
-        """Extend a received chain unless it is dominated (see `_extend`) or malformed
-        (dropped and counted). The dominance test comes before the check of the chain's
-        switches: a dominated chain is dropped whatever it holds, since a delta equal to
-        one already extended here adds nothing (on KS3 44% of received chains are)."""
-        try:
-            delta, remaining, gain = chain
-            if not (type(remaining) is int and 0 < remaining <= MAX_CHAIN
-                    and type(gain) is float and math.isfinite(gain)):
-                self.rejected += 1
-                return
-            if self.seen.get(delta, -1) >= remaining - 1:
-                return
-        except (TypeError, ValueError):  # not a triple, or an unhashable delta
+    def _receive(self, chains: Any) -> None:
+        """Extend each received chain unless it is dominated (see `_extend`) or malformed
+        (dropped and counted: the rules of `_well_formed`, checked here in the same pass
+        that finds our own switch). The dominance test comes before the check of the
+        chain's switches: a dominated chain is dropped whatever it holds, since a delta
+        equal to one already extended here adds nothing (on KS3 44% of received chains
+        are). The hot path of KS-COAL, hence one loop with everything in locals."""
+        if type(chains) is not tuple:
             self.rejected += 1
             return
-        if self._well_formed(chain):
-            self._extend(delta, remaining, gain)
-        else:
-            self.rejected += 1
+        seen = self.seen
+        switches = self.problem.switches
+        i = self.i
+        isfinite = math.isfinite
+        for chain in chains:
+            try:
+                delta, remaining, gain = chain
+                if not (type(remaining) is int and 0 < remaining <= MAX_CHAIN
+                        and type(gain) is float and isfinite(gain)
+                        and type(delta) is tuple):
+                    self.rejected += 1
+                    continue
+                left = remaining - 1
+                if seen.get(delta, -1) >= left:
+                    continue
+                last = own = -1
+                for pos, pair in enumerate(delta):
+                    if pair not in switches:  # (an unhashable pair raises TypeError)
+                        break
+                    r, t = pair
+                    if type(r) is not int or type(t) is not int or r <= last:
+                        break  # (1.0 == 1 in the set); robots sorted, each once
+                    last = r
+                    if r == i:
+                        own = pos
+                else:
+                    last = -2  # every switch checked
+            except (TypeError, ValueError):  # not a triple, or an unhashable delta
+                last = -1
+            if last == -2:
+                self._grow(delta, left, gain, own)
+            else:
+                self.rejected += 1
 
     def _well_formed(self, chain: Any) -> bool:
         """A received chain names real robots on options they have, in robot order and
