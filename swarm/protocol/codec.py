@@ -18,12 +18,12 @@ import math
 import types
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
-from typing import Any, Union, get_args, get_origin, get_type_hints
+from typing import Annotated, Any, Union, get_args, get_origin, get_type_hints
 
 import msgpack
 import numpy as np
 
-from swarm.protocol.messages import MESSAGE_TYPES, Message
+from swarm.protocol.messages import CONSUMER_CHECKED, MESSAGE_TYPES, Message
 
 SCHEMA = 2
 MAX_SIZE = 1 << 20  # bytes; a coalition packet of 100 robots is a few kB
@@ -71,6 +71,10 @@ def _checker(tp: Any) -> Check:
     agent (docs/runtime.md). Tuples of ints, and of int pairs (a chain's delta), have their
     own checkers."""
     origin, args = get_origin(tp), get_args(tp)
+    if origin is Annotated:
+        if CONSUMER_CHECKED in tp.__metadata__:
+            return _check_tuple  # its reader checks the items (swarm.protocol.messages)
+        return _checker(args[0])
     if tp is bool:
         return _check_bool
     if tp is int:
@@ -128,6 +132,12 @@ def _check_str(v: Any) -> str:
 
 def _seq(v: Any) -> tuple[Any, ...] | list[Any]:
     if isinstance(v, (tuple, list)):
+        return v
+    raise _Bad
+
+
+def _check_tuple(v: Any) -> tuple[Any, ...]:
+    if type(v) is tuple:
         return v
     raise _Bad
 
@@ -190,7 +200,7 @@ class _Schema:
 
 
 def _schema(cls: type[Any]) -> _Schema:
-    hints = get_type_hints(cls)
+    hints = get_type_hints(cls, include_extras=True)
     names = tuple(f.name for f in fields(cls))
     return _Schema(cls, names, tuple(_checker(hints[n]) for n in names))
 
@@ -211,7 +221,11 @@ def encode(msg: Message) -> bytes:
         except _Bad:
             raise ValueError(f"encode: {type(msg).__name__}.{name} = "
                              f"{getattr(msg, name)!r} is not a valid wire value") from None
-    data: bytes = msgpack.packb([SCHEMA, msg.TAG, values], use_bin_type=True)
+    try:
+        data: bytes = msgpack.packb([SCHEMA, msg.TAG, values], use_bin_type=True)
+    except (TypeError, ValueError, OverflowError) as err:  # in a field the reader checks
+        raise ValueError(f"encode: {type(msg).__name__} holds a value msgpack cannot "
+                         f"carry ({err})") from None
     if len(data) > MAX_SIZE:
         raise ValueError(f"encode: {type(msg).__name__} is {len(data)} bytes, "
                          f"over the {MAX_SIZE}-byte limit")

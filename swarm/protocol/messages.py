@@ -4,7 +4,10 @@ Every message that crosses a process boundary is defined here and nowhere else; 
 (`swarm.protocol.codec`) turns them into msgpack bytes and back, and the key builders
 (`swarm.protocol.keys`) say where each one is published. Field types are deliberately
 plain -- int, float, str, bool, tuples of those, `X | None` -- so that the codec can check
-every field of every received message. Numpy arrays become tuples at the edge: use
+every field of every received message, except a field marked `ConsumerChecked`: the codec
+only checks that it is a tuple, and its reader checks each item (a coalition packet's
+chains: the receiving KS-COAL robot checks every chain it reads, and drops and counts a
+malformed one, so checking them in the codec too was paid twice, by sender and receiver). Numpy arrays become tuples at the edge: use
 `as_ints`, `as_points` and `as_poses`. Units: metres, seconds, radians, metres per second.
 
 `__post_init__` holds the few checks the types cannot express (a known clock mode, one
@@ -13,13 +16,16 @@ position per id); the codec turns their ValueError into a counted drop.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Annotated, Any, ClassVar
 
 from swarm.protocol.coalition import Chain, KsPacket
 
 Cell = tuple[int, int]  # (cx, cy): floor of x and y over the cell side
 Point = tuple[float, float]  # (x, y), metres
 Pose = tuple[float, float, float]  # (x, y, heading), metres and radians
+
+# the marker of a tuple field whose items its reader checks, not the codec (see above)
+CONSUMER_CHECKED = "items checked by the reader"
 
 CLOCKS = ("lockstep", "realtime")
 RADIOS = ("sim", "real")
@@ -145,7 +151,7 @@ class CoalitionPacket(RadioHeader):
     key: int  # KsPacket fields: fingerprint of the sender's best
     utility: float  # rho of the sender's best
     best: tuple[int, ...] | None
-    chains: tuple[Chain, ...]
+    chains: Annotated[tuple[Chain, ...], CONSUMER_CHECKED]  # KsCoalRobot checks each
 
     @classmethod
     def from_ks(cls, ks: KsPacket, *, step: int, trigger: int, round: int) -> CoalitionPacket:

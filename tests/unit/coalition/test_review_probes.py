@@ -8,6 +8,7 @@ to pass, strict xfail then reports it, and the mark should be removed.
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -23,6 +24,8 @@ from swarm.coalition.runner import run_ks_coal
 from swarm.errors import SwarmError
 from swarm.model.problem import IDLE, CoalitionProblem, problem_from_json
 from swarm.model.team import TeamUtility
+from swarm.protocol.codec import decode, encode
+from swarm.protocol.messages import CoalitionPacket
 from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
 from tests.unit.coalition.problems import robot_specs, utility_specs
@@ -567,6 +570,55 @@ def test_malformed_chain_is_dropped_not_a_crash():
     rb.step([])
     pkt = KsPacket(rb.key, rb.best_u, None, ((((7, 3),), 1, 0.0),))
     rb.step([Envelope(1, pkt)])
+    assert problem.is_valid(rb.best)
+
+
+# what msgpack can decode into (use_list=False): the chains a peer can put on the wire
+_WIRE_ATOMS = (st.integers(-3, 3) | st.integers(-2**63, 2**64 - 1) | st.floats() | st.booleans() | st.none()
+               | st.text(max_size=3) | st.binary(max_size=3))
+_WIRE = st.recursive(_WIRE_ATOMS, lambda inner: st.lists(inner, max_size=4).map(tuple),
+                     max_leaves=12)
+
+
+def _bad_shape(chain: Any) -> bool:
+    """Refused whatever the robot holds: not (tuple delta, switches left 1..64, finite
+    float gain)."""
+    return not (type(chain) is tuple and len(chain) == 3 and type(chain[0]) is tuple
+                and type(chain[1]) is int and 1 <= chain[1] <= 64
+                and type(chain[2]) is float and math.isfinite(chain[2]))
+
+
+@FAST
+@given(st.lists(_WIRE, max_size=6).map(tuple), st.lists(st.booleans(), max_size=6))
+def test_any_chains_off_the_wire_are_checked_by_the_robot(junk, valid_at):
+    """The codec leaves a coalition packet's chains to the robot (CONSUMER_CHECKED): any
+    chains msgpack can carry, mixed with valid ones, decode; the robot grows the valid
+    ones, drops and counts the others (a chain equal to one it already extended may be
+    dropped uncounted: it adds nothing), and never raises."""
+
+    class Counting(KsCoalRobot):
+        grown = 0
+
+        def _grow(self, *args: Any) -> None:
+            self.grown += 1
+            super()._grow(*args)
+
+    problem = _flat_two_tasks(3)
+    rb = Counting(0, problem, TeamUtility(problem), 2, problem.initial)
+    rb.step([])
+    good = ((((1, 0),), 1, 0.0), (((1, 1), (2, 0)), 1, 0.0))
+    chains = list(junk)
+    for k, v in enumerate(valid_at):
+        if v:
+            chains.insert(min(k, len(chains)), good[k % 2])
+    pkt = CoalitionPacket("r", "swat", 0, 0, 1, 1, 0, 0.0, (0, 0), (0.0, 0.0), rb.key,
+                          rb.best_u, None, tuple(chains))
+    got = decode(encode(pkt))
+    assert isinstance(got, CoalitionPacket) and repr(got.chains) == repr(pkt.chains)  # (NaN)
+    before = rb.rejected
+    rb.step([Envelope(1, got.ks())])
+    assert sum(map(_bad_shape, junk)) <= rb.rejected - before <= len(junk)
+    assert rb.grown >= len({good[k % 2] for k, v in enumerate(valid_at) if v})
     assert problem.is_valid(rb.best)
 
 

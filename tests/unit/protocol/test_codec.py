@@ -2,6 +2,7 @@
 counted (never raised), and the key builders (strings, the 3 x 3 cover, name checks)."""
 from __future__ import annotations
 
+import dataclasses
 import math
 from fractions import Fraction
 
@@ -279,13 +280,19 @@ def test_wrong_field_count():
     (11, "0.5"),  # utility: str for float
     (12, [1, 2.5]),  # best: float task
     (12, 3),  # best: int for a tuple
-    (13, [[[[0, 1]], 2]]),  # chain without its gain
+    (13, 3),  # chains: an int for a tuple (each chain is the robot's to check)
     (0, b"r1"),  # run: bin for str
 ])
 def test_wrong_field_types(index, value):
     fields = _fields(sample("coal"))
     fields[index] = value
     dropped(_payload(SCHEMA, "coal", fields), "types")
+
+
+def test_a_chain_msgpack_cannot_carry_is_refused_at_the_sender():
+    pkt = dataclasses.replace(sample("coal"), chains=(((), 2**64, 0.5),))
+    with pytest.raises(ValueError, match="msgpack cannot carry"):
+        encode(pkt)
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
