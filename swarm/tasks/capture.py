@@ -304,13 +304,19 @@ class CaptureTime:
         return self._exit[m]
 
     def time_to_capture(self, members: np.ndarray) -> float:
-        """T(C) in seconds (inf when no member is faster than the evader)."""
+        """T(C) in seconds (inf when no member is faster than the evader).
+
+        The hot path of every capture task's evaluation: ndarray methods rather than the
+        np.* wrappers, one row taken as it is (exit distances hold no NaN, so "some ray is
+        bounded" is "the smallest is finite")."""
         if len(members) == 0 or len(self._dirs) == 0:
             return math.inf
-        t = np.min(self.exits(members), axis=0)
-        if not np.isfinite(t).any():
+        m = np.asarray(members, dtype=np.int64)
+        ex = self._exit[m] if self._known[m].all() else self.exits(m)
+        t = ex[0] if len(m) == 1 else ex.min(axis=0)
+        if t.min() == math.inf:
             return math.inf
-        return float(np.max(np.minimum(t, self._t_ws))) / self.evader_speed
+        return float(np.minimum(t, self._t_ws).max()) / self.evader_speed
 
     def value(self, members: np.ndarray) -> float:
         if len(members) == 0:
