@@ -21,6 +21,7 @@ nothing. Metres, seconds.
 """
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -39,10 +40,14 @@ MIN_RAYS = 4
 _EPS = 1e-9
 
 
+@functools.lru_cache(maxsize=8)
 def escape_directions(n_rays: int) -> np.ndarray:
-    """(n, 2) unit vectors at angles 2 pi k / n: the sampled escape directions."""
+    """(n, 2) unit vectors at angles 2 pi k / n: the sampled escape directions (one
+    read-only array per n, shared: every capture task of every step asks for it)."""
     a = 2.0 * np.pi * np.arange(n_rays) / n_rays
-    return np.stack([np.cos(a), np.sin(a)], axis=1)
+    dirs = np.stack([np.cos(a), np.sin(a)], axis=1)
+    dirs.flags.writeable = False
+    return dirs
 
 
 def workspace_exit(e: np.ndarray, dirs: np.ndarray, size: float) -> np.ndarray:
