@@ -24,6 +24,13 @@ def call_with_env(env: dict[str, str], module: str, function: str, *args: Any) -
     return call(module, function, *args)
 
 
+def call_niced(niceness: int, target: Any, *args: Any) -> Any:
+    """`target(*args)` at `niceness` more than this process's (os.nice): a robot process
+    that yields the CPU to the live viewer (swarm up, docs/runtime.md)."""
+    os.nice(niceness)
+    return target(*args)
+
+
 CLONE_NEWNET = 0x40000000
 
 

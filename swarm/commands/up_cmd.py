@@ -35,13 +35,16 @@ from swarm.commands.fleet_cmd import TRAJECTORY
 from swarm.config import load_inventory, load_scenario
 from swarm.episode import EpisodeResult
 from swarm.errors import SwarmError
-from swarm.launch import call, call_in_netns, call_with_env
+from swarm.launch import call, call_in_netns, call_niced, call_with_env
 from swarm.protocol.messages import CLOCKS, PLANTS, RADIOS
 from swarm.viz import cli as viz_cli
 from swarm.viz.cli import VIEWERS
 
 AGENT = "agent.runtime"  # the agent program, started by name (`swarm.launch.call`)
 TARGET_AGENT = "agent.target"  # a TARGET robot's program
+# with a live viewer the robot processes run this much nicer than the rest, so that the
+# viewer (a browser, on the same cores) keeps up with the run (docs/runtime.md, measured)
+VIEWER_FIRST = 10
 
 DEFAULT_ROBOTS = 170
 PACE_HELP = ("lockstep: at most this many steps per wall second (0: as fast as the agents "
@@ -130,12 +133,12 @@ class Swarm:
 
     def start_agents(self, robots: list[int], endpoint: str | Callable[[int], str], run: str,
                      program: str = AGENT, env_of: Any = None,
-                     netns_of: Callable[[int], str] | None = None) -> None:
+                     netns_of: Callable[[int], str] | None = None, nice: int = 0) -> None:
         """One process per robot running `program`'s `main_process` (a defender's agent,
         or `TARGET_AGENT`), forked from the fork server; `endpoint`: its router, or the
         robot's router by robot; `env_of(robot)`: what to add to its environment (its
         credentials), or None; `netns_of(robot)`: the network namespace it joins first (a
-        lab host), or None."""
+        lab host), or None; `nice`: how much lower its CPU priority is (os.nice)."""
         ctx = multiprocessing.get_context("forkserver")
         ctx.set_forkserver_preload([AGENT, TARGET_AGENT])
         stats = self.run_dir / "stats"
@@ -154,22 +157,24 @@ class Swarm:
                 target, args = call_in_netns, (netns_of(r), env, *body)
             elif env_of is not None:
                 target, args = call_with_env, (env, *body)
+            if nice:
+                target, args = call_niced, (nice, target, *args)
             p = ctx.Process(target=target, name=f"{prefix}-{r}", daemon=False, args=args)
             p.start()
             self.agents.append(p)
 
     def start_robots(self, plan: Plan, endpoint: str | Callable[[int], str],
                      envs: dict[str, dict[str, str]],
-                     netns_of: Callable[[int], str] | None = None) -> None:
+                     netns_of: Callable[[int], str] | None = None, nice: int = 0) -> None:
         """Every robot of `plan`: the defenders' agents, then the TARGETs', each with its
-        team's entry of `envs` (user -> credentials; empty: none)."""
+        team's entry of `envs` (user -> credentials; empty: none), at `nice`."""
         n_swat = plan.cfg.swat.count
         self.start_agents(plan.defenders, endpoint, plan.run,
                           env_of=(lambda r: envs["swat" if r < n_swat else "scout"])
-                          if envs else None, netns_of=netns_of)
+                          if envs else None, netns_of=netns_of, nice=nice)
         self.start_agents(plan.targets, endpoint, plan.run, TARGET_AGENT,
                           env_of=(lambda r: envs["target"]) if envs else None,
-                          netns_of=netns_of)
+                          netns_of=netns_of, nice=nice)
 
     def close(self, grace: float = 5.0) -> None:
         """Stop every process started here: SIGTERM, then SIGKILL after `grace` seconds."""
@@ -353,7 +358,8 @@ def cmd_up(args: argparse.Namespace) -> int:
                             envs.get("world"))
         bridge = swarm.spawn("viz", bridge_argv(plan, endpoint, viewer, args.web_port),
                              envs.get("viewer"))
-        swarm.start_robots(plan, endpoint, envs)
+        swarm.start_robots(plan, endpoint, envs,
+                           nice=VIEWER_FIRST if viewer in ("spawn", "web") else 0)
         _follow(router, run, {"swat": cfg.swat.count, "scout": cfg.scout.count,
                               "target": cfg.target.count}, plan.steps, world, t0)
         if world.returncode != 0:

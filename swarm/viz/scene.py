@@ -18,7 +18,7 @@ from swarm.tasks.kind import Places
 from swarm.tasks.kinds import kind_of
 
 HEADING = 2.0  # length of a heading tick, metres
-RING_POINTS = 33
+RING_POINTS = 13
 
 
 @dataclass
