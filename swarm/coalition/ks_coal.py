@@ -271,47 +271,33 @@ class KsCoalRobot:
 
     def _receive(self, chains: Any) -> None:
         """Extend each received chain unless it is dominated (see `_extend`) or malformed
-        (dropped and counted: the rules of `_well_formed`, checked here in the same pass
-        that finds our own switch). The dominance test comes before the check of the
-        chain's switches: a dominated chain is dropped whatever it holds, since a delta
-        equal to one already extended here adds nothing (on KS3 44% of received chains
-        are). The hot path of KS-COAL, hence one loop with everything in locals."""
+        (dropped and counted: `_head_ok`, then `_own_switch`, which also finds our own
+        switch). The dominance test comes before the check of the chain's switches: a
+        dominated chain is dropped whatever it holds, since a delta equal to one already
+        extended here adds nothing (on KS3 44% of received chains are). The hot path of
+        KS-COAL."""
         if type(chains) is not tuple:
             self.rejected += 1
             return
         seen = self.seen
         switches = self.problem.switches
         i = self.i
-        isfinite = math.isfinite
         for chain in chains:
             try:
                 delta, remaining, gain = chain
-                if not (type(remaining) is int and 0 < remaining <= MAX_CHAIN
-                        and type(gain) is float and isfinite(gain)
-                        and type(delta) is tuple):
+                if not _head_ok(delta, remaining, gain):
                     self.rejected += 1
                     continue
-                left = remaining - 1
-                if seen.get(delta, -1) >= left:
+                if seen.get(delta, -1) >= remaining - 1:
                     continue
-                last = own = -1
-                for pos, pair in enumerate(delta):
-                    if pair not in switches:  # (an unhashable pair raises TypeError)
-                        break
-                    r, t = pair
-                    if type(r) is not int or type(t) is not int or r <= last:
-                        break  # (1.0 == 1 in the set); robots sorted, each once
-                    last = r
-                    if r == i:
-                        own = pos
-                else:
-                    last = -2  # every switch checked
             except (TypeError, ValueError):  # not a triple, or an unhashable delta
-                last = -1
-            if last == -2:
-                self._grow(delta, left, gain, own)
-            else:
                 self.rejected += 1
+                continue
+            own = _own_switch(delta, switches, i)
+            if own == BAD:
+                self.rejected += 1
+            else:
+                self._grow(delta, remaining - 1, gain, own)
 
     def _well_formed(self, chain: Any) -> bool:
         """A received chain names real robots on options they have, in robot order and
@@ -319,21 +305,10 @@ class KsCoalRobot:
         anything else is dropped and counted (never a crash)."""
         try:
             delta, remaining, gain = chain
-            if not (type(remaining) is int and 0 < remaining <= MAX_CHAIN
-                    and type(gain) is float and math.isfinite(gain)):
-                return False
-            switches = self.problem.switches
-            last = -1
-            for pair in delta:
-                if pair not in switches:  # (an unhashable pair raises TypeError)
-                    return False
-                r, t = pair
-                if type(r) is not int or type(t) is not int or r <= last:
-                    return False  # (1.0 == 1 in the set); robots sorted, each once
-                last = r
-            return type(delta) is tuple
         except (TypeError, ValueError):
             return False
+        return _head_ok(delta, remaining, gain) \
+            and _own_switch(delta, self.problem.switches, self.i) != BAD
 
     def _consensus(self, inbox: list[Envelope]) -> None:
         """Adopt the best received best if it beats ours (utility, then key), merged with
@@ -399,6 +374,37 @@ class KsCoalRobot:
         self.pending = []
         self.announce = False
         return pkt
+
+
+BAD = -2  # `_own_switch` of a malformed delta
+
+
+def _head_ok(delta: Any, remaining: Any, gain: Any) -> bool:
+    """A received chain's delta is a tuple, its switches left an int in 1..MAX_CHAIN and its
+    gain a finite float (a bool is not an int here, nor an int a float)."""
+    return (type(remaining) is int and 0 < remaining <= MAX_CHAIN
+            and type(gain) is float and math.isfinite(gain) and type(delta) is tuple)
+
+
+def _own_switch(delta: tuple[Any, ...], switches: frozenset[tuple[int, int]],
+                i: int) -> int:
+    """Where robot i's switch is in a received delta (-1: none), or BAD unless every pair
+    is a switch of the problem, its robot and task ints (1.0 == 1 in the set), robots in
+    increasing order (so each once), as `_extend` builds them."""
+    last = own = -1
+    try:
+        for pos, pair in enumerate(delta):
+            if pair not in switches:  # (an unhashable pair raises TypeError)
+                return BAD
+            r, t = pair
+            if type(r) is not int or type(t) is not int or r <= last:
+                return BAD
+            last = r
+            if r == i:
+                own = pos
+    except (TypeError, ValueError):
+        return BAD
+    return own
 
 
 def message_count(pkt: KsPacket) -> int:

@@ -341,34 +341,39 @@ def test_lossy_then_healed_bests_monotone_valid_and_agree(problem, seed):
 
 # ---------------------------------------------------------------- (3) incremental gains
 
-@FAST
-@given(st.data())
-def test_extend_gains_and_deltas_match_fresh_rho(data):
-    """One robot appends each of its switches (its own task, idle and revisits included)
-    to an arbitrary chain: deltas are the expected ones and gains equal rho recomputed."""
+def _one_switch(data: Any) -> tuple[KsCoalRobot, Any, float, dict[Any, float]]:
+    """A robot on an odd problem and a chain for it: (robot, the chain's delta, its exact
+    gain, the exact gain of each delta that one switch of the robot makes of it)."""
     problem = data.draw(odd_problems(max_robots=5, graph="complete"))
     team = TeamUtility(problem)
     base = assignments(data, problem)
     delta = deltas(data, problem, base)
     i = data.draw(st.integers(0, problem.n_robots - 1))
     rb = KsCoalRobot(i, problem, team, 5, base)
-    rb.pending, rb.seen, rb.cand, rb.cand_gain = [], {}, EMPTY, EPS
     rho0 = team.rho(base)
-    g0 = team.rho(apply(delta, base)) - rho0
-    rb._extend(delta, 3, g0)
-    expected = set()
+    results = {}
     for m in problem.options(i):
         d = dict(delta)
         d[i] = m
         if m == base[i]:
             del d[i]
-        expected.add(tuple(sorted(d.items())))
-    assert len(rb.pending) == len(problem.options(i))
-    assert {d for d, _, _ in rb.pending} == expected
-    exact = {}
+        d2 = tuple(sorted(d.items()))
+        results[d2] = team.rho(apply(d2, base)) - rho0
+    return rb, delta, team.rho(apply(delta, base)) - rho0, results
+
+
+@FAST
+@given(st.data())
+def test_extend_gains_and_deltas_match_fresh_rho(data):
+    """One robot appends each of its switches (its own task, idle and revisits included)
+    to an arbitrary chain: deltas are the expected ones and gains equal rho recomputed."""
+    rb, delta, g0, exact = _one_switch(data)
+    rb.pending, rb.seen, rb.cand, rb.cand_gain = [], {}, EMPTY, EPS
+    rb._extend(delta, 3, g0)
+    assert len(rb.pending) == len(rb.options)
+    assert {d for d, _, _ in rb.pending} == set(exact)
     for d, left, g in rb.pending:
         assert left == 2
-        exact[d] = team.rho(apply(d, base)) - rho0
         assert abs(g - exact[d]) <= 1e-9
     top = max(exact.values())
     if top > EPS + 1e-9:
@@ -380,7 +385,7 @@ def test_extend_gains_and_deltas_match_fresh_rho(data):
     rb._extend(delta, 3, g0)
     assert rb.pending == []
     rb._extend(delta, 4, g0)
-    assert len(rb.pending) == len(problem.options(i))
+    assert len(rb.pending) == len(rb.options)
 
 
 @FAST
@@ -390,25 +395,11 @@ def test_last_switch_keeps_the_best_exact_result(data):
     the best of its results if that beats the one held (within rounding of the exact
     rho), the chain's delta is marked as ended here, and the same chain again is dropped
     before anything is evaluated."""
-    problem = data.draw(odd_problems(max_robots=5, graph="complete"))
-    team = TeamUtility(problem)
-    base = assignments(data, problem)
-    delta = deltas(data, problem, base)
-    i = data.draw(st.integers(0, problem.n_robots - 1))
-    rb = KsCoalRobot(i, problem, team, 5, base)
+    rb, delta, g0, exact = _one_switch(data)
     held = data.draw(st.sampled_from([EPS, 0.05, -1.0]))
     rb.pending, rb.seen, rb.cand, rb.cand_gain = [], {}, ((-1, -1),), held
-    rho0 = team.rho(base)
-    rb._extend(delta, 1, team.rho(apply(delta, base)) - rho0)
+    rb._extend(delta, 1, g0)
     assert rb.pending == [] and rb.seen.get(delta) == 0
-    exact = {}
-    for m in problem.options(i):
-        d = dict(delta)
-        d[i] = m
-        if m == base[i]:
-            del d[i]
-        d2 = tuple(sorted(d.items()))
-        exact[d2] = team.rho(apply(d2, base)) - rho0
     top = max(exact.values())
     if top > held + 1e-9:
         assert rb.cand in exact and exact[rb.cand] >= top - 1e-9
