@@ -8,6 +8,7 @@ same assignment and the same utility, which is what deduplication exploits.
 from __future__ import annotations
 
 import hashlib
+from typing import Any
 
 import numpy as np
 
@@ -55,7 +56,7 @@ class GainEvaluator:
         self.rho = sum(self._values) / team.m
         self._memo: dict[Delta, float] = {}
         self._task_memo: dict[tuple[int, frozenset[int], frozenset[int]], float] = {}
-        self._after: dict[Delta, dict[int, tuple[frozenset[int], float]]] = {}
+        self._after: dict[Delta, dict[int, list[Any]]] = {}
         self._solo: dict[tuple[int, int, bool], float] = {}
         self._joins: dict[int, dict[int, float]] = {}
 
@@ -108,9 +109,11 @@ class GainEvaluator:
         return g
 
 
-    def after(self, delta: Delta) -> dict[int, tuple[frozenset[int], float]]:
-        """The members, once `delta` is applied, of each task that it touches, and f_m of
-        them (memoised: a chain broadcast to a robot's neighbours is extended by each)."""
+    def after(self, delta: Delta) -> dict[int, list[Any]]:
+        """The members, once `delta` is applied, of each task that it touches, each as
+        [members, f_m of them or None until `moves` needs it] (memoised: a chain broadcast
+        to a robot's neighbours is extended by each of them; a robot's own utility cache,
+        as an agent has, evaluates only the tasks it can leave or join)."""
         got = self._after.get(delta)
         if got is not None:
             return got
@@ -129,11 +132,7 @@ class GainEvaluator:
                 if members is None:
                     members = work[old] = set(coalitions[old])
                 members.discard(r)
-        fs = self.team.f_set
-        got = self._after[delta] = {}
-        for m, c in work.items():
-            frozen = frozenset(c)
-            got[m] = (frozen, fs(m, frozen))
+        got = self._after[delta] = {m: [frozenset(c), None] for m, c in work.items()}
         return got
 
     def joins(self, robot: int, options: tuple[int, ...]) -> dict[int, float]:
@@ -165,12 +164,18 @@ class GainEvaluator:
                 if leave is None:
                     leave = self._solo_change(cur, robot, False)
             else:
-                c = got[0] - {robot}
+                members, value = got
+                if value is None:
+                    value = got[1] = team.f_set(cur, members)
+                c = members - {robot}
                 v = values.get((cur, c))
-                leave = ((team.f_set(cur, c) if v is None else v) - got[1]) / mm
+                leave = ((team.f_set(cur, c) if v is None else v) - value) / mm
         touched: dict[int, float] = {}
-        for m, (members, value) in after.items():
+        for m, got in after.items():
             if m != cur and m in options:
+                members, value = got
+                if value is None:
+                    value = got[1] = team.f_set(m, members)
                 c = members | {robot}
                 v = values.get((m, c))
                 touched[m] = ((team.f_set(m, c) if v is None else v) - value) / mm
