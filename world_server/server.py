@@ -389,18 +389,9 @@ class WorldServer:
             got = self.wait_for(set(self.target_robots),
                                 lambda m: _target_command_of(m, step), "TARGET command",
                                 self.targets_live)
-        goal, waypoints = pose[:, :2].copy(), w.waypoints.copy()
-        # realtime: a waypoint the world redrew after the senses went out (the target had
-        # reached it) stands, and the target heads for it; its answer was about the old one
-        redrawn = (w.waypoints != self._sensed_waypoints).any(axis=1) \
-            if self.clock == "realtime" else np.zeros(len(waypoints), dtype=bool)
-        for k, robot in enumerate(self.target_robots):
-            if redrawn[k]:
-                goal[k] = w.waypoints[k]
-            elif robot in got:
-                goal[k] = got[robot].goal
-                waypoints[k] = np.clip(got[robot].waypoint, 0.0, size)
-        return goal, waypoints
+        return target_decisions(pose[:, :2], w.waypoints,
+                                self._sensed_waypoints if self.clock == "realtime" else None,
+                                self.target_robots, got, size)
 
     def go(self, go: RoundGo) -> None:
         data = encode(go)
@@ -442,6 +433,26 @@ class WorldServer:
                 "plant_drops": self.plant.drops if self.plant else {},
                 "plant_late": self.plant.late if self.plant else {},
                 "algo": self.algo, "clock": self.clock, "steps": self.steps}
+
+
+def target_decisions(xy: np.ndarray, waypoints: np.ndarray, sensed: np.ndarray | None,
+                     robots: list[int], got: dict[int, TargetCommand],
+                     size: float) -> tuple[np.ndarray, np.ndarray]:
+    """(steering goals, waypoints) of the TARGETs (rows as `robots`, world ids) from their
+    answers `got`: one that did not answer holds where it is (`xy`), its waypoint kept; an
+    answer's waypoint is clipped to the workspace. Realtime passes the waypoints its
+    senses carried (`sensed`): a waypoint the world redrew since (the target reached it)
+    stands and the target heads for it, since the answer was about the old one."""
+    goal, out = xy.copy(), waypoints.copy()
+    redrawn = (np.zeros(len(out), dtype=bool) if sensed is None
+               else (waypoints != sensed).any(axis=1))
+    for k, robot in enumerate(robots):
+        if redrawn[k]:
+            goal[k] = waypoints[k]
+        elif robot in got:
+            goal[k] = got[robot].goal
+            out[k] = np.clip(got[robot].waypoint, 0.0, size)
+    return goal, out
 
 
 def _target_command_of(m: Any, step: int) -> int | None:
