@@ -105,26 +105,23 @@ class KsCoalRobot:
         self.rooted_round = self.round
         self._extend(EMPTY, self.k, 0.0)
 
-    def _extend(self, delta: Delta, remaining: int, gain: float) -> None:
+    def _extend(self, delta: Delta, remaining: int, gain: float,
+                own: int | None = None) -> None:
         """Append each of our switches to a chain that may take `remaining` more (eq. 7),
         keep the best resulting assignment (eq. 8), queue the chains that may still grow.
 
         Leaving our current task costs the same whichever task we switch to, so it is
         computed once; joining a task the delta leaves alone gains the same on every chain
         (`GainEvaluator.joins`); a dominated chain state is skipped before its gain is
-        computed. Deltas are sorted by robot with one entry each (`_well_formed`), so ours
-        is spliced in at its place."""
+        computed. Deltas are sorted by robot with one entry each (`_own_switch`), so ours
+        is spliced in at its place; `own` is where ours is in `delta` (None: look)."""
         left = remaining - 1
         if self.seen.get(delta, -1) >= left:
             # `delta` already ended here with at least `left` switches left, and every
             # switch of ours on it was produced then, with as many left: all dominated
             return
-        own = -1
-        for pos, (r, _) in enumerate(delta):
-            if r == self.i:
-                own = pos
-                break
-        self._grow(delta, left, gain, own)
+        self._grow(delta, left, gain, _own_switch(delta, self.problem.switches, self.i)
+                   if own is None else own)
 
     def _grow(self, delta: Delta, left: int, gain: float, own: int) -> None:
         """`_extend` of an undominated chain; `own` is the position of our switch in
@@ -258,7 +255,8 @@ class KsCoalRobot:
                 head[1] = pos + 1
             else:
                 queue.popleft()
-            if not self._well_formed(chain):
+            own = self._own_if_well_formed(chain)
+            if own == BAD:
                 self.rejected += 1
                 budget -= 1
                 continue
@@ -267,12 +265,12 @@ class KsCoalRobot:
                 continue
             extended.add(state)
             budget -= 1
-            self._extend(*chain)
+            self._extend(chain[0], chain[1], chain[2], own)
 
     def _receive(self, chains: Any) -> None:
         """Extend each received chain unless it is dominated (see `_extend`) or malformed
-        (dropped and counted: `_head_ok`, then `_own_switch`, which also finds our own
-        switch). The dominance test comes before the check of the chain's switches: a
+        (dropped and counted: the rules of `_own_if_well_formed`, here with the dominance
+        test between them). The dominance test comes before the check of the chain's switches: a
         dominated chain is dropped whatever it holds, since a delta equal to one already
         extended here adds nothing (on KS3 44% of received chains are). The hot path of
         KS-COAL."""
@@ -299,16 +297,18 @@ class KsCoalRobot:
             else:
                 self._grow(delta, remaining - 1, gain, own)
 
-    def _well_formed(self, chain: Any) -> bool:
-        """A received chain names real robots on options they have, in robot order and
-        each once (as `_extend` builds them), with a sane budget and a finite gain;
-        anything else is dropped and counted (never a crash)."""
+    def _own_if_well_formed(self, chain: Any) -> int:
+        """Where our switch is in a received chain's delta (-1: none), or BAD unless it
+        names real robots on options they have, in robot order and each once (as `_extend`
+        builds them), with a sane budget and a finite gain (a BAD one is dropped and
+        counted, never a crash)."""
         try:
             delta, remaining, gain = chain
         except (TypeError, ValueError):
-            return False
-        return _head_ok(delta, remaining, gain) \
-            and _own_switch(delta, self.problem.switches, self.i) != BAD
+            return BAD
+        if not _head_ok(delta, remaining, gain):
+            return BAD
+        return _own_switch(delta, self.problem.switches, self.i)
 
     def _consensus(self, inbox: list[Envelope]) -> None:
         """Adopt the best received best if it beats ours (utility, then key), merged with

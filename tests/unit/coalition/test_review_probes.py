@@ -714,10 +714,11 @@ def test_budget_extends_each_chain_state_once_per_best(monkeypatch):
     extended: list[tuple[int, int, Any, int]] = []
     original = KsCoalRobot._extend
 
-    def recording(self: KsCoalRobot, delta: Any, remaining: int, gain: float) -> None:
+    def recording(self: KsCoalRobot, delta: Any, remaining: int, gain: float,
+                  *own: Any) -> None:
         if delta or remaining != self.k:  # not the robot's own root
             extended.append((self.i, self.key, delta, remaining))
-        original(self, delta, remaining, gain)
+        original(self, delta, remaining, gain, *own)
 
     monkeypatch.setattr(KsCoalRobot, "_extend", recording)
     robots = [KsCoalRobot(i, problem, team, 3, problem.initial, 0, None, 2) for i in range(5)]
