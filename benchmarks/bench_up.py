@@ -1,10 +1,10 @@
 """`swarm up --robots 170 --steps 50 --clock lockstep` (or realtime) on this machine, measured.
 
 Prints and writes (docs/results/bench_up.json): time until every agent is live, total
-proportional (PSS) and resident (RSS) memory of every process of the run, sampled once a
-second (peak), packet latency p50/p99 (radio arrival minus the sender's send time, from the
-agents' own records), simulated steps per wall second, dropped and late packets, and the
-agents' CPU time. The run is its own process group, killed at the end.
+proportional (PSS) and resident (RSS) memory of every process of the run, sampled every
+`PSS_EVERY` seconds (peak), packet latency p50/p99 (radio arrival minus the sender's send
+time, from the agents' own records), simulated steps per wall second, dropped and late
+packets, and the agents' CPU time. The run is its own process group, killed at the end.
 
     python benchmarks/bench_up.py [--robots 170] [--steps 50] [--seed 0]
         [--clock lockstep|realtime] [-o FILE]
@@ -29,6 +29,10 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+# Reading /proc/<pid>/smaps_rollup walks every page table of 175 processes: sampled once a
+# second, that walk was 6% of the machine's CPU during the run it measures (perf record -a)
+PSS_EVERY = 5.0
 
 
 def _free_port() -> int:
@@ -92,14 +96,14 @@ def main() -> int:
     t0 = time.monotonic()
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
-    peak = (0, 0, 0)  # pss, rss, processes
+    peak = (0, 0, 0)  # pss, rss, processes (sampled every PSS_EVERY seconds)
     try:
         while proc.poll() is None:
             pids = _group(proc.pid)
             pss, rss = _memory(pids)
             if pss > peak[0]:
                 peak = (pss, rss, len(pids))
-            time.sleep(1.0)
+            time.sleep(PSS_EVERY)
         out, err = proc.communicate()
     finally:
         try:

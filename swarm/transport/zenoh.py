@@ -51,6 +51,10 @@ def zenoh_config(mode: str, listen: Sequence[str] | None = None,
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast)))
+    # our payloads are small (a coalition packet, a view): Zenoh's shared-memory transport
+    # would not carry them, yet it costs every session a pool and watchdog threads -- with
+    # 170 sessions on 2 cores, a quarter of the agents' CPU (docs/runtime.md)
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     if listen is not None:
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     if connect is not None:

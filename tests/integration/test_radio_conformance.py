@@ -363,3 +363,40 @@ def test_zenoh_start_up_errors_are_one_clear_line():
     with zt.Router(endpoint), pytest.raises(ValueError, match="team"):
         zt.ZenohRadio.connect(endpoint, run=RUN, team="sw/at", robot=0, position=(0, 0))
     assert _threads() <= before
+
+
+SHM_CHILD = r'''
+import os, sys, time
+from swarm.transport.zenoh import client_session
+with client_session(sys.argv[1]) as session:
+    for _ in range(3):  # above Zenoh's 3 KB threshold for moving a payload to shared memory
+        session.put("conf/shm", os.urandom(20_000))
+        time.sleep(0.05)
+    time.sleep(0.2)
+    print(sorted({open(f"/proc/self/task/{t}/comm").read().strip()
+                  for t in os.listdir("/proc/self/task")}), flush=True)
+'''
+
+
+@pytest.mark.timeout(60)
+def test_sessions_send_large_payloads_without_shared_memory():
+    """Zenoh's shared-memory transport is off in every session we open: a process that
+    publishes a large payload starts no shared-memory watchdog threads (with it on, each
+    such process kept a pool and two watchdogs: a quarter of 120 agents' CPU on 2 cores,
+    docs/runtime.md), and the payload still arrives."""
+    import subprocess
+    import sys
+
+    from swarm.transport import zenoh as zt
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    got: list[int] = []
+    with zt.Router(endpoint), zt.client_session(endpoint) as session:
+        sub = session.declare_subscriber("conf/shm", lambda s: got.append(len(s.payload)))
+        zt.sync(session)
+        out = subprocess.run([sys.executable, "-c", SHM_CHILD, endpoint], capture_output=True,
+                             text=True, timeout=30, check=True).stdout
+        zt.sync(session)
+        sub.undeclare()
+    assert "python" in out and "Watchdog" not in out, out
+    assert got == [20_000] * 3
