@@ -30,7 +30,7 @@ from swarm.coalition.algorithms import solve
 from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import Coordination, Episode, InProcess
 from swarm.errors import SwarmError
-from swarm.fingerprint import source_fingerprint
+from swarm.fingerprint import behaviour_fingerprint
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.nac.graph import NacGraph, team_graph
@@ -41,14 +41,19 @@ K_LEVELS = (1, 2, 3)
 STARTS = ("previous", "idle")
 FIELDS = ("robots", "tasks", "robot_type", "task_kind", "edge_robot", "edge_task", "edge_attr",
           "robot_init", "task_init")
-# the code whose change changes what a feature means: the graph, the utilities, the tasks
-FINGERPRINTED = ("nac/graph.py", "model/utility.py", "model/team.py", "model/problem.py",
-                 "tasks/*.py")
+
+
+def _features(problem: CoalitionProblem, team: TeamUtility) -> list[np.ndarray]:
+    """Every feature array of the problem's graph, from both starts (`STARTS`)."""
+    idle = np.full(problem.n_robots, IDLE, dtype=np.int64)
+    graphs = (team_graph(problem, problem.initial, team), team_graph(problem, idle, team))
+    return [getattr(g, name) for g in graphs for name in FIELDS]
 
 
 def fingerprint() -> str:
-    """12 hex digits over the files that define the features (`FINGERPRINTED`)."""
-    return source_fingerprint(FINGERPRINTED)
+    """12 hex digits: the features of the reference problems (swarm.fingerprint), so what
+    a feature means -- the graph, the utilities, the tasks -- and not how it is computed."""
+    return behaviour_fingerprint(_features)
 
 
 def quantise_k(raising: np.ndarray) -> np.ndarray:

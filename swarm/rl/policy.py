@@ -18,17 +18,14 @@ from typing import Any
 
 import numpy as np
 
-from swarm.config import ScenarioCfg
-from swarm.fingerprint import source_fingerprint
+from swarm import fingerprint as fp
+from swarm.config import ScenarioCfg, load_scenario
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.rl.observe import obs_size, observe, valid_actions
 
 FORMAT = "rl-npz/1"
 SHIPPED = Path(__file__).with_name("rl.npz")
-# the code whose change changes what an observation means
-FINGERPRINTED = ("rl/observe.py", "model/utility.py", "model/team.py", "model/problem.py",
-                 "tasks/*.py")
 _LOADED: dict[Path, RlPolicy] = {}
 
 
@@ -39,8 +36,12 @@ def slots_of(cfg: ScenarioCfg) -> int:
 
 
 def fingerprint() -> str:
-    """12 hex digits over the files that define the observations (`FINGERPRINTED`)."""
-    return source_fingerprint(FINGERPRINTED)
+    """12 hex digits: the observations of the reference problems (swarm.fingerprint) with
+    the default scenario's slots and side, so what an observation means -- the observation,
+    the utilities, the tasks -- and not how it is computed."""
+    cfg = load_scenario(fp.SCENARIO)
+    slots, side = slots_of(cfg), cfg.world.size
+    return fp.behaviour_fingerprint(lambda problem, team: [observe(problem, team, slots, side)])
 
 
 class RlPolicy:
