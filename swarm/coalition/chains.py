@@ -153,8 +153,9 @@ class GainEvaluator:
         after = self._after.get(delta)
         if after is None:
             after = self.after(delta)
-        fs = self.team.f_set
-        mm = self.team.m
+        team = self.team
+        values = team.set_values  # f_set's memo, read here without the call
+        mm = team.m
         leave = 0.0
         if cur != IDLE:
             got = after.get(cur)
@@ -165,15 +166,19 @@ class GainEvaluator:
             else:
                 members, value = got
                 if value is None:
-                    value = got[1] = fs(cur, members)
-                leave = (fs(cur, members - {robot}) - value) / mm
+                    value = got[1] = team.f_set(cur, members)
+                c = members - {robot}
+                v = values.get((cur, c))
+                leave = ((team.f_set(cur, c) if v is None else v) - value) / mm
         touched: dict[int, float] = {}
         for m, got in after.items():
             if m != cur and m in options:
                 members, value = got
                 if value is None:
-                    value = got[1] = fs(m, members)
-                touched[m] = (fs(m, members | {robot}) - value) / mm
+                    value = got[1] = team.f_set(m, members)
+                c = members | {robot}
+                v = values.get((m, c))
+                touched[m] = ((team.f_set(m, c) if v is None else v) - value) / mm
         return leave, touched
 
     def _solo_change(self, m: int, robot: int, add: bool) -> float:

@@ -50,8 +50,9 @@ def team_edges(members: np.ndarray, pos: np.ndarray, comm_range: float) -> list[
     idx = np.flatnonzero(members)
     if comm_range <= 0.0:
         return [(int(a), int(b)) for a, b in itertools.combinations(idx.tolist(), 2)]
-    pairs = cKDTree(pos[idx]).query_pairs(r=comm_range, output_type="ndarray")
-    return sorted((int(idx[a]), int(idx[b])) for a, b in pairs)
+    pairs = idx[cKDTree(pos[idx]).query_pairs(r=comm_range, output_type="ndarray")]
+    pairs = pairs.reshape(-1, 2)  # (a, b) with a < b: idx is increasing
+    return list(map(tuple, pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))].tolist()))
 
 
 def _initial(robots: list[Robot], tasks: list[Task], previous: dict[int, int] | None) -> np.ndarray:

@@ -21,6 +21,7 @@ nothing. Metres, seconds.
 """
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -39,10 +40,14 @@ MIN_RAYS = 4
 _EPS = 1e-9
 
 
+@functools.lru_cache(maxsize=8)
 def escape_directions(n_rays: int) -> np.ndarray:
-    """(n, 2) unit vectors at angles 2 pi k / n: the sampled escape directions."""
+    """(n, 2) unit vectors at angles 2 pi k / n: the sampled escape directions (one
+    read-only array per n, shared: every capture task of every step asks for it)."""
     a = 2.0 * np.pi * np.arange(n_rays) / n_rays
-    return np.stack([np.cos(a), np.sin(a)], axis=1)
+    dirs = np.stack([np.cos(a), np.sin(a)], axis=1)
+    dirs.flags.writeable = False
+    return dirs
 
 
 def workspace_exit(e: np.ndarray, dirs: np.ndarray, size: float) -> np.ndarray:
@@ -304,13 +309,19 @@ class CaptureTime:
         return self._exit[m]
 
     def time_to_capture(self, members: np.ndarray) -> float:
-        """T(C) in seconds (inf when no member is faster than the evader)."""
+        """T(C) in seconds (inf when no member is faster than the evader).
+
+        The hot path of every capture task's evaluation: ndarray methods rather than the
+        np.* wrappers, one row taken as it is (exit distances hold no NaN, so "some ray is
+        bounded" is "the smallest is finite")."""
         if len(members) == 0 or len(self._dirs) == 0:
             return math.inf
-        t = np.min(self.exits(members), axis=0)
-        if not np.isfinite(t).any():
+        m = np.asarray(members, dtype=np.int64)
+        ex = self._exit[m] if self._known[m].all() else self.exits(m)
+        t = ex[0] if len(m) == 1 else ex.min(axis=0)
+        if t.min() == math.inf:
             return math.inf
-        return float(np.max(np.minimum(t, self._t_ws))) / self.evader_speed
+        return float(np.minimum(t, self._t_ws).max()) / self.evader_speed
 
     def value(self, members: np.ndarray) -> float:
         if len(members) == 0:

@@ -70,7 +70,7 @@ class Defend:
     def value(self, members: np.ndarray) -> float:
         if len(members) == 0:
             return 0.0
-        return self.v * min(1.0, float(np.sum(self.weight[members])) / self.needed)
+        return self.v * min(1.0, float(self.weight[members].sum()) / self.needed)
 
     def values(self, pool: np.ndarray, masks: np.ndarray) -> np.ndarray:
         """`value` of each row's members (swarm.model.utility.batch_values)."""

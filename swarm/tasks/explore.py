@@ -66,7 +66,7 @@ class Explore:
         if len(members) == 0:
             return 0.0
         v = self.weight * self.uncertainty
-        return v * (1.0 - float(np.prod(1.0 - self.share[members])))
+        return v * (1.0 - float((1.0 - self.share[members]).prod()))
 
     def values(self, pool: np.ndarray, masks: np.ndarray) -> np.ndarray:
         """`value` of each row's members (swarm.model.utility.batch_values)."""

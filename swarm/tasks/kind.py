@@ -68,7 +68,8 @@ def nearest_ranked(src: np.ndarray, dst: np.ndarray, reach: float, most: int) ->
         return [[] for _ in range(len(src))]
     d = np.hypot(*(src[:, None, :] - dst[None, :, :]).transpose(2, 0, 1))
     order = np.argsort(d, axis=1, kind="stable")[:, :most]
-    return [[int(j) for j in row if d[i, j] <= reach] for i, row in enumerate(order)]
+    near = np.take_along_axis(d, order, axis=1) <= reach
+    return [row[ok].tolist() for row, ok in zip(order, near)]
 
 
 def in_list(ref: int, points: Sequence[Sequence[float]]) -> Point | None:
