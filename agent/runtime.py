@@ -165,7 +165,6 @@ class Agent:
         self._wait = ROUND_WAIT_MIN  # realtime: how long the next round waits at most
         self._subs = [self.session.declare_subscriber(k, self._arrive)
                       for k in (keys.team_view(run, self.team), keys.round_go(run, self.team),
-                                keys.round_go_to(run, self.team, robot),
                                 keys.episode_end(run))]
         self._cmd = publisher(self.session, keys.command(run, self.team, robot))
         self._done = publisher(self.session, keys.round_done(run, self.team, robot))

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from swarm.coalition.rounds import settled, skips_quiet_rounds
+from swarm.coalition.rounds import settled
 from swarm.episode import Coordination, Episode
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
@@ -80,24 +80,10 @@ class LockstepClock(_Clock):
         s.wait_for(members, done(0), "radio ready")
         rounds, converged, messages, packets = 0, False, 0, 0
         senders: tuple[int, ...] = ()
-        # with the simulated radio a robot hears exactly its problem neighbours
-        skip = skips_quiet_rounds(s.algo) and s.radio == "sim"
-        ids = [r.id for r in problem.robots]
-        near = {r.id: frozenset(ids[j] for j in problem.neighbors[i])
-                for i, r in enumerate(problem.robots)}
-        state: dict[int, RoundDone] = {}  # each robot's latest answer
         for rnd in range(1, s.cfg.coordination.rounds + 1):
-            if rnd == 1 or not skip:
-                ask = members
-                s.go(RoundGo(step, trigger, rnd, False, (), senders))
-            else:
-                ask = quiet_round_callees(members, state, senders, near)
-                for robot in sorted(ask):
-                    s.go_to(robot, RoundGo(step, trigger, rnd, False, (),
-                                           tuple(x for x in senders if x in near[robot])))
-            got = s.wait_for(ask, done(rnd), f"round {rnd}")
+            s.go(RoundGo(step, trigger, rnd, False, (), senders))
+            got = s.wait_for(members, done(rnd), f"round {rnd}")
             rounds = rnd
-            state.update(got)
             senders = tuple(sorted(r for r, m in got.items() if m.sent))
             sent = 0
             for robot, m in got.items():
@@ -107,11 +93,9 @@ class LockstepClock(_Clock):
                 j = task_index.get(m.task, IDLE)
                 # a task outside the robot's capable set is not a task it can execute
                 own[robot] = j if problem.capable[index[robot], j] else IDLE
-            live = members & s.live
-            answers = {r: m for r, m in state.items() if r in live}
-            converged = (ask & live) <= set(got) and len(answers) == len(live) and settled(
-                problem, {index[r]: m.key for r, m in answers.items()},
-                all(m.idle for m in answers.values()), sent)
+            converged = len(got) == len(members & s.live) and settled(
+                problem, {index[r]: m.key for r, m in got.items()},
+                all(m.idle for m in got.values()), sent)
             if converged:
                 break
         assign = np.array([own[r.id] for r in problem.robots], dtype=np.int64)
@@ -127,15 +111,6 @@ class LockstepClock(_Clock):
             assign: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         cmds = self.server.commands_lockstep(step, {int(i) for i in view.ids})
         return self._command_array(cmds), assign
-
-
-def quiet_round_callees(members: set[int], state: dict[int, RoundDone],
-                        senders: tuple[int, ...], near: dict[int, frozenset[int]]) -> set[int]:
-    """The robots that must step the next round: each that was not idle after the last
-    one, that did not answer it, or that a radio neighbour sent to in it."""
-    spoke = set(senders)
-    return {r for r in members
-            if r not in state or not state[r].idle or not spoke.isdisjoint(near[r])}
 
 
 class RealtimeClock(_Clock):

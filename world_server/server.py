@@ -179,8 +179,6 @@ class WorldServer:
         self._info = serve(s, keys.world_info(run), encode(self.info()))
         self._pub_view = {t: publisher(s, keys.team_view(run, t)) for t in DEFENDER_TEAMS}
         self._pub_go = {t: publisher(s, keys.round_go(run, t)) for t in DEFENDER_TEAMS}
-        self._pub_go_to = {r: publisher(s, keys.round_go_to(run, t, r))
-                           for r, t in self.team_of.items()}
         self._pub_state = publisher(s, keys.world_state(run))
         self._pub_end = publisher(s, keys.episode_end(run))
         self._pub_sense = {r: publisher(s, keys.target_sense(run, r))
@@ -396,14 +394,9 @@ class WorldServer:
                                 self.target_robots, got, size)
 
     def go(self, go: RoundGo) -> None:
-        """Call a round of every defender (each team's key)."""
         data = encode(go)
         for t in DEFENDER_TEAMS:
             self._pub_go[t].put(data)
-
-    def go_to(self, robot: int, go: RoundGo) -> None:
-        """Call a round of one defender (its own key)."""
-        self._pub_go_to[robot].put(encode(go))
 
     def publish_state(self, step: int, tasks_by_id: dict[int, int]) -> None:
         w, sc = self.world, self.world.score()

@@ -15,17 +15,12 @@ from swarm.transport.memory import MemoryNetwork
 
 
 def exchange_round(robots: Sequence[Any], net: MemoryNetwork,
-                   count: Callable[[Any], int], skip_quiet: bool = False) -> bool:
+                   count: Callable[[Any], int]) -> bool:
     """One synchronous round: each robot reads its radio, steps and broadcasts what it has
-    to say (`count` gives the algorithm messages in a packet); True if anyone spoke. With
-    `skip_quiet`, an idle robot that hears nothing does not step (as the lockstep clock
-    calls rounds: `skips_quiet_rounds`)."""
+    to say (`count` gives the algorithm messages in a packet); True if anyone spoke."""
     sent = False
     for rb, radio in zip(robots, net.radios()):
-        inbox = radio.receive()
-        if skip_quiet and not inbox and rb.idle:
-            continue
-        pkt = rb.step(inbox)
+        pkt = rb.step(radio.receive())
         if pkt is not None:
             sent = True
             radio.broadcast(pkt, count(pkt))
@@ -52,15 +47,3 @@ def settled(problem: CoalitionProblem, keys: Mapping[int, int], all_idle: bool,
     has nothing left to extend or send (`all_idle`), and no packet is on its way, so every
     chain rooted on that best has been extended to its budget."""
     return all_idle and in_flight == 0 and agree(problem, keys)
-
-
-def skips_quiet_rounds(algo: str) -> bool:
-    """Whether a robot of `algo` may skip a round in which it is idle and hears nothing.
-
-    A KS-COAL robot (every KS and NAC-KS algorithm) that is idle (nothing to extend or
-    send) and gets an empty inbox does nothing in a round: no consensus, no chain, no
-    packet, the same state after (`test_skipping_quiet_rounds_changes_nothing`
-    in tests/unit/coalition/test_ks_coal.py). GreedyNE's and FastMaxSum's robots count
-    rounds in their protocols, so they step every round; a plan robot (HGAN, RL) is idle
-    from its first round on, and skipping costs it nothing."""
-    return algo not in ("greedy_ne", "fast_max_sum")

@@ -110,7 +110,7 @@ def acl_config(users_file: str, listen: str = "tcp/0.0.0.0:7447") -> dict[str, A
     for team in DEFENDERS:
         radio = [f"swarm/*/coal/{team}/**"]
         grants[team] = (_reads(f"{team}-in", [f"swarm/*/view/{team}", f"swarm/*/go/{team}",
-                                              f"swarm/*/go/{team}/*", *radio])
+                                              *radio])
                         + _writes(f"{team}-out", [f"swarm/*/cmd/{team}/*",
                                                   f"swarm/*/done/{team}/*", *radio],
                                   ["swarm/*/cmd/**", "swarm/*/done/**"])

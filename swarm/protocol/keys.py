@@ -5,8 +5,6 @@
     swarm/<run>/cmd/<team>/<id>             VelocityCommand from robot <id>
     swarm/<run>/view/<team>                 TeamView, each step (the team's shared knowledge)
     swarm/<run>/go/<team>                   RoundGo, the lockstep clock's coalition rounds
-    swarm/<run>/go/<team>/<id>              RoundGo for robot <id> alone (a round only it
-                                            and some others must step)
     swarm/<run>/done/<team>/<id>            RoundDone from robot <id> (lockstep clock)
     swarm/<run>/end                         EpisodeEnd (agents exit)
     swarm/<run>/coal/<team>/<cx>/<cy>       CoalitionPacket, keyed by the sender's cell
@@ -93,10 +91,6 @@ def team_view(run: str, team: str) -> str:
 
 def round_go(run: str, team: str) -> str:
     return f"{_base(run, 'go')}/{check_name(team, 'team')}"
-
-
-def round_go_to(run: str, team: str, robot: int) -> str:
-    return _per_robot(run, "go", team, robot)
 
 
 def round_done(run: str, team: str, robot: int) -> str:

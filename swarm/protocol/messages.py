@@ -285,12 +285,7 @@ class RoundGo:
     holds what every defender of the view executes (its own task after the last round,
     -1 idle), the assignment the agents' motion goals are computed from. `senders` are the
     robots that broadcast in the round before: a robot waits for those of its neighbours
-    before it steps, so its inbox is exactly the in-process one whatever the routes.
-
-    On the team's key a call goes to every agent. A KS-COAL round after the first goes
-    instead to each robot that must step it, on its own key, with only its neighbours
-    among the senders: an idle robot that none of its neighbours sent to is not called
-    (`swarm.coalition.rounds.skips_quiet_rounds`)."""
+    before it steps, so its inbox is exactly the in-process one whatever the routes."""
 
     TAG: ClassVar[str] = "go"
     step: int

@@ -5,14 +5,10 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 
 from swarm.coalition.algorithms import solve
-from swarm.coalition.chains import BaseCache
 from swarm.coalition.exact import solve_exact
 from swarm.coalition.ks_coal import KsCoalRobot, message_count
 from swarm.coalition.kss import improving_chain, is_kss
-from swarm.coalition.rounds import exchange_round, skips_quiet_rounds
 from swarm.coalition.runner import run_ks_coal
-from swarm.config import load_scenario
-from swarm.episode import snapshot_problem
 from swarm.model.team import TeamUtility
 from swarm.transport.memory import MemoryNetwork
 from tests.unit.coalition.problems import problems, trap_problem
@@ -148,46 +144,3 @@ def test_gains_carried_in_chains_are_exact(problem):
         net.advance()
     assert checked > 0 or all(len(problem.options(i)) == 1 for i in range(problem.n_robots)) \
         or all(k == 1 for k in ks)
-
-
-def _trace(problem, ks, rounds: int, skip: bool, budget: int = 0):
-    """Per round: every robot's best (key, rho) and idleness, and the packets and messages
-    sent so far; and how many robot-rounds were skipped."""
-    team = TeamUtility(problem)
-    bases = BaseCache(team)
-    robots = [KsCoalRobot(i, problem, team, int(ks[i]), problem.initial, 0, bases, budget)
-              for i in range(problem.n_robots)]
-    net = MemoryNetwork(problem.neighbors)
-    trace = []
-    for _ in range(rounds):
-        exchange_round(robots, net, message_count, skip_quiet=skip)
-        trace.append(([(rb.key, rb.best_u, rb.idle, rb.own_task) for rb in robots],
-                      net.counters.packets, net.counters.messages))
-    return trace, sum(rounds - rb.round for rb in robots)
-
-
-@SETTINGS
-@given(problems(max_robots=5, max_k=3))
-def test_skipping_quiet_rounds_changes_nothing(problem):
-    """An idle KS-COAL robot that hears nothing may skip the round (the lockstep clock does
-    not call it: `skips_quiet_rounds`): every round's bests, idleness and traffic are the
-    same as when every robot steps every round."""
-    ks = problem.ks(2)
-    full, none_skipped = _trace(problem, ks, 30, skip=False)
-    quiet, _ = _trace(problem, ks, 30, skip=True)
-    assert none_skipped == 0 and quiet == full
-
-
-def test_skipping_quiet_rounds_on_the_default_snapshot():
-    """The same on a 120-robot problem of the default scenario, KS2 with the scenario's
-    chain budget, over the clock's 20 rounds: a sixth or more of the robot-rounds skipped."""
-    cfg = load_scenario("default")
-    problem = snapshot_problem(cfg, 0, 12)
-    ks = problem.ks(2)
-    budget = cfg.coordination.chains_per_round
-    full, _ = _trace(problem, ks, cfg.coordination.rounds, skip=False, budget=budget)
-    quiet, skipped = _trace(problem, ks, cfg.coordination.rounds, skip=True, budget=budget)
-    assert quiet == full
-    assert skipped >= problem.n_robots * cfg.coordination.rounds / 6, skipped
-    assert skips_quiet_rounds("ks2") and skips_quiet_rounds("nac")
-    assert not skips_quiet_rounds("greedy_ne") and not skips_quiet_rounds("fast_max_sum")
