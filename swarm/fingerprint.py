@@ -7,28 +7,33 @@ the coalition problems that `problem_from_view` builds from a fixed set of recor
 views (`REFERENCE`, views of the default scenario), each problem in its file form (robots,
 capable sets, radio graph, every task's utility parameters), task utilities of some of
 its coalitions in float64 (`utility_probe`) and the model's own inputs on it (`features`:
-NAC's graph features, the RL observations). A refactor that computes the same values leaves it as it was; a change of one
-bit in a feature changes it.
+NAC's graph features, the RL observations), floats to 10 significant digits (5 for the
+float32 features). A refactor that computes the same values leaves it as it was, and so
+does a difference in the last bits of a sum from one processor to another; a change of a
+feature or a probed utility beyond that changes it.
 
-The recorded views are inputs, like a test's data: `python -m swarm.fingerprint --record`
-writes them again (only when the view's wire format changes; then check that the shipped
-models' fingerprints still match before and after, or retrain).
+The recorded views are inputs, like a test's data: `python -m swarm.learn.fingerprints
+--record` writes them again (only when the view's wire format changes; then check that the
+shipped models' fingerprints still match before and after, or retrain).
 """
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
 import msgpack
 import numpy as np
 
-if TYPE_CHECKING:
-    from swarm.model.problem import CoalitionProblem
-    from swarm.model.team import TeamUtility
+from swarm.config import load_scenario
+from swarm.model.problem import CoalitionProblem, problem_to_json
+from swarm.model.team import TeamUtility
+from swarm.protocol.codec import decode
+from swarm.protocol.messages import TeamView
+from swarm.protocol.views import from_wire, tasks_of
+from swarm.tasks.build import problem_from_view
 
 REFERENCE = Path(__file__).with_name("fingerprint_views.msgpack")
 SCENARIO = "default"
@@ -36,45 +41,60 @@ SCENARIO = "default"
 # with captures and resources under way, and the last steps of a 60-step run
 CASES: tuple[tuple[int, tuple[int, ...]], ...] = ((0, (0, 12, 30, 59)), (1, (5, 40)))
 
-Features = Callable[["CoalitionProblem", "TeamUtility"], Iterable[np.ndarray]]
+Features = Callable[[CoalitionProblem, TeamUtility], Iterable[np.ndarray]]
 
 
 def reference_problems() -> Iterator[tuple[CoalitionProblem, TeamUtility]]:
     """The problem (and its utility) of each recorded view, as an agent builds it."""
-    from swarm.config import load_scenario
-    from swarm.model.team import TeamUtility
-    from swarm.protocol.codec import decode
-    from swarm.protocol.messages import TeamView
-    from swarm.protocol.views import from_wire, tasks_of
-    from swarm.tasks.build import problem_from_view
-
     cfg = load_scenario(SCENARIO)
     for data in msgpack.unpackb(REFERENCE.read_bytes()):
         msg = decode(data)
         if not isinstance(msg, TeamView):
-            raise TypeError(f"{REFERENCE} holds something that is not a team view")
+            raise TypeError(f"{REFERENCE} holds something that is not a team view of this "
+                            f"code (record it again: python -m swarm.learn.fingerprints --record)")
         problem = problem_from_view(from_wire(msg), cfg, previous=tasks_of(msg))
         yield problem, TeamUtility(problem)
 
 
+# significant digits a float keeps in the digest: the last bits of a sum differ between
+# processors (numpy's SIMD paths), and such differences must not make a model stale
+DIGITS = {"f8": 10, "f4": 5}
+
+
 def behaviour_fingerprint(features: Features) -> str:
     """12 hex digits over each reference problem's file form and `features` of it (every
-    array with its dtype and shape)."""
-    from swarm.model.problem import problem_to_json
-
+    array with its dtype and shape; floats to `DIGITS` significant digits)."""
     h = hashlib.sha256()
     for problem, team in reference_problems():
-        h.update(json.dumps(problem_to_json(problem), sort_keys=True).encode())
+        h.update(json.dumps(_rounded(problem_to_json(problem)), sort_keys=True).encode())
         for a in [utility_probe(problem, team), *features(problem, team)]:
-            a = np.ascontiguousarray(a)
-            h.update(f"{a.dtype.str}{a.shape}".encode() + a.tobytes())
+            h.update(_array_bytes(np.asarray(a)))
     return h.hexdigest()[:12]
+
+
+def _array_bytes(a: np.ndarray) -> bytes:
+    head = f"{a.dtype.str}{a.shape}".encode()
+    if a.dtype.kind != "f":
+        return head + np.ascontiguousarray(a).tobytes()
+    digits = DIGITS["f4" if a.dtype.itemsize <= 4 else "f8"]
+    return head + " ".join(f"{x:.{digits}g}" for x in a.ravel().tolist()).encode()
+
+
+def _rounded(obj: Any) -> Any:
+    """A JSON-able object with its floats to `DIGITS["f8"]` significant digits."""
+    if isinstance(obj, float):
+        return float(f"{obj:.{DIGITS['f8']}g}")
+    if isinstance(obj, dict):
+        return {k: _rounded(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_rounded(v) for v in obj]
+    return obj
 
 
 def utility_probe(problem: CoalitionProblem, team: TeamUtility) -> np.ndarray:
     """f_m, in float64, of every task's coalition in the problem's initial assignment and
-    of the first 1..4 robots capable of it (a model's features may round utilities to
-    float32; what the solvers it starts see may not change either)."""
+    of the first 1..4 robots capable of it (the models' features are float32, which can
+    hide a change of the float64 utilities that the solvers they start work with)."""
     coalitions = team.coalitions(problem.initial)
     capable = [[i for i, r in enumerate(problem.robots) if m in r.tasks]
                for m in range(problem.n_tasks)]
@@ -84,48 +104,3 @@ def utility_probe(problem: CoalitionProblem, team: TeamUtility) -> np.ndarray:
         out.extend(team.f(m, tuple(capable[m][:n])) for n in range(1, 5)
                    if n <= len(capable[m]))
     return np.array(out, dtype=np.float64)
-
-
-def record(path: Path = REFERENCE) -> int:
-    """Run the reference episodes (GreedyNE coordinating) and write their views at CASES."""
-    from swarm.config import load_scenario
-    from swarm.episode import Episode, InProcess
-    from swarm.model.problem import IDLE
-    from swarm.protocol.codec import encode
-    from swarm.protocol.views import to_wire
-
-    cfg = load_scenario(SCENARIO)
-    out = []
-    for seed, steps in CASES:
-        ep = Episode(cfg, seed, InProcess(cfg, "greedy_ne", seed), algo="greedy_ne",
-                     steps=max(steps) + 1)
-        for step in range(max(steps) + 1):
-            previous = dict(ep.tasks_by_id)
-            sensed = ep.sense()
-            if step in steps:
-                prev = np.array([previous.get(int(i), IDLE) for i in sensed.view.ids],
-                                dtype=np.int64)
-                out.append(encode(to_wire(sensed.view, prev, sensed.trigger)))
-            assign = sensed.problem.initial
-            if sensed.trigger >= 0:
-                assign = ep.coordinate(step, sensed.trigger, sensed.problem, sensed.team)
-            ep.advance(sensed, assign)
-    path.write_bytes(msgpack.packb(out))
-    return len(out)
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m swarm.fingerprint", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--record", action="store_true", help=f"write {REFERENCE.name} again")
-    args = ap.parse_args(argv)
-    if args.record:
-        print(f"wrote {record()} views to {REFERENCE}")
-    from swarm.learn.data import fingerprint as nac
-    from swarm.rl.policy import fingerprint as rl
-    print(f"NAC features {nac()}, RL observations {rl()}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -51,9 +51,11 @@ def zenoh_config(mode: str, listen: Sequence[str] | None = None,
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast)))
-    # our payloads are small (a coalition packet, a view): Zenoh's shared-memory transport
-    # would not carry them, yet it costs every session a pool and watchdog threads -- with
-    # 170 sessions on 2 cores, a quarter of the agents' CPU (docs/runtime.md)
+    # Zenoh's shared-memory transport would move our payloads above 3 KB (a view of about
+    # 10 KB, a packet with a best) through a shared pool (16 MB by default), with two
+    # watchdog threads in each process that publishes one: with 170 processes on 2 cores
+    # that cost about a quarter of the agents' CPU, for payloads a copy carries cheaply
+    # (docs/runtime.md)
     conf.insert_json5("transport/shared_memory/enabled", "false")
     if listen is not None:
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))

@@ -25,15 +25,31 @@ def test_the_fingerprints_are_stable():
     assert nac_fingerprint() != rl_fingerprint()
 
 
-def test_one_ulp_in_a_task_utility_changes_both_fingerprints(monkeypatch):
-    before = nac_fingerprint(), rl_fingerprint()
+def _scaled_capture_utilities(monkeypatch, factor: float) -> None:
     value, values = CaptureTime.value, CaptureTime.values
     monkeypatch.setattr(CaptureTime, "value",
-                        lambda self, members: np.nextafter(value(self, members), np.inf))
+                        lambda self, members: value(self, members) * factor)
     monkeypatch.setattr(CaptureTime, "values",
-                        lambda self, pool, masks: np.nextafter(values(self, pool, masks), np.inf))
+                        lambda self, pool, masks: values(self, pool, masks) * factor)
+
+
+def test_a_change_in_a_task_utility_changes_both_fingerprints(monkeypatch):
+    before = nac_fingerprint(), rl_fingerprint()
+    _scaled_capture_utilities(monkeypatch, 1 + 1e-6)
     after = nac_fingerprint(), rl_fingerprint()
     assert after[0] != before[0] and after[1] != before[1]
+
+
+def test_last_bit_differences_keep_both_fingerprints(monkeypatch):
+    """A sum's last bits differ between processors; a model must not go stale for that."""
+    before = nac_fingerprint(), rl_fingerprint()
+    problem, _ = next(fp.reference_problems())
+    m = next(m for m, t in enumerate(problem.tasks) if t.kind == "capture_time")
+    members = np.array([i for i, r in enumerate(problem.robots) if m in r.tasks][:2])
+    exact = problem.tasks[m].utility.value(members)
+    _scaled_capture_utilities(monkeypatch, 1 + 4 * np.finfo(float).eps)
+    assert problem.tasks[m].utility.value(members) != exact  # the values did change
+    assert (nac_fingerprint(), rl_fingerprint()) == before
 
 
 def test_a_changed_feature_changes_only_its_models_fingerprint(monkeypatch):
