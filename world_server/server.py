@@ -61,7 +61,7 @@ from swarm.protocol.messages import (
     as_points,
     as_poses,
 )
-from swarm.protocol.views import to_wire
+from swarm.protocol.views import published
 from swarm.transport.zenoh import client_session, publisher, serve, sync, watch_liveliness
 from swarm.world import targets as tg
 from swarm.world.sim import target_ranges
@@ -321,8 +321,7 @@ class WorldServer:
         return res
 
     def publish_view(self, view: DefenderView, trigger: int, previous: dict[int, int]) -> None:
-        prev = np.array([previous.get(int(i), IDLE) for i in view.ids], dtype=np.int64)
-        wire = encode(to_wire(view, prev, trigger))
+        wire = encode(published(view, previous, trigger))
         for t in DEFENDER_TEAMS:
             self._pub_view[t].put(wire)
 

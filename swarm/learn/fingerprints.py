@@ -4,45 +4,49 @@ fingerprints of this code.
     python -m swarm.learn.fingerprints [--record]
 
 `--record` runs the reference episodes (`swarm.fingerprint.CASES` of the default scenario,
-GreedyNE coordinating) and writes their team views to `swarm/fingerprint_views.msgpack`;
-without it, the NAC and RL fingerprints of this code are printed (compare them with the
-shipped models': docs/nac.md and docs/rl.md, "Retraining")."""
+GreedyNE coordinating) and writes their team views, as the world server publishes them,
+to `swarm/fingerprint_views.msgpack`; without it, the NAC and RL fingerprints of this code
+are printed (compare them with the shipped models': docs/nac.md and docs/rl.md,
+"Retraining")."""
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
 import msgpack
-import numpy as np
 
-from swarm.config import load_scenario
+from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import Episode, InProcess
 from swarm.fingerprint import CASES, REFERENCE, SCENARIO
 from swarm.learn.data import fingerprint as nac_fingerprint
-from swarm.model.problem import IDLE
+from swarm.model.problem import CoalitionProblem
 from swarm.protocol.codec import encode
-from swarm.protocol.views import to_wire
+from swarm.protocol.views import published
 from swarm.rl.policy import fingerprint as rl_fingerprint
+from swarm.world.view import DefenderView
+
+
+class _Recorder(InProcess):
+    """GreedyNE in-process, keeping the encoded team view of each step in `steps`."""
+
+    def __init__(self, cfg: ScenarioCfg, seed: int, steps: tuple[int, ...]) -> None:
+        super().__init__(cfg, "greedy_ne", seed)
+        self.steps, self.views = steps, list[bytes]()
+
+    def begin(self, step: int, view: DefenderView, problem: CoalitionProblem, trigger: int,
+              previous: dict[int, int]) -> None:
+        if step in self.steps:
+            self.views.append(encode(published(view, previous, trigger)))
 
 
 def record(path: Path = REFERENCE) -> int:
-    """Run the reference episodes (GreedyNE coordinating) and write their views at CASES."""
+    """Run the reference episodes and write their views at CASES."""
     cfg = load_scenario(SCENARIO)
-    out = []
+    out: list[bytes] = []
     for seed, steps in CASES:
-        ep = Episode(cfg, seed, InProcess(cfg, "greedy_ne", seed), algo="greedy_ne",
-                     steps=max(steps) + 1)
-        for step in range(max(steps) + 1):
-            previous = dict(ep.tasks_by_id)
-            sensed = ep.sense()
-            if step in steps:
-                prev = np.array([previous.get(int(i), IDLE) for i in sensed.view.ids],
-                                dtype=np.int64)
-                out.append(encode(to_wire(sensed.view, prev, sensed.trigger)))
-            assign = sensed.problem.initial
-            if sensed.trigger >= 0:
-                assign = ep.coordinate(step, sensed.trigger, sensed.problem, sensed.team)
-            ep.advance(sensed, assign)
+        recorder = _Recorder(cfg, seed, steps)
+        Episode(cfg, seed, recorder, algo="greedy_ne", steps=max(steps) + 1).run()
+        out += recorder.views
     path.write_bytes(msgpack.packb(out))
     return len(out)
 

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from swarm.model.problem import IDLE
 from swarm.protocol.messages import TeamView, as_ints, as_points, as_poses
 from swarm.world.view import DefenderView
 
@@ -40,6 +41,13 @@ def to_wire(view: DefenderView, tasks: np.ndarray, trigger: int) -> TeamView:
         cluster_means=as_points(view.cluster_means), cluster_std=_floats(view.cluster_std),
         cluster_weight=_floats(view.cluster_weight),
         cluster_count=as_ints(view.cluster_count))
+
+
+def published(view: DefenderView, previous: dict[int, int], trigger: int) -> TeamView:
+    """The TeamView the world server publishes at a step: `previous` (robot id -> task id,
+    what `tasks_of` gives back) the tasks executed the step before, idle for the rest."""
+    tasks = np.array([previous.get(int(i), IDLE) for i in view.ids], dtype=np.int64)
+    return to_wire(view, tasks, trigger)
 
 
 def from_wire(msg: TeamView) -> DefenderView:
