@@ -154,31 +154,24 @@ class GainEvaluator:
         if after is None:
             after = self.after(delta)
         team = self.team
-        values = team.set_values  # f_set's memo, read here without the call
         mm = team.m
         leave = 0.0
         if cur != IDLE:
             got = after.get(cur)
             if got is None:  # a task the delta leaves alone
-                leave = self._solo.get((cur, robot, False))  # type: ignore[assignment]
-                if leave is None:
-                    leave = self._solo_change(cur, robot, False)
+                leave = self._solo_change(cur, robot, False)
             else:
                 members, value = got
                 if value is None:
                     value = got[1] = team.f_set(cur, members)
-                c = members - {robot}
-                v = values.get((cur, c))
-                leave = ((team.f_set(cur, c) if v is None else v) - value) / mm
+                leave = (team.f_set(cur, members - {robot}) - value) / mm
         touched: dict[int, float] = {}
         for m, got in after.items():
             if m != cur and m in options:
                 members, value = got
                 if value is None:
                     value = got[1] = team.f_set(m, members)
-                c = members | {robot}
-                v = values.get((m, c))
-                touched[m] = ((team.f_set(m, c) if v is None else v) - value) / mm
+                touched[m] = (team.f_set(m, members | {robot}) - value) / mm
         return leave, touched
 
     def _solo_change(self, m: int, robot: int, add: bool) -> float:

@@ -18,8 +18,7 @@ class TeamUtility:
         self.m = max(problem.n_tasks, 1)
         self._fs = [t.utility for t in problem.tasks]
         self._cache: dict[tuple[int, tuple[int, ...]], float] = {}
-        # f_set's memo, (task, members) -> f_m; read-only outside this class
-        self.set_values: dict[tuple[int, frozenset[int]], float] = {}
+        self._set_cache: dict[tuple[int, frozenset[int]], float] = {}
         self.evaluations = 0
 
     def f(self, m: int, members: tuple[int, ...]) -> float:
@@ -35,9 +34,9 @@ class TeamUtility:
     def f_set(self, m: int, members: frozenset[int]) -> float:
         """f_m(C) for a frozenset of robot indices (memoised apart: no sort on a hit)."""
         key = (m, members)
-        v = self.set_values.get(key)
+        v = self._set_cache.get(key)
         if v is None:
-            v = self.set_values[key] = self.f(m, tuple(sorted(members)))
+            v = self._set_cache[key] = self.f(m, tuple(sorted(members)))
         return v
 
     def coalitions(self, assign: np.ndarray) -> list[tuple[int, ...]]:
