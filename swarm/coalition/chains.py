@@ -26,6 +26,14 @@ def assignment_key(assign: np.ndarray) -> int:
     return int.from_bytes(digest, "little") >> 1
 
 
+def mask_of(members: Any) -> int:
+    """The bitmask (bit r set: robot r) of an iterable of robot indices."""
+    mask = 0
+    for r in members:
+        mask |= 1 << r
+    return mask
+
+
 def apply(delta: Delta, base: np.ndarray) -> np.ndarray:
     out = base.copy()
     for r, t in delta:
@@ -50,6 +58,7 @@ class GainEvaluator:
             coalitions = team.coalitions(base)
             self.sorted_c = coalitions
             self.coalitions = [frozenset(c) for c in coalitions]
+            self.masks = [mask_of(c) for c in coalitions]
             self._values = [team.f(m, c) for m, c in enumerate(coalitions)]
         else:
             self._derive(parent)
@@ -64,6 +73,7 @@ class GainEvaluator:
         """Coalitions and task values from a parent base, redoing only the changed tasks."""
         self.sorted_c = list(parent.sorted_c)
         self.coalitions = list(parent.coalitions)
+        self.masks = list(parent.masks)
         self._values = list(parent._values)
         old, new = parent.base_list, self.base_list
         leave: dict[int, list[int]] = {}
@@ -79,6 +89,7 @@ class GainEvaluator:
             c.update(join.get(m, ()))
             self.coalitions[m] = frozenset(c)
             self.sorted_c[m] = tuple(sorted(c))
+            self.masks[m] = mask_of(c)
             self._values[m] = self.team.f(m, self.sorted_c[m])
 
     def gain(self, delta: Delta) -> float:
@@ -111,28 +122,24 @@ class GainEvaluator:
 
     def after(self, delta: Delta) -> dict[int, list[Any]]:
         """The members, once `delta` is applied, of each task that it touches, each as
-        [members, f_m of them or None until `moves` needs it] (memoised: a chain broadcast
-        to a robot's neighbours is extended by each of them; a robot's own utility cache,
-        as an agent has, evaluates only the tasks it can leave or join)."""
+        [bitmask of members, f_m of them or None until `moves` needs it] (memoised: a chain
+        broadcast to a robot's neighbours is extended by each of them; a robot's own
+        utility cache, as an agent has, evaluates only the tasks it can leave or join).
+        Members are bitmasks (bit r: robot r), so that a member more or less is an int
+        operation and a memo key hashes in a few words (`TeamUtility.f_mask`)."""
         got = self._after.get(delta)
         if got is not None:
             return got
         base = self.base_list
-        coalitions = self.coalitions
-        work: dict[int, set[int]] = {}
+        masks = self.masks
+        work: dict[int, int] = {}
         for r, t in delta:
             if t != IDLE:
-                members = work.get(t)
-                if members is None:
-                    members = work[t] = set(coalitions[t])
-                members.add(r)
+                work[t] = work.get(t, masks[t]) | (1 << r)
             old = base[r]
             if old != IDLE and old != t:
-                members = work.get(old)
-                if members is None:
-                    members = work[old] = set(coalitions[old])
-                members.discard(r)
-        got = self._after[delta] = {m: [frozenset(c), None] for m, c in work.items()}
+                work[old] = work.get(old, masks[old]) & ~(1 << r)
+        got = self._after[delta] = {m: [c, None] for m, c in work.items()}
         return got
 
     def joins(self, robot: int, options: tuple[int, ...]) -> dict[int, float]:
@@ -154,7 +161,9 @@ class GainEvaluator:
         if after is None:
             after = self.after(delta)
         team = self.team
+        f_mask = team.f_mask
         mm = team.m
+        bit = 1 << robot
         leave = 0.0
         if cur != IDLE:
             got = after.get(cur)
@@ -163,15 +172,15 @@ class GainEvaluator:
             else:
                 members, value = got
                 if value is None:
-                    value = got[1] = team.f_set(cur, members)
-                leave = (team.f_set(cur, members - {robot}) - value) / mm
+                    value = got[1] = f_mask(cur, members)
+                leave = (f_mask(cur, members & ~bit) - value) / mm
         touched: dict[int, float] = {}
         for m, got in after.items():
             if m != cur and m in options:
                 members, value = got
                 if value is None:
-                    value = got[1] = team.f_set(m, members)
-                touched[m] = (team.f_set(m, members | {robot}) - value) / mm
+                    value = got[1] = f_mask(m, members)
+                touched[m] = (f_mask(m, members | bit) - value) / mm
         return leave, touched
 
     def _solo_change(self, m: int, robot: int, add: bool) -> float:
@@ -180,9 +189,9 @@ class GainEvaluator:
         key = (m, robot, add)
         got = self._solo.get(key)
         if got is None:
-            coal = self.coalitions[m]
-            changed = coal | {robot} if add else coal - {robot}
-            got = self._solo[key] = (self.team.f_set(m, changed) - self._values[m]) / self.team.m
+            coal = self.masks[m]
+            changed = coal | (1 << robot) if add else coal & ~(1 << robot)
+            got = self._solo[key] = (self.team.f_mask(m, changed) - self._values[m]) / self.team.m
         return got
 
 

@@ -18,7 +18,7 @@ class TeamUtility:
         self.m = max(problem.n_tasks, 1)
         self._fs = [t.utility for t in problem.tasks]
         self._cache: dict[tuple[int, tuple[int, ...]], float] = {}
-        self._set_cache: dict[tuple[int, frozenset[int]], float] = {}
+        self._mask_cache: dict[tuple[int, int], float] = {}
         self.evaluations = 0
 
     def f(self, m: int, members: tuple[int, ...]) -> float:
@@ -31,12 +31,18 @@ class TeamUtility:
             self._cache[key] = v
         return v
 
-    def f_set(self, m: int, members: frozenset[int]) -> float:
-        """f_m(C) for a frozenset of robot indices (memoised apart: no sort on a hit)."""
+    def f_mask(self, m: int, members: int) -> float:
+        """f_m(C) for a bitmask of robot indices (bit r: robot r), memoised apart: a hit
+        hashes two ints, no sort and no set."""
         key = (m, members)
-        v = self._set_cache.get(key)
+        v = self._mask_cache.get(key)
         if v is None:
-            v = self._set_cache[key] = self.f(m, tuple(sorted(members)))
+            robots = []
+            while members:
+                low = members & -members
+                robots.append(low.bit_length() - 1)
+                members ^= low
+            v = self._mask_cache[key] = self.f(m, tuple(robots))
         return v
 
     def coalitions(self, assign: np.ndarray) -> list[tuple[int, ...]]:
