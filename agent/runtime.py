@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.link import log_to, messages, world_info
+from agent.link import log_to, messages, settle_gc, world_info
 from swarm.coalition import fast_max_sum, greedy_ne
 from swarm.coalition.fast_max_sum import FmsPacket, FmsRobot
 from swarm.coalition.greedy_ne import GnePacket, GreedyNeRobot
@@ -624,6 +624,7 @@ def main_process(robot: int, connect: list[str], run: str, timeout: float = 60.0
         with open(os.path.join(stats_dir, f"agent-{robot}.pid"), "w") as f:
             f.write(f"{os.getpid()}\n")
     profile = _profiler()
+    settle_gc()
     try:
         reason = agent.run_forever()
         log.info("episode ended (%s) after %d steps", reason, agent.stats.steps)

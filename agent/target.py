@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.link import log_to, messages, world_info
+from agent.link import log_to, messages, settle_gc, world_info
 from swarm.config import ScenarioCfg, scenario_from_json
 from swarm.errors import SwarmError
 from swarm.protocol import keys
@@ -144,6 +144,7 @@ def main_process(robot: int, connect: list[str], run: str, timeout: float = 60.0
     if stats_dir is not None:
         with open(os.path.join(stats_dir, f"target-{robot}.pid"), "w") as f:
             f.write(f"{os.getpid()}\n")
+    settle_gc()
     try:
         reason = agent.run_forever()
     except KeyboardInterrupt:
