@@ -132,14 +132,21 @@ class GainEvaluator:
             return got
         base = self.base_list
         masks = self.masks
-        work: dict[int, int] = {}
+        got = self._after[delta] = {}
         for r, t in delta:
             if t != IDLE:
-                work[t] = work.get(t, masks[t]) | (1 << r)
+                entry = got.get(t)
+                if entry is None:
+                    got[t] = [masks[t] | (1 << r), None]
+                else:
+                    entry[0] |= 1 << r
             old = base[r]
             if old != IDLE and old != t:
-                work[old] = work.get(old, masks[old]) & ~(1 << r)
-        got = self._after[delta] = {m: [c, None] for m, c in work.items()}
+                entry = got.get(old)
+                if entry is None:
+                    got[old] = [masks[old] & ~(1 << r), None]
+                else:
+                    entry[0] &= ~(1 << r)
         return got
 
     def joins(self, robot: int, options: tuple[int, ...]) -> dict[int, float]:

@@ -125,12 +125,10 @@ class KsCoalRobot:
 
     def _grow(self, delta: Delta, left: int, gain: float, own: int) -> None:
         """`_extend` of an undominated chain; `own` is the position of our switch in
-        `delta` (-1: none).
-
-        A chain with one switch left (`left` 0) is evaluated but not passed on, so a
-        result's delta is built only when it beats the candidate, and only `delta` is
-        marked as ended here with none left: every switch of ours on it has now been
-        evaluated, which is what the dominance test needs."""
+        `delta` (-1: none). A chain with one switch left (`left` 0) is `_grow_last`'s."""
+        if left == 0:
+            self._grow_last(delta, gain, own)
+            return
         i = self.i
         base_task = self._base_task
         if own < 0:
@@ -140,32 +138,6 @@ class KsCoalRobot:
         leave, touched = self.evaluator.moves(delta, i, cur, self.option_set)
         joins = self._joins
         seen = self.seen
-        if left == 0:
-            base_g = gain + leave
-            for m in self.options:
-                if m == cur:  # our no-op switch: the chain as it came
-                    g2 = gain
-                elif m == IDLE:
-                    g2 = base_g + 0.0
-                elif m in touched:
-                    g2 = base_g + touched[m]
-                else:
-                    g2 = base_g + joins[m]
-                if g2 <= self.cand_gain:
-                    continue
-                if m == cur:
-                    d2 = delta
-                elif m == base_task:
-                    d2 = rest
-                else:
-                    pos = bisect_left(rest, (i, IDLE - 1))
-                    d2 = rest[:pos] + ((i, m),) + rest[pos:]
-                if seen.get(d2, -1) >= 0:
-                    continue
-                seen[d2] = 0
-                self.cand, self.cand_gain = d2, g2
-            seen[delta] = 0
-            return
         pos = bisect_left(rest, (i, IDLE - 1))
         lo, hi = rest[:pos], rest[pos:]
         pending = self.pending
@@ -186,6 +158,71 @@ class KsCoalRobot:
             if g2 > self.cand_gain:
                 self.cand, self.cand_gain = d2, g2
             pending.append((d2, left, g2))
+
+    def _grow_last(self, delta: Delta, gain: float, own: int) -> None:
+        """`_grow` of a chain with one switch left (a chain's last switch: most of them):
+        each of our switches is evaluated, none passed on, so a result's delta is built
+        only when it beats the candidate, and only `delta` is marked as ended here with
+        none left: every switch of ours on it has now been evaluated, which is what the
+        dominance test needs. `GainEvaluator.moves` inline, each touched task's change
+        computed where it is read: the same floats in the same order."""
+        i = self.i
+        base_task = self._base_task
+        if own < 0:
+            cur, rest = base_task, delta
+        else:
+            cur, rest = delta[own][1], delta[:own] + delta[own + 1:]
+        ev = self.evaluator
+        after = ev._after.get(delta)
+        if after is None:
+            after = ev.after(delta)
+        team = ev.team
+        f_mask = team.f_mask
+        mm = team.m
+        bit = 1 << i
+        leave = 0.0
+        if cur != IDLE:
+            got = after.get(cur)
+            if got is None:  # a task the delta leaves alone
+                leave = ev._solo_change(cur, i, False)
+            else:
+                members, value = got
+                if value is None:
+                    value = got[1] = f_mask(cur, members)
+                leave = (f_mask(cur, members & ~bit) - value) / mm
+        joins = self._joins
+        seen = self.seen
+        base_g = gain + leave
+        cand_gain = self.cand_gain
+        for m in self.options:
+            if m == cur:  # our no-op switch: the chain as it came
+                g2 = gain
+            elif m == IDLE:
+                g2 = base_g + 0.0
+            else:
+                got = after.get(m)
+                if got is None:
+                    g2 = base_g + joins[m]
+                else:
+                    members, value = got
+                    if value is None:
+                        value = got[1] = f_mask(m, members)
+                    g2 = base_g + (f_mask(m, members | bit) - value) / mm
+            if g2 <= cand_gain:
+                continue
+            if m == cur:
+                d2 = delta
+            elif m == base_task:
+                d2 = rest
+            else:
+                pos = bisect_left(rest, (i, IDLE - 1))
+                d2 = rest[:pos] + ((i, m),) + rest[pos:]
+            if seen.get(d2, -1) >= 0:
+                continue
+            seen[d2] = 0
+            self.cand, self.cand_gain = d2, g2
+            cand_gain = g2
+        seen[delta] = 0
 
     @property
     def own_task(self) -> int:
@@ -280,22 +317,40 @@ class KsCoalRobot:
         seen = self.seen
         switches = self.problem.switches
         i = self.i
+        isfinite = math.isfinite
+        grow, grow_last = self._grow, self._grow_last
         for chain in chains:
             try:
                 delta, remaining, gain = chain
-                if not _head_ok(delta, remaining, gain):
+                # `_head_ok`, inline (a call per chain is measurable here)
+                if not (type(remaining) is int and 0 < remaining <= MAX_CHAIN
+                        and type(gain) is float and isfinite(gain) and type(delta) is tuple):
                     self.rejected += 1
                     continue
                 if seen.get(delta, -1) >= remaining - 1:
                     continue
-            except (TypeError, ValueError):  # not a triple, or an unhashable delta
+                # `_own_switch`, inline
+                last = own = -1
+                for pos, pair in enumerate(delta):
+                    if pair not in switches:  # (an unhashable pair raises TypeError)
+                        own = BAD
+                        break
+                    r, t = pair
+                    if type(r) is not int or type(t) is not int or r <= last:
+                        own = BAD
+                        break
+                    last = r
+                    if r == i:
+                        own = pos
+            except (TypeError, ValueError):  # not a triple, or an unhashable delta or pair
                 self.rejected += 1
                 continue
-            own = _own_switch(delta, switches, i)
             if own == BAD:
                 self.rejected += 1
+            elif remaining == 1:
+                grow_last(delta, gain, own)
             else:
-                self._grow(delta, remaining - 1, gain, own)
+                grow(delta, remaining - 1, gain, own)
 
     def _own_if_well_formed(self, chain: Any) -> int:
         """Where our switch is in a received chain's delta (-1: none), or BAD unless it
