@@ -2,7 +2,6 @@
 code, so a TARGET agent does not import the coalition package)."""
 from __future__ import annotations
 
-import gc
 import logging
 import os
 import queue
@@ -56,17 +55,3 @@ def messages(inbox: queue.Queue[bytes | None], timeout: float, drops: DropCounte
         if data is not None:
             yield decode(data, drops)
 
-
-GC_THRESHOLDS = (10_000, 20, 20)  # Python's default: (700, 10, 10)
-
-
-def settle_gc() -> None:
-    """Once set up, before the episode: what exists now (modules, the session, the run's
-    config) lives for the whole run, so the cycle collector stops tracing it (gc.freeze;
-    nor does it write to those pages, which the process shares with the fork server), and
-    collects the young generation every 10,000 allocations instead of 700. Measured on
-    the 50-step lockstep bench (docs/runtime.md): agent CPU 198 and 217 s against 219 and
-    223 s, peak PSS 2.25 against 2.32 GiB (what a round drops, chains and packets, is
-    freed by reference counting: the collector only looks for cycles)."""
-    gc.freeze()
-    gc.set_threshold(*GC_THRESHOLDS)

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.link import log_to, messages, settle_gc, world_info
+from agent.link import log_to, messages, world_info
 from swarm.coalition import fast_max_sum, greedy_ne
 from swarm.coalition.fast_max_sum import FmsPacket, FmsRobot
 from swarm.coalition.greedy_ne import GnePacket, GreedyNeRobot
@@ -40,6 +40,7 @@ from swarm.coalition.ks_coal import KsCoalRobot, KsPacket
 from swarm.coalition.runner import PlanRobot, ks_robot
 from swarm.config import ScenarioCfg, scenario_from_json
 from swarm.errors import SwarmError
+from swarm.launch import settle_gc
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.protocol import keys

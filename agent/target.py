@@ -27,9 +27,10 @@ from typing import Any
 
 import numpy as np
 
-from agent.link import log_to, messages, settle_gc, world_info
+from agent.link import log_to, messages, world_info
 from swarm.config import ScenarioCfg, scenario_from_json
 from swarm.errors import SwarmError
+from swarm.launch import settle_gc
 from swarm.protocol import keys
 from swarm.protocol.codec import DropCounter, encode
 from swarm.protocol.messages import (

@@ -2,17 +2,23 @@
 
     .venv/bin/python benchmarks/bench_ks_coal.py [--ks 1,2,3,4] [--timeout 120]
         [--problem FILE | --scenario default --seed 0 --step 50] [--out FILE]
+        [--repeat N] [--gc settled|default]
 
 Each run is `solve(problem, algo, k=k, rounds=--rounds)` in its own worker process on the
 same problem file, so that a k which does not finish within --timeout seconds (counted
 from the worker's start, imports and file loading included) is killed and reported as
 timed out rather than holding up the rest. `wall_s` is the solver's own wall time, to
-convergence or to the rounds cap. A benchmark prints figures; it asserts nothing.
+convergence or to the rounds cap; with --repeat N each run is done N times (each in a
+fresh worker) and `wall_s` is their median, `wall_s_runs` all of them: on a shared VM one
+run's time can be a quarter off. The worker settles the cycle collector once the problem
+is loaded, as every robot process does (`swarm.launch.settle_gc`); --gc default leaves
+Python's. A benchmark prints figures; it asserts nothing.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -27,6 +33,7 @@ from swarm.coalition.algorithms import solve
 from swarm.config import load_scenario
 from swarm.episode import snapshot_problem
 from swarm.errors import SwarmError
+from swarm.launch import settle_gc
 from swarm.model.problem import IDLE, CoalitionProblem, load_problem, save_problem
 from swarm.model.team import TeamUtility
 
@@ -43,21 +50,24 @@ def parse_ks(text: str) -> list[int]:
     return ks
 
 
-def worker(problem_file: str, algo: str, k: int, rounds: int) -> int:
+def worker(problem_file: str, algo: str, k: int, rounds: int, gc_mode: str) -> int:
     """One solve; prints its figures as one JSON line."""
     problem = load_problem(problem_file)
+    if gc_mode == "settled":
+        settle_gc()
     res = solve(problem, algo, k=k or None, rounds=rounds)
     print(json.dumps({"algo": algo, "k": k or None, "rounds": res.rounds,
                       "converged": bool(res.converged), "consensus": bool(res.consensus),
                       "wall_s": res.wall_s, "utility": res.utility, "messages": res.messages,
-                      "packets": res.packets, "status": "ok"}))
+                      "packets": res.packets, "gc": gc_mode, "status": "ok"}))
     return 0
 
 
-def run_one(problem_file: str, algo: str, k: int, rounds: int, timeout: float) -> dict[str, Any]:
+def run_one(problem_file: str, algo: str, k: int, rounds: int, timeout: float,
+            gc_mode: str) -> dict[str, Any]:
     """Run one worker process under a wall-clock limit of `timeout` seconds."""
     cmd = [sys.executable, __file__, "--worker", algo, str(k), "--problem", problem_file,
-           "--rounds", str(rounds)]
+           "--rounds", str(rounds), "--gc", gc_mode]
     row: dict[str, Any] = {"algo": algo, "k": k or None}
     t0 = time.perf_counter()
     try:
@@ -71,6 +81,22 @@ def run_one(problem_file: str, algo: str, k: int, rounds: int, timeout: float) -
         row["status"] = f"failed (exit {out.returncode}): {last}"
         return row
     row.update(json.loads(out.stdout.strip().splitlines()[-1]))
+    return row
+
+
+def run_repeated(problem_file: str, algo: str, k: int, args: argparse.Namespace) -> dict[str, Any]:
+    """`run_one` --repeat times: the first run's row with `wall_s` the median of the runs
+    and `wall_s_runs` each; the first failure's row if any run failed (the runs are
+    deterministic: one that fails or times out would again)."""
+    rows = [run_one(problem_file, algo, k, args.rounds, args.timeout, args.gc)
+            for _ in range(args.repeat)]
+    bad = [r for r in rows if r["status"] != "ok"]
+    if bad:
+        return bad[0]
+    row = dict(rows[0])
+    walls = [r["wall_s"] for r in rows]
+    row.update(wall_s=statistics.median(walls), wall_s_runs=walls,
+               process_s=sum(r["process_s"] for r in rows))
     return row
 
 
@@ -95,7 +121,9 @@ def print_table(rows: list[dict[str, Any]]) -> None:
             print(f"  {r['algo']:<10} {k:>2}  {r['status']}")
             continue
         print(f"  {r['algo']:<10} {k:>2} {r['rounds']:>6} {r['converged']!s:>9} "
-              f"{r['wall_s']:>9.3f} {r['utility']:>9.5f} {r['messages']:>10} {r['packets']:>9}")
+              f"{r['wall_s']:>9.3f} {r['utility']:>9.5f} {r['messages']:>10} {r['packets']:>9}"
+              + (f"   runs {min(r['wall_s_runs']):.3f}-{max(r['wall_s_runs']):.3f} s"
+                 if len(r.get("wall_s_runs", ())) > 1 else ""))
 
 
 def load_or_build(args: argparse.Namespace) -> tuple[CoalitionProblem, str]:
@@ -120,6 +148,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--rounds", type=int, default=500, help="rounds cap of each run")
     p.add_argument("--timeout", type=float, default=120.0, help="seconds per run")
     p.add_argument("--out", type=Path, default=RESULTS / "bench_ks_coal.json")
+    p.add_argument("--repeat", type=int, default=1,
+                   help="runs of each (fresh workers); wall_s is their median")
+    p.add_argument("--gc", choices=("settled", "default"), default="settled",
+                   help="the workers' cycle collector: as a robot process has it, or Python's")
     p.add_argument("--worker", nargs=2, metavar=("ALGO", "K"), help=argparse.SUPPRESS)
     return p.parse_args(argv)
 
@@ -127,7 +159,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     if args.worker:
-        return worker(args.problem, args.worker[0], int(args.worker[1]), args.rounds)
+        return worker(args.problem, args.worker[0], int(args.worker[1]), args.rounds, args.gc)
+    if args.repeat < 1:
+        print("bench_ks_coal: error: --repeat must be >= 1", file=sys.stderr)
+        return 2
     try:
         problem, source = load_or_build(args)
     except SwarmError as e:
@@ -140,18 +175,20 @@ def main(argv: list[str] | None = None) -> int:
           f"{info['initial_utility']:.5f}")
     print(f"machine: {machine['platform']}, {machine['cpu_count']} CPUs, python "
           f"{machine['python']}, numpy {machine['numpy']}, load {machine.get('loadavg')}")
-    print(f"rounds cap {args.rounds}, timeout {args.timeout:g} s per run")
+    print(f"rounds cap {args.rounds}, timeout {args.timeout:g} s per run, {args.repeat} run(s) "
+          f"each, collector {args.gc}")
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
         path = str(Path(tmp) / "problem.json")
         save_problem(problem, path)
         for algo, k in [("greedy_ne", 0)] + [("ks", k) for k in args.ks]:
-            rows.append(run_one(path, algo, k, args.rounds, args.timeout))
+            rows.append(run_repeated(path, algo, k, args))
             print(f"  ... {algo} k={k or '-'}: {rows[-1]['status']} "
                   f"({rows[-1]['process_s']:.1f} s in the worker)", file=sys.stderr, flush=True)
     print_table(rows)
     write_json({"bench": "ks_coal", "source": source, "problem": info, "rounds_cap": args.rounds,
-                "timeout_s": args.timeout, "machine": machine, "runs": rows}, args.out)
+                "timeout_s": args.timeout, "repeat": args.repeat, "gc": args.gc,
+                "machine": machine, "runs": rows}, args.out)
     print(f"wrote {args.out}")
     return 0
 

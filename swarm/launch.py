@@ -7,6 +7,7 @@ fork server's children unpickle nothing heavier than this module. Standard libra
 """
 from __future__ import annotations
 
+import gc
 import importlib
 import os
 from typing import Any
@@ -29,6 +30,22 @@ def call_niced(niceness: int, target: Any, *args: Any) -> Any:
     that yields the CPU to the live viewer (swarm up, docs/runtime.md)."""
     os.nice(niceness)
     return target(*args)
+
+
+GC_THRESHOLDS = (10_000, 20, 20)  # Python's default: (700, 10, 10)
+
+
+def settle_gc() -> None:
+    """Once a process is set up, before its main loop: what exists now (modules, sessions,
+    the run's config) lives as long as the process, so the cycle collector stops tracing
+    it (gc.freeze; nor does it write to those pages, which a forked child shares with its
+    parent), and it collects the young generation every 10,000 allocations instead of
+    700. What a coalition round drops (chains, packets) is freed by reference counting;
+    the collector only looks for cycles, and KS-COAL allocates a tuple or more per chain.
+    Measured (docs/runtime.md): the 50-step lockstep bench, agent CPU 198 and 217 s against
+    219 and 223 s, peak PSS 2.25 against 2.32 GiB; KS3 in one process about 15% faster."""
+    gc.freeze()
+    gc.set_threshold(*GC_THRESHOLDS)
 
 
 CLONE_NEWNET = 0x40000000
