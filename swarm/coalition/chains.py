@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from swarm.model.problem import IDLE, CoalitionProblem
-from swarm.model.team import TeamUtility
+from swarm.model.team import TeamUtility, mask_of
 from swarm.protocol.coalition import Delta
 
 EMPTY: Delta = ()
@@ -24,14 +24,6 @@ def assignment_key(assign: np.ndarray) -> int:
     digest = hashlib.blake2b(np.ascontiguousarray(assign, dtype=np.int64).tobytes(),
                              digest_size=8).digest()
     return int.from_bytes(digest, "little") >> 1
-
-
-def mask_of(members: Any) -> int:
-    """The bitmask (bit r set: robot r) of an iterable of robot indices."""
-    mask = 0
-    for r in members:
-        mask |= 1 << r
-    return mask
 
 
 def apply(delta: Delta, base: np.ndarray) -> np.ndarray:
@@ -155,7 +147,7 @@ class GainEvaluator:
         got = self._joins.get(robot)
         if got is None:
             got = self._joins[robot] = {
-                m: self._solo_change(m, robot, True) for m in options if m != IDLE}
+                m: self.solo_change(m, robot, True) for m in options if m != IDLE}
         return got
 
     def moves(self, delta: Delta, robot: int, cur: int,
@@ -175,7 +167,7 @@ class GainEvaluator:
         if cur != IDLE:
             got = after.get(cur)
             if got is None:  # a task the delta leaves alone
-                leave = self._solo_change(cur, robot, False)
+                leave = self.solo_change(cur, robot, False)
             else:
                 members, value = got
                 if value is None:
@@ -190,7 +182,7 @@ class GainEvaluator:
                 touched[m] = (f_mask(m, members | bit) - value) / mm
         return leave, touched
 
-    def _solo_change(self, m: int, robot: int, add: bool) -> float:
+    def solo_change(self, m: int, robot: int, add: bool) -> float:
         """Change of f_m / M when `robot` joins (add) or leaves task m as it stands in the
         base: the same on every chain that leaves m alone (memoised)."""
         key = (m, robot, add)

@@ -164,8 +164,9 @@ class KsCoalRobot:
         each of our switches is evaluated, none passed on, so a result's delta is built
         only when it beats the candidate, and only `delta` is marked as ended here with
         none left: every switch of ours on it has now been evaluated, which is what the
-        dominance test needs. `GainEvaluator.moves` inline, each touched task's change
-        computed where it is read: the same floats in the same order."""
+        dominance test needs. `GainEvaluator.moves` inline (its `after` and `solo_change`),
+        each touched task's change computed where it is read: the same floats in the same
+        order."""
         i = self.i
         base_task = self._base_task
         if own < 0:
@@ -173,9 +174,7 @@ class KsCoalRobot:
         else:
             cur, rest = delta[own][1], delta[:own] + delta[own + 1:]
         ev = self.evaluator
-        after = ev._after.get(delta)
-        if after is None:
-            after = ev.after(delta)
+        after = ev.after(delta)
         team = ev.team
         f_mask = team.f_mask
         mm = team.m
@@ -184,7 +183,7 @@ class KsCoalRobot:
         if cur != IDLE:
             got = after.get(cur)
             if got is None:  # a task the delta leaves alone
-                leave = ev._solo_change(cur, i, False)
+                leave = ev.solo_change(cur, i, False)
             else:
                 members, value = got
                 if value is None:

@@ -1,9 +1,19 @@
 """The team utility rho(nu) = sum_m f_m(C_m) / M (paper eq. 2), with a coalition cache."""
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 
 from swarm.model.problem import IDLE, CoalitionProblem
+
+
+def mask_of(members: Iterable[int]) -> int:
+    """The bitmask (bit r set: robot r) of robot indices, as `TeamUtility.f_mask` reads it."""
+    mask = 0
+    for r in members:
+        mask |= 1 << r
+    return mask
 
 
 class TeamUtility:

@@ -5,8 +5,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from swarm.coalition.chains import mask_of
-from swarm.model.team import TeamUtility
+from swarm.model.team import TeamUtility, mask_of
 from tests.unit.coalition.problems import problems
 
 
