@@ -156,23 +156,11 @@ class GainEvaluator:
         change of f_m / M when it leaves `cur` (0 when idle), and the change when it joins
         each task of its `options` that the delta touches (for the others see `joins`).
         One call per extended chain: the hot path of KS-COAL."""
-        after = self._after.get(delta)
-        if after is None:
-            after = self.after(delta)
-        team = self.team
-        f_mask = team.f_mask
-        mm = team.m
+        after = self.after(delta)
+        f_mask = self.team.f_mask
+        mm = self.team.m
         bit = 1 << robot
-        leave = 0.0
-        if cur != IDLE:
-            got = after.get(cur)
-            if got is None:  # a task the delta leaves alone
-                leave = self.solo_change(cur, robot, False)
-            else:
-                members, value = got
-                if value is None:
-                    value = got[1] = f_mask(cur, members)
-                leave = (f_mask(cur, members & ~bit) - value) / mm
+        leave = self.leave(after, robot, cur)
         touched: dict[int, float] = {}
         for m, got in after.items():
             if m != cur and m in options:
@@ -181,6 +169,19 @@ class GainEvaluator:
                     value = got[1] = f_mask(m, members)
                 touched[m] = (f_mask(m, members | bit) - value) / mm
         return leave, touched
+
+    def leave(self, after: dict[int, list[Any]], robot: int, cur: int) -> float:
+        """Change of f_m / M when `robot` leaves `cur` (0 when idle) on the chain whose
+        touched tasks are `after` (`after(delta)`)."""
+        if cur == IDLE:
+            return 0.0
+        got = after.get(cur)
+        if got is None:  # a task the delta leaves alone
+            return self.solo_change(cur, robot, False)
+        members, value = got
+        if value is None:
+            value = got[1] = self.team.f_mask(cur, members)
+        return (self.team.f_mask(cur, members & ~(1 << robot)) - value) / self.team.m
 
     def solo_change(self, m: int, robot: int, add: bool) -> float:
         """Change of f_m / M when `robot` joins (add) or leaves task m as it stands in the

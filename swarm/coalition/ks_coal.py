@@ -164,7 +164,7 @@ class KsCoalRobot:
         each of our switches is evaluated, none passed on, so a result's delta is built
         only when it beats the candidate, and only `delta` is marked as ended here with
         none left: every switch of ours on it has now been evaluated, which is what the
-        dominance test needs. `GainEvaluator.moves` inline (its `after` and `solo_change`),
+        dominance test needs. `GainEvaluator.moves` inline (its `after` and `leave`),
         each touched task's change computed where it is read: the same floats in the same
         order."""
         i = self.i
@@ -175,20 +175,10 @@ class KsCoalRobot:
             cur, rest = delta[own][1], delta[:own] + delta[own + 1:]
         ev = self.evaluator
         after = ev.after(delta)
-        team = ev.team
-        f_mask = team.f_mask
-        mm = team.m
+        leave = ev.leave(after, i, cur)
+        f_mask = ev.team.f_mask
+        mm = ev.team.m
         bit = 1 << i
-        leave = 0.0
-        if cur != IDLE:
-            got = after.get(cur)
-            if got is None:  # a task the delta leaves alone
-                leave = ev.solo_change(cur, i, False)
-            else:
-                members, value = got
-                if value is None:
-                    value = got[1] = f_mask(cur, members)
-                leave = (f_mask(cur, members & ~bit) - value) / mm
         joins = self._joins
         seen = self.seen
         base_g = gain + leave
