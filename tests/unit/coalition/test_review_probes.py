@@ -13,12 +13,12 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from swarm.coalition.chains import EMPTY, BaseCache, GainEvaluator, apply, assignment_key
 from swarm.coalition.exact import solve_exact
-from swarm.coalition.ks_coal import EPS, KsCoalRobot, KsPacket, message_count
+from swarm.coalition.ks_coal import BAD, EPS, KsCoalRobot, KsPacket, message_count
 from swarm.coalition.kss import _search_root, improving_chain
 from swarm.coalition.runner import run_ks_coal
 from swarm.errors import SwarmError
@@ -587,15 +587,8 @@ def test_any_chains_off_the_wire_are_checked_by_the_robot(junk, valid_at):
     ones, drops and counts the others (a chain equal to one it already extended may be
     dropped uncounted: it adds nothing), and never raises."""
 
-    class Counting(KsCoalRobot):
-        grown = 0
-
-        def _grow(self, *args: Any) -> None:
-            self.grown += 1
-            super()._grow(*args)
-
     problem = _flat_two_tasks(3)
-    rb = Counting(0, problem, TeamUtility(problem), 2, problem.initial)
+    rb = _Counting(0, problem, TeamUtility(problem), 2, problem.initial)
     rb.step([])
     good = ((((1, 0),), 1, 0.0), (((1, 1), (2, 0)), 1, 0.0))
     chains = list(junk)
@@ -606,11 +599,59 @@ def test_any_chains_off_the_wire_are_checked_by_the_robot(junk, valid_at):
                           rb.best_u, None, tuple(chains))
     got = decode(encode(pkt))
     assert isinstance(got, CoalitionPacket) and repr(got.chains) == repr(pkt.chains)  # (NaN)
-    before = rb.rejected
+    before, grown = rb.rejected, rb.grown
     rb.step([Envelope(1, got.ks())])
     assert sum(map(_bad_shape, junk)) <= rb.rejected - before <= len(junk)
-    assert rb.grown >= len({good[k % 2] for k, v in enumerate(valid_at) if v})
+    assert rb.grown - grown >= len({good[k % 2] for k, v in enumerate(valid_at) if v})
     assert problem.is_valid(rb.best)
+
+
+class _Counting(KsCoalRobot):
+    """Counts the chains it grows: `_grow`, or `_grow_last` for a chain's last switch
+    (which `_receive` calls directly, and `_grow` with none left hands on)."""
+
+    grown = 0
+
+    def _grow(self, delta: Any, left: int, gain: float, own: int) -> None:
+        self.grown += left > 0
+        super()._grow(delta, left, gain, own)
+
+    def _grow_last(self, delta: Any, gain: float, own: int) -> None:
+        self.grown += 1
+        super()._grow_last(delta, gain, own)
+
+
+# chains near well formed on `_flat_two_tasks(3)`: pairs equal to its switches (robots 0-2
+# on task 0, 1 or idle), some as lookalikes (1.0 and True equal 1 and hash as 1), others out
+# of range; robots out of order or twice; bad budgets and gains
+_ROBOTS = st.sampled_from([0, 1, 2, 1, 2, 1.0, True, 3])
+_TASKS = st.sampled_from([0, 1, IDLE, 0, 1, 0.0, False, 2])
+_NEAR_CHAINS = st.tuples(
+    st.lists(st.tuples(_ROBOTS, _TASKS), max_size=3).map(tuple),
+    st.sampled_from([1, 1, 1, 2, 3, 0, 65, 1.0, True]),
+    st.floats(-2.0, 2.0) | st.sampled_from([math.nan, math.inf, 1]))
+
+
+@FAST
+@given(_NEAR_CHAINS | _NEAR_CHAINS | _WIRE)
+@example((((1.0, 0),), 1, 0.5))  # a lookalike switch
+@example((((1, False),), 2, 0.5))
+@example((((2, 0), (1, 1)), 1, 0.5))  # robots out of order
+@example((((1, 0),), 1, 0.5))  # well formed
+def test_receive_accepts_what_own_if_well_formed_accepts(chain):
+    """`_receive` checks a chain inline (the hot path); the budgeted path checks it with
+    `_own_if_well_formed`: the same chains must pass. One chain on a fresh robot: it is
+    grown iff well formed and not dominated, and counted as rejected iff its head is bad,
+    or it is not dominated and its switches are bad."""
+    problem = _flat_two_tasks(3)
+    rb = _Counting(0, problem, TeamUtility(problem), 2, problem.initial)
+    own = rb._own_if_well_formed(chain)
+    head = type(chain) is tuple and len(chain) == 3 and not _bad_shape(chain)
+    dominated = head and rb.seen.get(chain[0], -1) >= chain[1] - 1
+    grown, rejected = rb.grown, rb.rejected
+    rb._receive((chain,))
+    assert rb.grown - grown == int(own != BAD and not dominated)
+    assert rb.rejected - rejected == int(not head or (own == BAD and not dominated))
 
 
 def test_chain_with_incapable_task_is_not_adopted():
