@@ -54,4 +54,3 @@ def messages(inbox: queue.Queue[bytes | None], timeout: float, drops: DropCounte
             return
         if data is not None:
             yield decode(data, drops)
-

@@ -42,8 +42,9 @@ def settle_gc() -> None:
     parent), and it collects the young generation every 10,000 allocations instead of
     700. What a coalition round drops (chains, packets) is freed by reference counting;
     the collector only looks for cycles, and KS-COAL allocates a tuple or more per chain.
-    Measured (docs/runtime.md): the 50-step lockstep bench, agent CPU 198 and 217 s against
-    219 and 223 s, peak PSS 2.25 against 2.32 GiB; KS3 in one process about 15% faster."""
+    Measured (docs/runtime.md): on the 50-step lockstep bench, peak PSS 2.22-2.26 against
+    2.32-2.33 GiB, agent CPU not measurably changed; KS3 in one process 1.95 s against 2.55
+    s (medians of five runs)."""
     gc.freeze()
     gc.set_threshold(*GC_THRESHOLDS)
 
