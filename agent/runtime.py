@@ -644,12 +644,14 @@ def main_process(robot: int, connect: list[str], run: str, timeout: float = 60.0
 
 def _profiler() -> Any:
     """A running cProfile.Profile when SWARM_PROFILE_DIR names a directory (for finding
-    where an agent's time goes; benchmarks/README), else None."""
+    where an agent's time goes: docs/runtime.md, "Measured"), else None."""
     if not os.environ.get("SWARM_PROFILE_DIR"):
         return None
     import cProfile
 
-    prof = cProfile.Profile(time.process_time)  # CPU time: waiting is not work
+    # the main thread's CPU time: waiting is not work, and process_time would charge the
+    # work of Zenoh's threads to whatever the main thread is blocked in
+    prof = cProfile.Profile(time.thread_time)
     prof.enable()
     return prof
 
