@@ -11,16 +11,19 @@ No view, no problem building, no utility evaluation and no coalition step: a low
 what one coordination round costs this machine at this many processes.
 
     python benchmarks/bench_transport.py [--rounds 758] [--k 2] [--targets 50] [--seed 0]
-        [--step 50] [--control-only] [-o FILE]
+        [--step 50] [--control-only | --notify] [-o FILE]
 
 `--targets N` adds N idle client sessions, the TARGET processes of a 170-robot run (their
 Zenoh threads run even when they have nothing to do); `--control-only` sends no radio
-packet, leaving the clock's calls and the answers. Prints and writes (default
-docs/results/bench_transport.json, or bench_transport_control.json): rounds per wall
-second and the steps per second they would allow at the rounds per step of the 50-step
-lockstep bench (docs/results/bench_up.json), the CPU of the robot processes (every thread)
-and of this one (router and clock) over the rounds, packet latency p50/p99, and the packets
-heard against those the recorded trigger sends to radio neighbours.
+packet, leaving the clock's calls and the answers; `--notify` makes radios that take each
+sample in a Python callback, as a realtime agent's does (a lockstep agent's reads Zenoh's
+channels: swarm.transport.zenoh). Prints and writes (default
+docs/results/bench_transport.json, bench_transport_control.json or
+bench_transport_notify.json): rounds per wall second and the steps per second they would
+allow at the rounds per step of the 50-step lockstep bench (docs/results/bench_up.json),
+the CPU of the robot processes (every thread) and of this one (router and clock) over the
+rounds, packet latency p50/p99, and the packets heard against those the recorded trigger
+sends to radio neighbours.
 """
 from __future__ import annotations
 
@@ -134,7 +137,8 @@ def floor_agent(spec: dict[str, Any], connect: str, run: str, out_dir: str) -> N
     session = client_session([connect])
     inbox: queue.Queue[bytes] = queue.Queue()
     radio = ZenohRadio(session, run=run, team=team, robot=robot,
-                       position=spec["position"], radio_range=spec["range"])
+                       position=spec["position"], radio_range=spec["range"],
+                       notify=(lambda: None) if spec["notify"] else None)
     radio.reach(spec["neighbours"])
     subs = [session.declare_subscriber(k, lambda s: inbox.put(s.payload.to_bytes()))
             for k in (keys.round_go(run, team), keys.episode_end(run))]
@@ -207,11 +211,14 @@ def main() -> int:
     ap.add_argument("--step", type=int, default=50)
     ap.add_argument("--control-only", action="store_true",
                     help="the clock's calls and answers alone: no radio packet")
+    ap.add_argument("--notify", action="store_true",
+                    help="radios that take each sample in a callback, as a realtime agent's")
     ap.add_argument("-o", "--output", default=None)
     args = ap.parse_args()
     if args.output is None:
-        args.output = "docs/results/bench_transport" + \
-            ("_control" if args.control_only else "") + ".json"
+        args.output = "docs/results/bench_transport" + ("_control" if args.control_only
+                                                        else "_notify" if args.notify
+                                                        else "") + ".json"
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -221,7 +228,8 @@ def main() -> int:
     from swarm.transport.zenoh import Router, client_session, publisher, watch_liveliness
 
     rec = record_trigger(args.seed, args.step, args.k)
-    specs = [{**s, "radio": not args.control_only} for s in rec["robots"]]
+    specs = [{**s, "radio": not args.control_only, "notify": args.notify}
+             for s in rec["robots"]]
     per_step = ROUNDS_PER_STEP_FALLBACK
     ref = Path(__file__).resolve().parents[1] / "docs/results/bench_up.json"
     if ref.exists():
@@ -305,7 +313,7 @@ def main() -> int:
     result = {
         "machine": f"{platform.node()} {os.cpu_count()} cores, {platform.processor() or ''}",
         "python": platform.python_version(), "agents": len(specs),
-        "idle_sessions": args.targets, "k": args.k, "seed": args.seed, "step": args.step,
+        "idle_sessions": args.targets, "radio_callbacks": args.notify, "k": args.k, "seed": args.seed, "step": args.step,
         "recorded_rounds": rec["rounds"], "rounds": args.rounds, "live_after_s": live_s,
         "wall_s": wall, "rounds_per_s": rps, "rounds_per_step": per_step,
         "steps_per_s_allowed": rps / per_step,

@@ -2,9 +2,12 @@
 
 Prints and writes (docs/results/bench_up.json): time until every agent is live, total
 proportional (PSS) and resident (RSS) memory of every process of the run, sampled every
-`PSS_EVERY` seconds (peak), packet latency p50/p99 (radio arrival minus the sender's send
-time, from the agents' own records), simulated steps per wall second, dropped and late
-packets, and the agents' CPU time. The run is its own process group, killed at the end.
+`PSS_EVERY` seconds (peak), packet latency p50/p99 (from the sender's send time to the
+agent's radio taking the packet in, from the agents' own records: its arrival in realtime,
+where each packet wakes the agent; in lockstep, where the radio is read when the clock
+calls a round, the time it is read: swarm.transport.zenoh), simulated steps per wall
+second, dropped and late packets, and the agents' CPU time. The run is its own process
+group, killed at the end.
 
     python benchmarks/bench_up.py [--robots 170] [--steps 50] [--seed 0]
         [--clock lockstep|realtime] [-o FILE]

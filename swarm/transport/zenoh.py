@@ -9,12 +9,22 @@
   current cell and subscribes to the cells around it (simulated radio), re-subscribing
   when it moves; or, with `radio="real"`, to the whole team's key without a range check.
 
-Received samples are appended, with their arrival time, to one bounded deque by a
-callback on zenoh's network thread (an append is atomic; nothing is decoded there);
-`receive()` drains it, decodes and filters the samples (`PacketFilter`), records each
-accepted packet (an `Envelope` from the sender's world id) and its latency (arrival minus the sender's `sent_at`: one clock on one host, an
-NTP-disciplined one across hosts) and orders them by (sender, seq). A full deque loses its
-oldest samples, counted as `overflow` drops; size it with `buffer`.
+How samples come in depends on `notify`. Without it (a lockstep agent, which reads its
+radio when the clock calls a round), each subscription keeps its samples in a Zenoh ring
+channel, and `receive()` (or `wait()`) takes them off: no Python runs on Zenoh's side. With it (a realtime agent, which must wake when a packet comes), a
+callback appends each sample with its arrival time to one bounded deque and calls
+`notify`; zenoh-python runs such a callback in a Python thread of its own per
+subscription, taking the GIL for every sample, which at 170 processes on 2 cores cost the
+lockstep run a sixth of its agents' CPU (docs/runtime.md, "What the protocol alone
+costs"). Either way `receive()` decodes and filters the samples (`PacketFilter`), records
+each accepted packet (an `Envelope` from the sender's world id) and its latency, and
+orders them by (sender, seq). The latency is the time the sample was taken in (its
+arrival with `notify`, when `receive` or `wait` took it off the channel without) minus the
+sender's `sent_at` (one clock on one host, an NTP-disciplined one across hosts). A full
+deque loses its oldest samples, counted as `overflow` drops; a full ring channel (`RING`
+samples, or `buffer` if fewer) loses its oldest too, uncounted (Zenoh does not say), so a
+radio without `notify` must be read at least every `RING` samples of one cell (a lockstep
+agent reads every round, a few dozen).
 """
 from __future__ import annotations
 
@@ -192,6 +202,13 @@ def publisher(session: zenoh.Session, key: str, reliable: bool = True) -> Any:
     return session.declare_publisher(key, congestion_control=cc)
 
 
+POLL_S = 0.002  # seconds between looks at the channels while `wait` waits (no `notify`)
+# samples a subscription's ring channel holds (no `notify`): Zenoh allocates the ring up
+# front, and 4096 a cell cost 0.3 GiB of PSS over a 170-robot run; a lockstep agent reads
+# its radio every round, when a cell holds a few dozen at most
+RING = 256
+
+
 class ZenohRadio:
     """One robot's Radio over Zenoh (see the module docstring).
 
@@ -200,8 +217,10 @@ class ZenohRadio:
     (publish on cell (0, 0), hear the whole team). `radio="real"` keeps the cell keys for
     publishing but hears the whole team with no range check: the physical network decides.
     The radio owns `session` only if it opened it (`ZenohRadio.connect`). `notify`, if
-    given, is called on zenoh's thread after each arriving sample is queued (keep it short:
-    the realtime agent puts a wake-up mark on its own queue)."""
+    given, is called on zenoh-python's callback thread after each arriving sample is queued
+    (keep it short: the realtime agent puts a wake-up mark on its own queue); without it
+    the samples wait in Zenoh's channels until `receive` or `wait` takes them (module
+    docstring)."""
 
     def __init__(self, session: zenoh.Session, *, run: str, team: str, robot: int,
                  position: Iterable[float], radio_range: float | None = None,
@@ -275,6 +294,7 @@ class ZenohRadio:
         with self._lock:
             self._check_open()
             self._data.clear()
+            self._take()
             out = []
             while self._inq:
                 arrived, data = self._inq.popleft()
@@ -293,19 +313,35 @@ class ZenohRadio:
                 self._filter.neighbours = frozenset(int(n) for n in neighbours)
 
     def _arrive(self, sample: Any) -> None:
-        """zenoh's network thread: keep the bytes and the arrival time, nothing more."""
-        if len(self._inq) >= self.buffer:
-            self._inq.popleft()
-            self.drops.add("overflow")
-            self.counters.dropped += 1
-        self._inq.append((time.time(), sample.payload.to_bytes()))
+        """With `notify`, on zenoh-python's callback thread: keep the bytes and the arrival
+        time, nothing more, and say so."""
+        self._queue(time.time(), sample.payload.to_bytes())
         self._data.set()
         if self._notify is not None:
             self._notify()
 
+    def _queue(self, t: float, data: bytes) -> None:
+        if len(self._inq) >= self.buffer:
+            self._inq.popleft()
+            self.drops.add("overflow")
+            self.counters.dropped += 1
+        self._inq.append((t, data))
+
     def wait(self, timeout: float) -> bool:
         """Block until a sample may have arrived since the last `receive` (or timeout)."""
-        return self._data.wait(timeout)
+        if self._notify is not None:
+            return self._data.wait(timeout)
+        end = time.monotonic() + timeout
+        while True:  # the channels cannot be waited on together: look every POLL_S
+            with self._lock:
+                if not self._closed:
+                    self._take()
+                if self._inq:
+                    return True
+            left = end - time.monotonic()
+            if left <= 0:
+                return False
+            time.sleep(min(left, POLL_S))
 
     def move(self, position: Iterable[float]) -> None:
         with self._lock:
@@ -361,6 +397,21 @@ class ZenohRadio:
         wanted = self._wanted()
         for k in wanted:
             if k not in self._subs:
-                self._subs[k] = self.session.declare_subscriber(k, self._arrive)
-        for k in set(self._subs) - set(wanted):
+                handler: Any = self._arrive if self._notify is not None \
+                    else zenoh.handlers.RingChannel(min(self.buffer, RING))
+                self._subs[k] = self.session.declare_subscriber(k, handler)
+        gone = set(self._subs) - set(wanted)
+        if gone:
+            self._take()  # what the channels of the cells we leave hold stays queued
+        for k in gone:
             self._subs.pop(k).undeclare()
+
+    def _take(self) -> None:
+        """Without `notify`: move the samples the subscriptions' channels hold to the deque,
+        stamped with the time they are taken (hold the lock)."""
+        if self._notify is not None:
+            return
+        now = time.time()
+        for sub in self._subs.values():
+            while (sample := sub.try_recv()) is not None:
+                self._queue(now, sample.payload.to_bytes())

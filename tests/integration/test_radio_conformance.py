@@ -97,12 +97,17 @@ class MemoryFabric(Fabric):
 
 
 class ZenohFabric(Fabric):
+    """Radios over Zenoh: read from Zenoh's channels (as a lockstep agent's), or, with
+    `notify`, from the callback's queue, waking the reader (as a realtime agent's)."""
+
     polls = True
 
-    def __init__(self) -> None:
+    def __init__(self, notify: bool = False) -> None:
         from swarm.transport import zenoh as zt
 
         super().__init__()
+        self.notified = 0
+        self.notify = self._notified if notify else None
         self.zt = zt
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.router = zt.Router(self.endpoint)
@@ -113,9 +118,13 @@ class ZenohFabric(Fabric):
               ranged: bool = True) -> Radio:
         r = self.zt.ZenohRadio.connect(self.endpoint, run=run, team=team, robot=robot,
                                        position=position, radio_range=RANGE,
-                                       radio="sim" if ranged else "real")
+                                       radio="sim" if ranged else "real",
+                                       notify=self.notify)
         self.radios.append(r)
         return self.add(robot, r, run, team, ranged)
+
+    def _notified(self) -> None:
+        self.notified += 1
 
     def settle(self) -> None:
         for r in self.radios:
@@ -160,10 +169,12 @@ def _threads() -> set[str]:
     return {t.name for t in threading.enumerate()}
 
 
-@pytest.fixture(params=["memory", pytest.param("zenoh", marks=pytest.mark.timeout(60))])
+@pytest.fixture(params=["memory", pytest.param("zenoh", marks=pytest.mark.timeout(60)),
+                        pytest.param("zenoh-notify", marks=pytest.mark.timeout(60))])
 def fabric(request: pytest.FixtureRequest) -> Iterator[Fabric]:
     before = _threads()
-    f: Fabric = MemoryFabric() if request.param == "memory" else ZenohFabric()
+    f: Fabric = MemoryFabric() if request.param == "memory" else \
+        ZenohFabric(notify=request.param == "zenoh-notify")
     try:
         yield f
     finally:
@@ -337,6 +348,65 @@ def test_packets_of_another_team_or_run_or_no_neighbour_are_not_delivered(zenoh_
     assert rx.drops["foreign_run"] == 1 and rx.drops["foreign_team"] == 1
     assert rx.drops["not_neighbour"] == 1
     assert scout.receive() == [] and stranger.receive() == []
+
+
+def test_wait_says_whether_a_packet_came(zenoh_fabric):
+    fabric = zenoh_fabric
+    tx = fabric.radio(0, (10.0, 10.0))
+    rx = fabric.radio(1, (12.0, 10.0))
+    fabric.settle()
+    t0 = time.monotonic()
+    assert rx.wait(0.2) is False  # nothing sent: it waits its timeout out
+    assert time.monotonic() - t0 >= 0.2
+    send(tx, packet(0))
+    fabric.deliver()
+    assert rx.wait(DEADLINE) is True  # it came before the call: no wait
+    assert [p.round for p in gather(fabric, rx, 1)] == [0]
+    assert rx.receive() == []
+    if fabric.notify is not None:
+        assert fabric.notified >= 1  # each arriving sample woke the reader
+
+
+def test_without_notify_no_python_thread_serves_the_subscriptions(zenoh_fabric):
+    """zenoh-python runs a Python callback in a thread of its own per subscription, which
+    takes the GIL for every sample; a radio read from Zenoh's channels starts none."""
+    fabric = zenoh_fabric
+    before = threading.active_count()
+    rx = fabric.radio(0, (50.0, 50.0))  # 9 cells around it
+    fabric.settle()
+    threads = threading.active_count() - before
+    assert len(rx.listening()) == 9
+    assert threads == (0 if fabric.notify is None else 9)
+
+
+def test_a_radio_read_late_keeps_the_newest_packets(zenoh_fabric):
+    fabric = zenoh_fabric
+    tx = fabric.radio(0, (10.0, 10.0))
+    rx = fabric.zt.ZenohRadio.connect(fabric.endpoint, run=RUN, team="swat", robot=1,
+                                      position=(12.0, 10.0), radio_range=RANGE, buffer=8,
+                                      notify=fabric.notify)
+    fabric.radios.append(rx)
+    fabric.add(1, rx, RUN, "swat", True)
+    fabric.settle()
+    for rnd in range(20):
+        send(tx, packet(rnd))
+    fabric.deliver()
+    assert [p.round for p in gather(fabric, rx, 8)] == list(range(12, 20))
+    if fabric.notify is not None:  # the callback's queue counts what it lost
+        assert rx.drops["overflow"] == 12
+
+
+def test_what_the_cells_a_robot_leaves_delivered_is_still_read(zenoh_fabric):
+    fabric = zenoh_fabric
+    tx = fabric.radio(0, (19.0, 10.0))  # cell (0, 0)
+    rx = fabric.radio(1, (21.0, 12.0))  # cell (1, 0): hears cells x 0..2
+    fabric.settle()
+    send(tx, packet(0))
+    fabric.deliver()
+    fabric.move(rx, (41.0, 12.0))  # cell (2, 0): cell x 0 is left, tx is 22 m away now
+    fabric.settle()
+    assert rx.receive() == []
+    assert rx.drops["out_of_range"] == 1  # read and dropped as out of range, not lost
 
 
 @pytest.fixture
