@@ -35,26 +35,16 @@ import os
 import platform
 import queue
 import resource
-import socket
 import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
+from bench_up import _free_port, _pct  # this directory's: the same port and percentile
+
 ROUNDS_PER_STEP_FALLBACK = 758 / 50  # docs/results/bench_up.json: rounds / steps
 PACKET_WAIT = 2.0  # as agent.runtime: seconds a round waits for an announced packet
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _pct(xs: list[float], q: float) -> float:
-    xs = sorted(xs)
-    return xs[min(len(xs) - 1, int(q * len(xs)))] if xs else float("nan")
 
 
 def _cpu(pids: list[int]) -> float:
@@ -280,7 +270,11 @@ def main() -> int:
                 gos[t].put(encode(RoundGo(step, 0, rnd, False, (), senders[t])))
             got = []
             for _ in specs:
-                msg = decode(answers.get(timeout=60), drops)
+                try:
+                    msg = decode(answers.get(timeout=60), drops)
+                except queue.Empty:
+                    raise SystemExit(f"round {rnd}: an agent did not answer within 60 s "
+                                     f"(did one die? its log is on this terminal)") from None
                 if not isinstance(msg, RoundDone) or msg.round != rnd:
                     raise SystemExit(f"round {rnd}: the clock got {msg!r}")
                 if msg.sent:
