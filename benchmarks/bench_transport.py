@@ -60,56 +60,56 @@ def _cpu(pids: list[int]) -> float:
     return total / tick
 
 
-def record_trigger(seed: int, step: int, k: int, max_rounds: int = 60) -> dict[str, Any]:
-    """One trigger of KS-COAL (k) in one process on the default scenario's snapshot: per
-    robot its world id, team, position, radio range, neighbours (world ids) and, per round,
-    the CoalitionPacket it broadcast (None: silent), until every robot went quiet."""
-    from swarm.coalition.chains import BaseCache
-    from swarm.coalition.ks_coal import KsCoalRobot, message_count
-    from swarm.coalition.rounds import exchange_round
+def record_trigger(seed: int, step: int, k: int) -> dict[str, Any]:
+    """One trigger of KS-COAL (k) in one process on the default scenario's snapshot, run by
+    `run_ks_coal`: per robot its world id, team, position, radio range, neighbours (world
+    ids) and, per round, the CoalitionPacket it broadcast (None: silent)."""
+    from swarm.coalition.runner import chain_budgets, run_ks_coal
     from swarm.config import load_scenario
     from swarm.episode import snapshot_problem
-    from swarm.model.team import TeamUtility
     from swarm.protocol.messages import CoalitionPacket
     from swarm.transport.memory import MemoryNetwork
 
+    class Recording(MemoryNetwork):
+        """A MemoryNetwork that keeps what each robot broadcast in each round."""
+
+        def __init__(self, neighbors: Any) -> None:
+            super().__init__(neighbors)
+            self.sent: list[dict[int, tuple[Any, int]]] = [{}]
+
+        def broadcast(self, sender: int, payload: Any, messages: int) -> None:
+            self.sent[-1][sender] = (payload, messages)
+            super().broadcast(sender, payload, messages)
+
+        def advance(self) -> None:
+            super().advance()
+            self.sent.append({})
+
     cfg = load_scenario("default")
     p = snapshot_problem(cfg, seed, step)
-    team = TeamUtility(p)
-    robots = [KsCoalRobot(i, p, team, k, p.initial, 0, BaseCache(team),
-                          cfg.coordination.chains_per_round) for i in range(p.n_robots)]
-    sent: list[list[Any]] = [[] for _ in robots]
-    orig = [rb.step for rb in robots]
-
-    def recording(i: int) -> Any:
-        def step(inbox: Any) -> Any:
-            pkt = orig[i](inbox)
-            sent[i][-1] = pkt
-            return pkt
-        return step
-
-    for i, rb in enumerate(robots):
-        rb.step = recording(i)  # type: ignore[method-assign]
-    net = MemoryNetwork(p.neighbors)
-    for rnd in range(max_rounds):
-        for s in sent:
-            s.append(None)
-        exchange_round(robots, net, message_count)
-        if rnd > 0 and all(s[-1] is None for s in sent):
-            break
+    net = Recording(p.neighbors)
+    res = run_ks_coal(p, chain_budgets(p, "ks", k, seed), network=net,
+                      budget=cfg.coordination.chains_per_round)
+    # up to the first silent round after the last broadcast: the rounds run by the clock
+    # after it until convergence carry nothing (replayed, they would only thin the load)
+    last = max(r for r, sent in enumerate(net.sent[:res.rounds]) if sent)
+    rounds = net.sent[:last + 2]
     out = []
     for i, r in enumerate(p.robots):
         scout = r.team == "scout"
         comm = cfg.scout if scout else cfg.swat
+        replay: list[Any] = []
+        for rnd, sent in enumerate(rounds):
+            pkt = sent.get(i)
+            replay.append(None if pkt is None else (CoalitionPacket.from_ks(
+                pkt[0], step=step, trigger=0, round=rnd + 1), pkt[1]))
         out.append({
             "robot": r.id, "team": "scout" if scout else "swat",
             "position": (float(r.pose[0]), float(r.pose[1])) if r.pose else (0.0, 0.0),
             "range": comm.comm_range,
             "neighbours": [p.robots[j].id for j in p.neighbors[i]],
-            "packets": [None if pkt is None else
-                        (CoalitionPacket.from_ks(pkt, step=step, trigger=0, round=rnd + 1),
-                         pkt.messages) for rnd, pkt in enumerate(sent[i])]})
-    return {"robots": out, "rounds": len(sent[0])}
+            "packets": replay})
+    return {"robots": out, "rounds": len(rounds)}
 
 
 def floor_agent(spec: dict[str, Any], connect: str, run: str, out_dir: str) -> None:
