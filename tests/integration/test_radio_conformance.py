@@ -165,8 +165,18 @@ def senders(fabric: Fabric, radio: Radio, n: int) -> list[int]:
     return [e.sender for e in envelopes(fabric, radio, n)]
 
 
-def _threads() -> set[str]:
-    return {t.name for t in threading.enumerate()}
+def _threads() -> set[threading.Thread]:
+    return set(threading.enumerate())
+
+
+def _threads_left(before: set[threading.Thread]) -> list[str]:
+    """The names of threads started since `before` that are still alive after waiting up to
+    `DEADLINE` for them to end: Zenoh ends a session's callback threads (`pyo3-closure`)
+    asynchronously, shortly after `close()` returns."""
+    end = time.monotonic() + DEADLINE
+    while (left := [t for t in _threads() - before if t.is_alive()]) and time.monotonic() < end:
+        time.sleep(0.01)
+    return sorted(t.name for t in left)
 
 
 @pytest.fixture(params=["memory", pytest.param("zenoh", marks=pytest.mark.timeout(60)),
@@ -179,10 +189,7 @@ def fabric(request: pytest.FixtureRequest) -> Iterator[Fabric]:
         yield f
     finally:
         f.close()
-        end = time.monotonic() + DEADLINE
-        while _threads() - before and time.monotonic() < end:
-            time.sleep(0.01)
-        assert not _threads() - before, f"threads left behind: {_threads() - before}"
+        assert not (left := _threads_left(before)), f"threads left behind: {left}"
 
 
 def test_a_packet_reaches_every_robot_in_range_and_only_those(fabric):
@@ -432,7 +439,7 @@ def test_zenoh_start_up_errors_are_one_clear_line():
     # the port is free again after close; a bad name does not leak the session it opened
     with zt.Router(endpoint), pytest.raises(ValueError, match="team"):
         zt.ZenohRadio.connect(endpoint, run=RUN, team="sw/at", robot=0, position=(0, 0))
-    assert _threads() <= before
+    assert not (left := _threads_left(before)), f"threads left behind: {left}"
 
 
 SHM_CHILD = r'''
