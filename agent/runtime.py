@@ -656,7 +656,7 @@ def _profiler() -> Any:
     return prof
 
 
-HEAVY = ("torch", "torch_geometric", "sklearn", "rerun")
+HEAVY = ("torch", "torch_geometric", "rerun")
 
 
 def _write_stats(stats: AgentStats, stats_dir: str) -> None:

@@ -156,7 +156,7 @@ def main_process(robot: int, connect: list[str], run: str, timeout: float = 60.0
             path = os.path.join(stats_dir, f"target-{robot}.json")
             with open(path + ".tmp", "w") as f:
                 json.dump({**agent.stats.__dict__,
-                           "heavy_modules": [m for m in ("torch", "rerun", "sklearn")
+                           "heavy_modules": [m for m in ("torch", "rerun")
                                              if m in sys.modules]}, f)
             os.replace(path + ".tmp", path)
     return 0 if reason in ("finished", "interrupted") else 1

@@ -1,6 +1,6 @@
 """When the defenders coordinate, and with which seed: one rule for every runner (the
 in-process episode, the world server, the agents), in a module light enough for an agent
-process to import (no sklearn, no world)."""
+process to import (no world)."""
 from __future__ import annotations
 
 import numpy as np

@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm import numerics as nm
 from swarm.errors import SwarmError
 from swarm.protocol import ros2
 from swarm.transport.ros2 import RosNode
@@ -166,7 +167,7 @@ class Ros2Plant:
         if self.lockstep and self._stamp[r] < stamp:
             return False
         return bool(self._stamp[r] >= 0
-                    and np.hypot(*(self._pose[r, :2] - p[:2])) <= PLACED_TOLERANCE)
+                    and nm.norm2(self._pose[r, :2] - p[:2]) <= PLACED_TOLERANCE)
 
     def _wait(self, done: Any, timeout: float) -> bool:
         end = time.monotonic() + timeout

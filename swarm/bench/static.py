@@ -143,7 +143,7 @@ def merge_static(runs: Sequence[dict[str, Any]], replace: bool = False) -> dict[
                                                                theirs["n_tasks"]):
                 raise SwarmError(f"static runs to merge hold different problems for "
                                  f"{mine['problem']}: run them again at one commit")
-    problems = [dict(p, runs={}) for p in first["problems"]]
+    problems: list[dict[str, Any]] = [dict(p, runs={}) for p in first["problems"]]
     owner, history = merge_owners(
         runs, lambda r: [(algo, algo) for algo in (r["problems"][0]["runs"]
                                                    if r["problems"] else ())], replace)

@@ -19,6 +19,7 @@ from functools import cached_property
 
 import numpy as np
 
+from swarm import numerics as nm
 from swarm.model.utility import Utility
 
 EXACT_SCOPE = 10
@@ -65,7 +66,7 @@ class TaskFactor:
 
     def _exact(self, delta: np.ndarray) -> np.ndarray:
         bits = self._bits
-        total = self._values + bits @ delta  # f(A) + delta(A) for every coalition A
+        total = self._values + nm.matvec(bits, delta)  # f(A) + delta(A) for every coalition A
         with_i = np.where(bits, total[:, None], -np.inf).max(axis=0) - delta
         without_i = np.where(bits, -np.inf, total[:, None]).max(axis=0)
         return with_i - without_i

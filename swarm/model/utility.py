@@ -13,6 +13,7 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
+from swarm import numerics as nm
 from swarm.errors import ProblemError
 from swarm.model.validate import (
     as_dict,
@@ -177,7 +178,7 @@ class WeightedCap:
         return self.v * min(1.0, float(self.w[members].sum()) / self.cap)
 
     def values(self, pool: np.ndarray, masks: np.ndarray) -> np.ndarray:
-        return self.v * np.minimum(1.0, (masks @ self.w[pool]) / self.cap)
+        return self.v * np.minimum(1.0, nm.matvec(masks, self.w[pool]) / self.cap)
 
     def to_json(self, robots: RobotTable) -> dict[str, Any]:
         return {"kind": self.kind, "value": self.v, "cap": self.cap, "w": _by_id(robots, self.w)}

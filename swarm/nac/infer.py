@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm import numerics as nm
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.nac.graph import NacGraph, team_graph
@@ -33,7 +34,8 @@ class NacModel:
 
     def __init__(self, params: dict[str, np.ndarray], architecture: dict[str, int],
                  meta: dict[str, Any]) -> None:
-        self.params = {k: np.asarray(v, dtype=np.float32) for k, v in params.items()}
+        # float64 with swarm.numerics' fixed-order products: the same bits on every processor
+        self.params = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
         self.heads = int(architecture["heads"])
         self.layers = int(architecture["layers"])
         self.architecture = architecture
@@ -62,13 +64,13 @@ class NacModel:
 
     def forward(self, graph: NacGraph, into: tuple[Segments, Segments] | None = None,
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(k (R,), edge_score (E,), idle_score (R,)), float32, as the torch network.
+        """(k (R,), edge_score (E,), idle_score (R,)), float64 (the torch network's within float32 rounding).
         `into`: the graph's edges grouped by robot, then by task (`segments`), if the
         caller has them."""
         p = self.params
         er = graph.edge_robot.astype(np.intp, copy=False)
         et = graph.edge_task.astype(np.intp, copy=False)
-        attr = np.asarray(graph.edge_attr, dtype=np.float32)
+        attr = np.asarray(graph.edge_attr, dtype=np.float64)
         into = segments(graph) if into is None else into
         k_robot, _ = self._middle(_linear(p, "k_robot", graph.robot_onehot()),
                                   _linear(p, "k_task", graph.task_onehot()), er, et, attr, into)
@@ -153,7 +155,7 @@ def _gatv2(p: dict[str, np.ndarray], name: str, heads: int, x_src: np.ndarray,
     msg = x_l[src]
     z = msg + x_r[dst]
     if attr is not None:
-        z += (attr @ p[f"{name}.lin_edge.weight"].T).reshape(msg.shape)
+        z += nm.matmul(attr, p[f"{name}.lin_edge.weight"].T).reshape(msg.shape)
     z = np.where(z > 0, z, NEGATIVE_SLOPE * z)
     alpha = _segment_softmax((z * p[f"{name}.att"]).sum(axis=-1), into)
     out = into.reduce(np.add, msg * alpha[..., None], 0.0)
@@ -177,12 +179,12 @@ def _required(layers: int) -> list[str]:
 
 def _segment_softmax(score: np.ndarray, into: Segments) -> np.ndarray:
     """Softmax of `score` (E, heads) over the edges sharing a destination."""
-    ex = np.exp(score - into.reduce(np.maximum, score, -np.inf)[into.dst])
+    ex = nm.exp(score - into.reduce(np.maximum, score, -np.inf)[into.dst])
     return ex / (into.reduce(np.add, ex, 0.0)[into.dst] + SOFTMAX_EPS)
 
 
 def _linear(p: dict[str, np.ndarray], name: str, x: np.ndarray) -> np.ndarray:
-    return x @ p[f"{name}.weight"].T + p[f"{name}.bias"]
+    return nm.matmul(x, p[f"{name}.weight"].T) + p[f"{name}.bias"]
 
 
 def _mlp(p: dict[str, np.ndarray], name: str, x: np.ndarray) -> np.ndarray:
@@ -190,7 +192,7 @@ def _mlp(p: dict[str, np.ndarray], name: str, x: np.ndarray) -> np.ndarray:
 
 
 def _elu(x: np.ndarray) -> np.ndarray:
-    return np.where(x > 0, x, np.expm1(np.minimum(x, 0.0)))
+    return np.where(x > 0, x, nm.expm1(np.minimum(x, 0.0)))
 
 
 __all__ = ["FORMAT", "NacModel", "Segments", "segments"]

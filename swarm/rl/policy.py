@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from swarm import fingerprint as fp
+from swarm import numerics as nm
 from swarm.config import ScenarioCfg, load_scenario
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
@@ -48,7 +49,8 @@ class RlPolicy:
     """The exported actor: `logits`, `probabilities`, `act`."""
 
     def __init__(self, layers: list[tuple[np.ndarray, np.ndarray]], meta: dict[str, Any]) -> None:
-        self.layers = [(np.asarray(w, dtype=np.float32), np.asarray(b, dtype=np.float32))
+        # float64 with swarm.numerics' fixed-order products: the same bits on every processor
+        self.layers = [(np.asarray(w, dtype=np.float64), np.asarray(b, dtype=np.float64))
                        for w, b in layers]
         self.meta = meta
         self.slots = int(meta["slots"])
@@ -88,18 +90,18 @@ class RlPolicy:
             np.savez_compressed(f, **arrays)
 
     def logits(self, obs: np.ndarray) -> np.ndarray:
-        """(n, 1 + slots) float32 raw logits of (n, obs_size) observations."""
-        x = np.asarray(obs, dtype=np.float32).reshape(-1, obs_size(self.slots))
+        """(n, 1 + slots) float64 raw logits of (n, obs_size) observations."""
+        x = np.asarray(obs, dtype=np.float64).reshape(-1, obs_size(self.slots))
         for i, (w, b) in enumerate(self.layers):
-            x = x @ w + b
+            x = nm.matmul(x, w) + b
             if i < len(self.layers) - 1:
-                x = np.tanh(x)
+                x = nm.tanh(x)
         return x
 
     def probabilities(self, obs: np.ndarray) -> np.ndarray:
         """(n, 1 + slots) the masked softmax: 0 on invalid actions."""
-        z = np.where(valid_actions(obs, self.slots), self.logits(obs).astype(np.float64), -np.inf)
-        z = np.exp(z - z.max(axis=1, keepdims=True))
+        z = np.where(valid_actions(obs, self.slots), self.logits(obs), -np.inf)
+        z = nm.exp(z - z.max(axis=1, keepdims=True))
         return z / z.sum(axis=1, keepdims=True)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -116,7 +118,7 @@ class RlPolicy:
         rows = np.arange(len(p))
         off = p[rows, act] == 0.0  # u beyond the rounded total: the likeliest instead
         act[off] = p[off].argmax(axis=1)
-        return act.astype(np.int64), np.log(p[np.arange(len(p)), act])
+        return act.astype(np.int64), nm.log(p[np.arange(len(p)), act])
 
 
 def load_policy(path: str | Path | None = None) -> RlPolicy:

@@ -17,6 +17,7 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy.spatial import cKDTree
 
+from swarm import numerics as nm
 from swarm.config import ScenarioCfg
 from swarm.errors import ConfigError
 from swarm.model.problem import IDLE, CoalitionProblem, Robot, Task, build_problem
@@ -50,8 +51,10 @@ def team_edges(members: np.ndarray, pos: np.ndarray, comm_range: float) -> list[
     idx = np.flatnonzero(members)
     if comm_range <= 0.0:
         return [(int(a), int(b)) for a, b in itertools.combinations(idx.tolist(), 2)]
-    pairs = idx[cKDTree(pos[idx]).query_pairs(r=comm_range, output_type="ndarray")]
+    pairs = idx[cKDTree(pos[idx]).query_pairs(r=comm_range * nm.SEARCH_SLACK, output_type="ndarray")]
     pairs = pairs.reshape(-1, 2)  # (a, b) with a < b: idx is increasing
+    # in range by the processor-independent distance, not by cKDTree's compiled one
+    pairs = pairs[nm.norm2(pos[pairs[:, 0]] - pos[pairs[:, 1]]) <= comm_range]
     return list(map(tuple, pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))].tolist()))
 
 

@@ -29,6 +29,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from swarm import numerics as nm
 from swarm.config import ScenarioCfg
 from swarm.errors import ProblemError
 from swarm.model.utility import RobotTable, Utility, register
@@ -45,7 +46,8 @@ def escape_directions(n_rays: int) -> np.ndarray:
     """(n, 2) unit vectors at angles 2 pi k / n: the sampled escape directions (one
     read-only array per n, shared: every capture task of every step asks for it)."""
     a = 2.0 * np.pi * np.arange(n_rays) / n_rays
-    dirs = np.stack([np.cos(a), np.sin(a)], axis=1)
+    sin_a, cos_a = nm.sincos(a)
+    dirs = np.stack([cos_a, sin_a], axis=1)
     dirs.flags.writeable = False
     return dirs
 
@@ -63,7 +65,7 @@ def apollonius_disc(p: np.ndarray, v_p: float, e: np.ndarray,
     """(centre (2,), radius) of the disc where the evader arrives first; needs v_e < v_p."""
     lam = v_e / v_p
     k = 1.0 - lam * lam
-    return (e - lam * lam * p) / k, lam * float(np.hypot(*(p - e))) / k
+    return (e - lam * lam * p) / k, lam * float(nm.norm2(p - e)) / k
 
 
 def live_rays(evader: tuple[float, float], rays: int,
@@ -125,21 +127,21 @@ def safe_region_far_point(evader: np.ndarray, evader_speed: float, pos: np.ndarr
     lam = evader_speed / v[ok]
     k = 1.0 - lam * lam
     centre = (e - (lam * lam)[:, None] * pos[ok]) / k[:, None]
-    radius = lam * np.hypot(*(pos[ok] - e).T) / k
+    radius = lam * nm.norm2(pos[ok] - e) / k
     if np.any(radius <= _EPS):
         return e
     away = centre - e
-    norm = np.maximum(np.hypot(*away.T), _EPS)[:, None]
+    norm = np.maximum(nm.norm2(away), _EPS)[:, None]
     pts = np.concatenate([
         np.array([[0.0, 0.0], [size, 0.0], [0.0, size], [size, size]]), e[None],
         centre + radius[:, None] * away / norm,
         _circle_walls(centre, radius, size), _circle_pairs(centre, radius)])
     tol = 1e-7 * max(size, 1.0)
     inside = np.all((pts >= -tol) & (pts <= size + tol), axis=1)
-    gap = np.hypot(pts[:, None, 0] - centre[None, :, 0], pts[:, None, 1] - centre[None, :, 1])
+    gap = nm.hypot(pts[:, None, 0] - centre[None, :, 0], pts[:, None, 1] - centre[None, :, 1])
     inside &= np.all(gap <= radius[None] + tol, axis=1)
     pts = pts[inside]
-    return np.clip(pts[np.argmax(np.hypot(*(pts - e).T))], 0.0, size)
+    return np.clip(pts[np.argmax(nm.norm2(pts - e))], 0.0, size)
 
 
 def _circle_walls(c: np.ndarray, r: np.ndarray, size: float) -> np.ndarray:
@@ -160,7 +162,7 @@ def _circle_pairs(c: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Intersection points of every pair of circles (c, r)."""
     i, j = np.triu_indices(len(r), k=1)
     delta = c[j] - c[i]
-    d = np.hypot(*delta.T)
+    d = nm.norm2(delta)
     hit = (d > _EPS) & (d <= r[i] + r[j]) & (d >= np.abs(r[i] - r[j]))
     i, j, delta, d = i[hit], j[hit], delta[hit], d[hit]
     a = (r[i] ** 2 - r[j] ** 2 + d * d) / (2.0 * d)
@@ -177,7 +179,7 @@ def capture_time_estimate(evader: np.ndarray, evader_speed: float, pos: np.ndarr
     but NOT submodular, hence not the utility (docs/tasks.md)."""
     e = np.clip(np.asarray(evader, dtype=float), 0.0, size)
     far = safe_region_far_point(e, evader_speed, pos, speed, size)
-    dist = float(np.hypot(*(far - e)))
+    dist = float(nm.norm2(far - e))
     return dist / evader_speed if dist > 0.0 else 0.0
 
 
@@ -299,7 +301,7 @@ class CaptureTime:
             todo = np.unique(todo)
             e = np.asarray(self.evader, dtype=float)
             pos = self.pos[todo]
-            gap = np.hypot(*(e - pos).T)
+            gap = nm.norm2(e - pos)
             with np.errstate(divide="ignore", invalid="ignore"):
                 front = pos + (self.capture_range / gap)[:, None] * (e - pos)
             t = disc_exit(e, self.evader_speed, front, self.speed[todo], self._dirs)
@@ -327,7 +329,7 @@ class CaptureTime:
         if len(members) == 0:
             return 0.0
         t = self.time_to_capture(members)
-        return 0.0 if not math.isfinite(t) else self.v * math.exp(-t / self.tau)
+        return 0.0 if not math.isfinite(t) else self.v * nm.exp1(-t / self.tau)
 
     def values(self, pool: np.ndarray, masks: np.ndarray) -> np.ndarray:
         """`value` of each row's members (swarm.model.utility.batch_values)."""
@@ -338,7 +340,7 @@ class CaptureTime:
                    where=masks[:, :, None])
         caught = np.isfinite(t).any(axis=1)
         worst = np.max(np.minimum(t, self._t_ws), axis=1) / self.evader_speed
-        return np.where(caught, self.v * np.exp(-worst / self.tau), 0.0)
+        return np.where(caught, self.v * nm.exp(-worst / self.tau), 0.0)
 
     def to_json(self, robots: RobotTable) -> dict[str, Any]:
         return {"kind": self.kind, "value": self.v, "evader": list(self.evader),
@@ -402,8 +404,8 @@ def capture_value(target: np.ndarray, resources: np.ndarray, target_speed: float
     from the nearest known available resource (about the chance it takes it in time)."""
     if len(resources) == 0 or target_speed <= 0.0:
         return 1.0
-    d = float(np.min(np.hypot(*(resources - target).T)))
-    return 1.0 + math.exp(-d / (target_speed * horizon))
+    d = float(np.min(nm.norm2(resources - target)))
+    return 1.0 + nm.exp1(-d / (target_speed * horizon))
 
 
 def capture_goals(evader: np.ndarray, evader_speed: float, pos: np.ndarray, speed: np.ndarray,
@@ -416,7 +418,7 @@ def capture_goals(evader: np.ndarray, evader_speed: float, pos: np.ndarray, spee
     e = np.clip(np.asarray(evader, dtype=float), 0.0, size)
     goals = np.tile(e, (len(pos), 1))
     far = safe_region_far_point(e, evader_speed, pos, speed, size)
-    dist = float(np.hypot(*(far - e)))
+    dist = float(nm.norm2(far - e))
     if dist <= 1e-9 or len(pos) == 0:
         return goals
     u = (far - e) / dist

@@ -17,6 +17,7 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from swarm import numerics as nm
 from swarm.config import ScenarioCfg
 from swarm.model.utility import RobotTable, Utility, register
 from swarm.model.validate import as_float, as_point, need, positive_field, reject_unknown
@@ -40,7 +41,7 @@ def defenders_needed(radius: float, arc: float) -> int:
 
 def ring_distance(pos: np.ndarray, center: np.ndarray, radius: float) -> np.ndarray:
     """(N,) distance from each point to the ring | |x - center| - R |, metres."""
-    return np.abs(np.hypot(*(pos - center).T) - radius)
+    return np.abs(nm.norm2(pos - center) - radius)
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,7 +63,7 @@ class Defend:
         dist = ring_distance(self.pos, np.asarray(self.center), self.radius)
         with np.errstate(divide="ignore", invalid="ignore"):
             travel = np.where(dist > 0.0, dist / self.speed, 0.0)
-        w = np.exp(-travel / self.horizon)
+        w = nm.exp(-travel / self.horizon)
         ok = np.isfinite(w) & np.all(np.isfinite(self.pos), axis=1) & (self.speed > 0.0)
         object.__setattr__(self, "weight", np.where(ok, w, 0.0))
         object.__setattr__(self, "needed", defenders_needed(self.radius, self.arc))
@@ -74,7 +75,7 @@ class Defend:
 
     def values(self, pool: np.ndarray, masks: np.ndarray) -> np.ndarray:
         """`value` of each row's members (swarm.model.utility.batch_values)."""
-        return self.v * np.minimum(1.0, (masks @ self.weight[pool]) / self.needed)
+        return self.v * np.minimum(1.0, nm.matvec(masks, self.weight[pool]) / self.needed)
 
     def to_json(self, robots: RobotTable) -> dict[str, Any]:
         return {"kind": self.kind, "value": self.v, "center": list(self.center),
@@ -118,13 +119,14 @@ def ring_slots(center: np.ndarray, radius: float, pos: np.ndarray) -> np.ndarray
     if m == 0:
         return np.empty((0, 2))
     d0 = pos[0] - center
-    phase = math.atan2(d0[1], d0[0]) if np.hypot(*d0) > 1e-9 else 0.0
+    phase = nm.atan2_1(float(d0[1]), float(d0[0])) if nm.norm2(d0) > 1e-9 else 0.0
     a = phase + 2.0 * np.pi * np.arange(m) / m
-    slots = center + radius * np.stack([np.cos(a), np.sin(a)], axis=1)
+    sin_a, cos_a = nm.sincos(a)
+    slots = center + radius * np.stack([cos_a, sin_a], axis=1)
     goals = np.empty((m, 2))
     goals[0] = slots[0]
     if m > 1:
-        cost = np.hypot(*(pos[1:, None, :] - slots[None, 1:]).transpose(2, 0, 1))
+        cost = nm.norm2(pos[1:, None, :] - slots[None, 1:])
         rows, cols = linear_sum_assignment(cost)
         goals[1 + rows] = slots[1 + cols]
     return goals

@@ -18,6 +18,7 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from swarm import numerics as nm
 from swarm.config import ScenarioCfg
 from swarm.errors import ProblemError
 from swarm.model.utility import RobotTable, Utility, register
@@ -29,14 +30,14 @@ from swarm.world.view import DefenderView
 def sweep_rate(sensing: float, speed: float, window: float, half: float) -> float:
     """Koopman's random-search coverage 1 - exp(-2 r v T / A) of a square region of side
     2 * half by one scout (sensing radius r m, speed v m/s) within `window` seconds."""
-    area = (2.0 * half) ** 2
-    return 1.0 - math.exp(-2.0 * sensing * speed * window / area)
+    area = (2.0 * half) * (2.0 * half)
+    return 1.0 - nm.exp1(-2.0 * sensing * speed * window / area)
 
 
 def region_distance(pos: np.ndarray, center: np.ndarray, half: float) -> np.ndarray:
     """(N,) Euclidean distance from each point to the square |x - center|_inf <= half."""
     gap = np.maximum(np.abs(pos - center) - half, 0.0)
-    return np.hypot(gap[:, 0], gap[:, 1])
+    return nm.hypot(gap[:, 0], gap[:, 1])
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,7 +59,7 @@ class Explore:
         dist = region_distance(self.pos, np.asarray(self.center), self.half)
         with np.errstate(divide="ignore", invalid="ignore"):
             travel = np.where(dist > 0.0, dist / self.speed, 0.0)
-        q = self.rate * np.exp(-travel / self.horizon)
+        q = self.rate * nm.exp(-travel / self.horizon)
         ok = np.isfinite(q) & np.all(np.isfinite(self.pos), axis=1) & (self.speed > 0.0)
         object.__setattr__(self, "share", np.where(ok, np.clip(q, 0.0, 1.0), 0.0))
 
@@ -142,7 +143,7 @@ def explore_goals(pos: np.ndarray, cells: np.ndarray, ages: np.ndarray, band: fl
     cand = np.flatnonzero(ages >= ages[order[0]] - band)
     if len(cand) < len(pos):
         cand = order[:len(pos)]
-    cost = np.hypot(*(pos[:, None, :] - cells[cand][None]).transpose(2, 0, 1))
+    cost = nm.norm2(pos[:, None, :] - cells[cand][None])
     rows, cols = linear_sum_assignment(cost)
     goals[rows] = cells[cand[cols]]
     return goals

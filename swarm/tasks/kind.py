@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarm import numerics as nm
 from swarm.config import ScenarioCfg
 from swarm.model.utility import RobotTable, Utility
 from swarm.world.view import DefenderView
@@ -66,7 +67,7 @@ def nearest_ranked(src: np.ndarray, dst: np.ndarray, reach: float, most: int) ->
     `reach` metres (inclusive), nearest first (ties by index)."""
     if len(dst) == 0 or most <= 0:
         return [[] for _ in range(len(src))]
-    d = np.hypot(*(src[:, None, :] - dst[None, :, :]).transpose(2, 0, 1))
+    d = nm.norm2(src[:, None, :] - dst[None, :, :])
     order = np.argsort(d, axis=1, kind="stable")[:, :most]
     near = np.take_along_axis(d, order, axis=1) <= reach
     return [row[ok].tolist() for row, ok in zip(order, near)]

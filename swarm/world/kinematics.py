@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from swarm import numerics as nm
+
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
     """Angles wrapped to [-pi, pi)."""
@@ -31,8 +33,10 @@ def unicycle_step(pose: np.ndarray, cmd: np.ndarray, dt: float, size: float) -> 
     small = np.abs(w) < 1e-9
     w_safe = np.where(small, 1.0, w)
     th2 = th + w * dt
-    dx = np.where(small, v * dt * np.cos(th), v / w_safe * (np.sin(th2) - np.sin(th)))
-    dy = np.where(small, v * dt * np.sin(th), -v / w_safe * (np.cos(th2) - np.cos(th)))
+    s, c = nm.sincos(np.concatenate([th, th2]))  # one call for both headings
+    s1, s2, c1, c2 = s[:len(th)], s[len(th):], c[:len(th)], c[len(th):]
+    dx = np.where(small, v * dt * c1, v / w_safe * (s2 - s1))
+    dy = np.where(small, v * dt * s1, -v / w_safe * (c2 - c1))
     out = np.empty_like(pose, dtype=float)
     out[:, 0] = np.clip(x + dx, 0.0, size)
     out[:, 1] = np.clip(y + dy, 0.0, size)
@@ -48,10 +52,10 @@ def goto(pose: np.ndarray, goal: np.ndarray, vmax: np.ndarray, wmax: np.ndarray,
     slowing so as not to overshoot within one step dt.
     """
     d = goal - pose[:, :2]
-    dist = np.hypot(d[:, 0], d[:, 1])
-    err = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - pose[:, 2])
+    dist = nm.hypot(d[:, 0], d[:, 1])
+    err = wrap_angle(nm.atan2(d[:, 1], d[:, 0]) - pose[:, 2])
     w = np.clip(err / dt, -wmax, wmax)
-    v = np.minimum(vmax, dist / dt) * np.clip(np.cos(err), 0.0, 1.0)
+    v = np.minimum(vmax, dist / dt) * np.clip(nm.cos(err), 0.0, 1.0)
     stop = ~np.isfinite(dist) | (dist < tol)
     cmd = np.stack([np.where(stop, 0.0, v), np.where(stop, 0.0, np.nan_to_num(w))], axis=1)
     return cmd

@@ -17,14 +17,13 @@ Units: metres, seconds.
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
-from sklearn.exceptions import ConvergenceWarning
-from sklearn.mixture import GaussianMixture
 
+from swarm import numerics as nm
 from swarm.config import ScenarioCfg
+from swarm.world.gmm import fit_spherical_gmm
 from swarm.world.sim import Observation
 from swarm.world.targets import pairs_within
 from swarm.world.view import DefenderView
@@ -54,7 +53,7 @@ def _relabel(new: np.ndarray, old: np.ndarray) -> np.ndarray:
     by distance) keep its index; so cluster k names the same cluster across refits."""
     if len(old) == 0:
         return np.arange(len(new))
-    cost = np.hypot(*(new[:, None, :] - old[None, :, :]).transpose(2, 0, 1))
+    cost = nm.norm2(new[:, None, :] - old[None, :, :])
     rows, cols = linear_sum_assignment(cost)
     slot = np.full(len(new), -1)
     slot[rows] = cols
@@ -66,7 +65,7 @@ def _relabel(new: np.ndarray, old: np.ndarray) -> np.ndarray:
 class Knowledge:
     """The defenders' pooled knowledge; `update(obs)` then `view()` each step.
 
-    Cells never seen have age inf (uncertain from the start). The GMM (sklearn,
+    Cells never seen have age inf (uncertain from the start). The GMM (`swarm.world.gmm`,
     spherical covariances, K = min(configured clusters, resources ever seen), fixed
     `random_state`) is refitted only when new resources were seen and at least
     `refit_every` steps after the previous fit (the first sighting fits at once).
@@ -142,7 +141,7 @@ class Knowledge:
         if k == 0 or len(self.resource_pos) == 0:
             return np.zeros(k, dtype=np.int64)
         d2 = ((self.resource_pos[:, None, :] - self.means[None]) ** 2).sum(axis=2)
-        logp = np.log(self.weights) - np.log(self.var) - d2 / (2.0 * self.var)
+        logp = nm.log(self.weights) - nm.log(self.var) - d2 / (2.0 * self.var)
         return np.bincount(np.argmax(logp, axis=1), minlength=k).astype(np.int64)
 
     def detected_targets(self) -> tuple[np.ndarray, np.ndarray]:
@@ -174,13 +173,7 @@ def _fit_gmm(pos: np.ndarray, clusters: int,
     K = min(clusters, len(pos)); one point is its own cluster with the variance floor."""
     if len(pos) == 1:
         return pos.copy(), np.array([REG_COVAR]), np.ones(1)
-    gm = GaussianMixture(n_components=min(clusters, len(pos)), covariance_type="spherical",
-                         reg_covar=REG_COVAR, random_state=random_state,
-                         init_params="k-means++")  # the default full k-means costs ~8x
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConvergenceWarning)
-        gm.fit(pos)
-    return gm.means_, gm.covariances_, gm.weights_
+    return fit_spherical_gmm(pos, min(clusters, len(pos)), REG_COVAR, random_state)
 
 
 def _merge(ids: np.ndarray, pos: np.ndarray, new_ids: np.ndarray,

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from swarm import numerics as nm
 from swarm.world.kinematics import goto
 
 K_FLEE = 3.0  # weight of the repulsion from one SWAT at zero distance
@@ -68,9 +69,13 @@ def nearest_within(points: np.ndarray, query: np.ndarray,
         i = np.argmin(dist, axis=1)
         d = dist[np.arange(len(query)), i]
     else:
-        # cKDTree's bound is strict; nudge it so that d == radius counts as within.
-        d, i = cKDTree(points).query(query, k=1,
-                                     distance_upper_bound=np.nextafter(radius, np.inf))
+        # cKDTree's bound is strict, and its distances are its own compiled code's (which
+        # may fuse a multiply-add): search a little wider, then judge by `_dense`'s formula
+        wide = np.nextafter(radius * nm.SEARCH_SLACK, np.inf)
+        _, i = cKDTree(points).query(query, k=1, distance_upper_bound=wide)
+        hit = i < len(points)
+        d = np.full(len(query), np.inf)
+        d[hit] = nm.norm2(query[hit] - points[i[hit]])
     found = np.isfinite(d) & (d <= radius)
     return np.where(found, i, -1).astype(np.int64), np.where(found, d, np.inf)
 
@@ -84,9 +89,11 @@ def pairs_within(a: np.ndarray, b: np.ndarray,
         dist = _dense(a, b)
         i, j = np.nonzero(dist <= radius[:, None])
         return i.astype(np.int64), j.astype(np.int64), dist[i, j]
-    sdm = cKDTree(a).sparse_distance_matrix(cKDTree(b), float(np.max(radius)),
+    wide = float(np.max(radius)) * nm.SEARCH_SLACK
+    sdm = cKDTree(a).sparse_distance_matrix(cKDTree(b), wide,
                                             output_type="ndarray")
-    i, j, d = sdm["i"].astype(np.int64), sdm["j"].astype(np.int64), sdm["v"]
+    i, j = sdm["i"].astype(np.int64), sdm["j"].astype(np.int64)
+    d = nm.norm2(a[i] - b[j])  # as `_dense` computes it, not as cKDTree's compiled code
     keep = d <= radius[i]
     i, j, d = i[keep], j[keep], d[keep]
     order = np.lexsort((j, i))
@@ -102,7 +109,7 @@ def boundary_poses(n: int, size: float,
     x = np.select([side == 0, side == 1, side == 2], [u, size, size - u], 0.0)
     y = np.select([side == 0, side == 1, side == 2], [0.0, u, size], size - u)
     waypoints = rng.uniform(0.0, size, size=(n, 2))
-    heading = np.arctan2(waypoints[:, 1] - y, waypoints[:, 0] - x)
+    heading = nm.atan2(waypoints[:, 1] - y, waypoints[:, 0] - x)
     return np.stack([x, y, heading], axis=1), waypoints
 
 
@@ -121,7 +128,7 @@ def entry_poses(n: int, size: float, rng: np.random.Generator, swat_xy: np.ndarr
 def refresh_waypoints(pos: np.ndarray, waypoints: np.ndarray, size: float,
                       rng: np.random.Generator) -> np.ndarray:
     """Waypoints with those reached (within WAYPOINT_TOL) redrawn uniformly in the workspace."""
-    reached = np.hypot(*(waypoints - pos).T) < WAYPOINT_TOL
+    reached = nm.hypot(*(waypoints - pos).T) < WAYPOINT_TOL
     out = waypoints.copy()
     if reached.any():
         out[reached] = rng.uniform(0.0, size, size=(int(reached.sum()), 2))
@@ -133,7 +140,8 @@ def repulsion(pos: np.ndarray, swats: Swats, threat: float, close: float) -> np.
     those within `close` metres, and those within `threat` metres that chase it."""
     t, s, d = pairs_within(pos, swats.xy, np.full(len(pos), max(threat, close)))
     away = (pos[t] - swats.xy[s]) / np.maximum(d, 1e-9)[:, None]
-    facing = np.cos(swats.heading[s]) * away[:, 0] + np.sin(swats.heading[s]) * away[:, 1]
+    sin_h, cos_h = nm.sincos(swats.heading[s])
+    facing = cos_h * away[:, 0] + sin_h * away[:, 1]
     chases = (d <= threat) & (swats.speed[s] > MOVING) & (facing >= CHASE_COS)
     keep = (d <= close) | chases
     t, d, away = t[keep], d[keep], away[keep]
@@ -157,12 +165,12 @@ def target_goals(pos: np.ndarray, waypoints: np.ndarray, swats: Swats, res_xy: n
     res_goal = res_xy[np.maximum(near, 0)] if len(res_xy) else pos
     goal = np.where(sees_res[:, None], res_goal, waypoints)
     rep = repulsion(pos, swats, threat, close)
-    threatened = np.hypot(*rep.T) > 0.0
+    threatened = nm.hypot(*rep.T) > 0.0
     if not threatened.any():
         return goal, waypoints
     u_res = np.where(sees_res[:, None], (res_goal - pos) / np.maximum(dist, 1e-9)[:, None], 0.0)
     h = u_res + rep
-    h_unit = h / np.maximum(np.hypot(*h.T), 1e-9)[:, None]
+    h_unit = h / np.maximum(nm.hypot(*h.T), 1e-9)[:, None]
     flee_goal = np.clip(pos + FLEE_LOOKAHEAD * h_unit, 0.0, size)
     goal = np.where(threatened[:, None], flee_goal, goal)
     moved = threatened & ~sees_res
