@@ -31,6 +31,11 @@ from swarm.protocol.coalition import Delta, KsPacket
 from swarm.transport.base import Envelope
 
 EPS = 1e-9  # an improvement must raise rho by more than this (docs/ks_coal.md)
+# A received best's claimed utility is honest when it is within AGREE * max(1, |rho|) of the
+# rho this robot computes for it: far above the last-bit differences of two processors'
+# arithmetic, far below EPS for |rho| < 1000 (docs/ks_coal.md, "Robots on different
+# processors").
+AGREE = 1e-12
 MAX_CHAIN = 64  # a received chain claiming more switches left than this is malformed
 
 
@@ -82,12 +87,17 @@ class KsCoalRobot:
         self._adopt(np.asarray(initial, dtype=np.int64).copy(), None)
 
     # ------------------------------------------------------------ state
-    def _adopt(self, assign: np.ndarray, key: int | None) -> None:
+    def _adopt(self, assign: np.ndarray, key: int | None, claimed: float | None = None) -> None:
+        """Make `assign` the best. Its utility `best_u`, which orders bests in consensus and
+        goes on the wire, is the one its finder claimed (`claimed`, checked by `agrees`)
+        or else the rho computed here; so every robot that holds a best holds the same
+        number for it, whichever processor computed it. Our own improvements are judged on
+        the rho computed here (`evaluator.rho`)."""
         parent = getattr(self, "evaluator", None)
         self.best = assign
         self.key = assignment_key(assign) if key is None else key
         self.evaluator = self.bases.get(self.key, assign, parent)
-        self.best_u = self.evaluator.rho
+        self.best_u = self.evaluator.rho if claimed is None else claimed
         self.changed_round = self.round
         self.announce = True
         self.pending: list[tuple[Delta, int, float]] = []
@@ -243,7 +253,7 @@ class KsCoalRobot:
         while self.cand_gain > EPS:
             new = apply(self.cand, self.best)
             key = assignment_key(new)
-            if self.bases.get(key, new, self.evaluator).rho <= self.best_u + EPS / 2:
+            if self.bases.get(key, new, self.evaluator).rho <= self.evaluator.rho + EPS / 2:
                 # a claimed gain that the exact rho does not confirm (rounding or a bad
                 # peer) is not taken: the best only ever goes up
                 self.rejected += 1
@@ -365,10 +375,19 @@ class KsCoalRobot:
         so the best stays monotone.
         """
         cands: list[tuple[float, int, np.ndarray]] = []
-        seen: set[int] = {self.key}
+        seen: set[int] = set()
         for env in inbox:
             pkt = env.payload
             if not isinstance(pkt, KsPacket) or pkt.best is None or pkt.key in seen:
+                continue
+            if pkt.key == self.key:
+                # our best, at a figure computed elsewhere: the higher of two agreeing
+                # figures is kept, so that the team ends with one
+                if isinstance(pkt.utility, float) and pkt.utility > self.best_u:
+                    if agrees(self.evaluator.rho, pkt.utility):
+                        self.best_u, self.announce = pkt.utility, True
+                    else:
+                        self.rejected += 1
                 continue
             seen.add(pkt.key)
             base = self.bases.checked(pkt.key, pkt.best, self.problem)
@@ -376,15 +395,16 @@ class KsCoalRobot:
                 self.rejected += 1
                 continue
             cands.append((pkt.utility, pkt.key, base))
-        # Claims order the work; the exact rho decides. rho is a function of the assignment
-        # alone (the sum of each task's f over the task order), so an honest sender's claim
-        # equals it bit for bit, and only the candidate that would win is evaluated.
+        # Claims order the work; the rho computed here decides. rho is a function of the
+        # assignment alone (the sum of each task's f over the task order), so an honest
+        # sender's claim agrees with it (bit for bit on one kind of processor, within
+        # AGREE on any), and only the candidate that would win is evaluated.
         cands.sort(key=lambda c: (c[0], c[1]), reverse=True)
         while cands:
             top_u, top_key, top = cands[0]
             if (top_u, top_key) <= (self.best_u, self.key):
                 return
-            if self.bases.get(top_key, top, self.evaluator).rho == top_u:
+            if agrees(self.bases.get(top_key, top, self.evaluator).rho, top_u):
                 break
             self.rejected += 1  # its claimed utility is not its rho
             cands.pop(0)
@@ -392,7 +412,10 @@ class KsCoalRobot:
             return
         merged = self._merge(top, [c[2] for c in cands[1:]])
         self.changes += 1
-        self._adopt(merged, top_key if merged is top else None)
+        if merged is top:
+            self._adopt(top, top_key, claimed=top_u)
+        else:  # a best of our making: its utility is the rho computed here
+            self._adopt(merged, None)
 
     def _merge(self, top: np.ndarray, others: list[np.ndarray]) -> np.ndarray:
         """`top` plus each other best's changes (relative to our old best) that raise rho."""
@@ -418,6 +441,13 @@ class KsCoalRobot:
         self.pending = []
         self.announce = False
         return pkt
+
+
+def agrees(rho: float, claimed: float) -> bool:
+    """Whether a claimed utility is the rho computed here for the same assignment, up to
+    the rounding of another processor: |rho - claimed| <= AGREE * max(1, |rho|). An
+    infinite or NaN claim never agrees."""
+    return abs(rho - claimed) <= AGREE * max(1.0, abs(rho))
 
 
 BAD = -2  # `_own_switch` of a malformed delta

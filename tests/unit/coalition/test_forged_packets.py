@@ -11,7 +11,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from swarm.coalition.ks_coal import KsCoalRobot, KsPacket, message_count
+from swarm.coalition.ks_coal import KsCoalRobot, KsPacket, agrees, message_count
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.transport.memory import MemoryNetwork
@@ -64,7 +64,9 @@ def test_forged_packets_never_lower_an_honest_robots_best(problem, data):
             if pkt is not None:
                 radio.broadcast(pkt, message_count(pkt))
             assert problem.is_valid(rb.best)
-            assert rb.best_u == team.rho(rb.best)  # its own figure, never a claimed one
+            # its own figure, or a claim that agrees with it (the last bits of another
+            # processor's arithmetic): never a forged one
+            assert agrees(team.rho(rb.best), rb.best_u)
             assert rb.best_u >= floor[rb.i]  # a best only ever rises
             floor[rb.i] = rb.best_u
         net.advance()
