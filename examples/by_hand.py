@@ -19,6 +19,10 @@ SIGKILL), so nothing is left running.
     .venv/bin/python examples/by_hand.py -n 8 -t 8 -p 7447 -r demo
     .venv/bin/python examples/listen.py -c tcp/127.0.0.1:7447 -r demo   # beside it
 
+`--mixed sse4+sandybridge` runs every second agent as on another processor (numpy's SIMD
+kernels and OpenBLAS's core type held back in its environment: `swarm.bench.processors`),
+as a lab of mixed onboard computers would; the episode is the same (docs/determinism.md).
+
 `--viewers 1` makes the world server wait, before its first step, for one viewer
 (a `swarm viz` bridge, or `examples/listen.py --viewer`), so that it misses no step.
 """
@@ -38,6 +42,7 @@ from types import FrameType
 from typing import IO, Any
 
 import swarm
+from swarm.bench.processors import EMULATED
 
 GRACE_S = 5.0  # how long a child gets to stop after SIGTERM before SIGKILL
 
@@ -58,11 +63,12 @@ class Children:
         self._logs: list[IO[bytes]] = []
         self.env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
-    def start(self, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
+    def start(self, name: str, argv: list[str],
+              env: dict[str, str] | None = None) -> subprocess.Popen[bytes]:
         log = open(self.log_dir / f"{name}.log", "wb")  # noqa: SIM115 (closed in stop())
         self._logs.append(log)
         proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log,
-                                stderr=subprocess.STDOUT, env=self.env,
+                                stderr=subprocess.STDOUT, env={**self.env, **(env or {})},
                                 start_new_session=True)
         self.procs.append((name, proc))
         print(f"started {name} (pid {proc.pid}): {' '.join(argv[1:])}", flush=True)
@@ -146,6 +152,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--scenario", default="default", help="scenario name or TOML path")
     p.add_argument("--viewers", type=int, default=0,
                    help="viewers the world server waits for before its first step")
+    p.add_argument("--mixed", default=None, choices=sorted(set(EMULATED) - {"native"}),
+                   help="run every second agent (odd ids) as on this emulated processor")
     p.add_argument("--log-dir", default=None, help="the children's logs (default: a temp dir)")
     p.add_argument("--timeout", type=float, default=300.0,
                    help="give up if the episode has not ended after this many seconds")
@@ -186,8 +194,10 @@ def main(argv: list[str] | None = None) -> int:
             "--steps", str(args.steps), "--seed", str(args.seed),
             "--viewers", str(args.viewers), "--summary", str(summary)])
         for robot in defenders:
+            other = args.mixed is not None and robot % 2 == 1
             children.start(f"agent-{robot}", [py, "-m", "agent", "--id", str(robot),
-                                              "--connect", endpoint, "--run", run])
+                                              "--connect", endpoint, "--run", run],
+                           env=EMULATED[args.mixed] if other else None)
         print(f"waiting for the world server ({args.steps} steps)...", flush=True)
         try:
             code = world.wait(timeout=args.timeout)

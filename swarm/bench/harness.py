@@ -1,6 +1,7 @@
 """Shared pieces of the experiment harness: machine facts, output files, tables, plots."""
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -19,12 +20,14 @@ NON_LEARNED = ("ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum", "id
 
 
 def machine() -> dict[str, Any]:
-    """What a figure was measured on (every results file carries it)."""
+    """What a figure was measured on (every results file carries it), with the reference
+    episode's figures (`swarm.bench.processors`), by which `merge_owners` knows that two
+    machines' runs are comparable."""
     info: dict[str, Any] = {"platform": platform.platform(), "python": sys.version.split()[0],
                             "numpy": np.__version__, "cpus": os.cpu_count(),
                             "when": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
-                            # the world's results depend on them (GMM fits, assignments)
-                            "libraries": _versions(("scipy", "scikit-learn"))}
+                            # the world's results depend on it (k-d trees, assignments)
+                            "libraries": _versions(("scipy",))}
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                              text=True, timeout=5, check=False)
@@ -41,7 +44,15 @@ def machine() -> dict[str, Any]:
                 break
     except OSError:
         pass
+    info["reference"] = _reference()
     return info
+
+
+@functools.lru_cache(maxsize=1)
+def _reference() -> dict[str, Any]:
+    from swarm.bench.processors import reference_episode
+
+    return reference_episode()
 
 
 def _versions(names: Sequence[str]) -> dict[str, str]:
@@ -143,13 +154,24 @@ def merge_owners(runs: Sequence[dict[str, Any]],
     histories = [[dict(h) for h in r.get("runs", [{"command": r.get("command", ""),
                                                    "machine": r.get("machine", {})}])]
                  for r in runs]
-    # the same code on another processor gives other episodes (its SIMD and BLAS kernels
-    # round differently, and the episodes diverge): one table, one kind of machine
-    cpus = {h["machine"]["cpu"] for hs in histories for h in hs
-            if isinstance(h.get("machine"), dict) and "cpu" in h["machine"]}
-    if len(cpus) > 1:
-        raise SwarmError(f"the runs were made on different processors ({', '.join(sorted(cpus))}):"
-                         f" their episodes are not comparable; run them again on one")
+    # Runs are comparable when their reference episodes gave the same figures: the same
+    # numerics, whatever the processor (docs/determinism.md). A run recorded before the
+    # reference existed ran the processor-dependent numerics of that time: comparable only
+    # with other such runs, on one kind of processor.
+    machines = [h["machine"] for hs in histories for h in hs if isinstance(h.get("machine"), dict)]
+    refs = {str(m["reference"].get("digest")) for m in machines
+            if isinstance(m.get("reference"), dict)}
+    if len(refs) > 1:
+        raise SwarmError(f"the runs' reference episodes differ ({', '.join(sorted(refs))}): "
+                         f"they ran different code or numerics; run them again at one commit")
+    older = sum(not isinstance(m.get("reference"), dict) for m in machines)
+    if refs and older:
+        raise SwarmError(f"{older} of the runs carry no reference episode (recorded before the "
+                         f"processor-independent numerics): run them again")
+    cpus = {m["cpu"] for m in machines if "cpu" in m}
+    if len(cpus) > 1 and not refs:
+        raise SwarmError(f"the runs were made on different processors ({', '.join(sorted(cpus))})"
+                         f" and carry no reference episode: run them again on one")
     owner: dict[Cell, int] = {}
     for n, r in enumerate(runs):
         for key, label in cells(r):

@@ -13,12 +13,14 @@ TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "rl": "RL training: the shared policy's reward (paper Fig. 7, right)",
           "bench_nac": "NAC at a trigger: what one agent pays",
           "bench_ks_coal": "KS-COAL to convergence on the default snapshot",
-          "bench_world": "Cost of a simulated step and of a utility evaluation"}
+          "bench_world": "Cost of a simulated step and of a utility evaluation",
+          "determinism": "One answer on every processor (docs/determinism.md)"}
 
 
 COMMANDS = {"bench_ks_coal": "python benchmarks/bench_ks_coal.py --ks 1,2,3,4 --timeout 300",
             "bench_nac": "python benchmarks/bench_nac.py --repeats 200 --out docs/results/bench_nac.json",
-            "bench_world": "python benchmarks/bench_world.py"}
+            "bench_world": "python benchmarks/bench_world.py",
+            "determinism": "python benchmarks/check_determinism.py"}
 
 
 def _machine(m: dict[str, Any]) -> str:
@@ -104,6 +106,27 @@ def _nac_cost_table(data: dict[str, Any]) -> str:
                            "features ms (median / p90)", "forward ms", "plan ms"], rows)
 
 
+def _determinism_table(data: dict[str, Any]) -> str:
+    from swarm.bench.harness import markdown_table
+
+    settings = list(data.get("settings", {}))
+    groups: dict[tuple[str, int], dict[str, Any]] = {}
+    for r in data.get("runs", []):
+        groups.setdefault((r["algo"], r["seed"]), {})[r["setting"]] = r["figures"]
+    rows = []
+    for (algo, seed), by in groups.items():
+        ref = by.get(settings[0], {}) if settings else {}
+        same = sum(by.get(e) == ref for e in settings)
+        rows.append([algo, seed, ref.get("captures", "-"), repr(ref.get("utility", "-")),
+                     ref.get("triggers", "-"), f"{same}/{len(settings)}"])
+    head = (f"{data.get('steps', '?')} steps; settings: "
+            + "; ".join(f"{e} ({' '.join(f'{k}={v}' for k, v in env.items()) or 'as it is'})"
+                        for e, env in data.get("settings", {}).items())
+            + f". Identical everywhere: {'yes' if data.get('identical') else 'NO'}.\n\n")
+    return head + markdown_table(["algo", "seed", "captures", "utility", "triggers",
+                                  "settings with the same figures"], rows)
+
+
 def build_report(results: Path, out: Path) -> Path:
     """Write `out` (markdown) from results/<name>.json + .md (+ .png) for each bench run."""
     parts = ["# Results", "",
@@ -132,6 +155,8 @@ def build_report(results: Path, out: Path) -> Path:
             parts.append(_rl_table(data))
         elif name == "bench_nac":
             parts.append(_nac_cost_table(data))
+        elif name == "determinism":
+            parts.append(_determinism_table(data))
         png = results / f"{name}.png"
         if png.exists():
             rel = png.relative_to(out.parent) if png.is_relative_to(out.parent) else png

@@ -108,9 +108,31 @@ def test_merged_static_runs_equal_one_run_and_the_ratio_is_to_the_best_of_all(tm
     (tmp_path / "c.json").write_text(json.dumps(other))
     assert main(["bench", "merge", str(tmp_path / "a" / "static.json"), str(tmp_path / "c.json"),
                  "--out", str(tmp_path / "y")]) == 2
-    # runs from two kinds of processor: refused
+    # runs from two kinds of processor whose reference episodes agree: one table
+    mine = json.loads((tmp_path / "a" / "static.json").read_text())
+    assert mine["machine"]["reference"]["figures"]["triggers"] > 0
     other = json.loads((tmp_path / "b" / "static.json").read_text())
     other["machine"]["cpu"] = "another processor"
     (tmp_path / "d.json").write_text(json.dumps(other))
     assert main(["bench", "merge", str(tmp_path / "a" / "static.json"), str(tmp_path / "d.json"),
-                 "--out", str(tmp_path / "z")]) == 2
+                 "--out", str(tmp_path / "z")]) == 0
+    assert dynamic.timeless(json.loads((tmp_path / "z" / "static.json").read_text())["summary"]) \
+        == dynamic.timeless(both["summary"])
+    # ... whose reference episodes differ (other numerics): refused
+    other["machine"]["reference"]["digest"] = "0" * 16
+    (tmp_path / "e.json").write_text(json.dumps(other))
+    assert main(["bench", "merge", str(tmp_path / "a" / "static.json"), str(tmp_path / "e.json"),
+                 "--out", str(tmp_path / "w")]) == 2
+    # runs of two processors without a reference (recorded before it existed): refused
+    for name, run in (("f.json", mine), ("g.json", other)):
+        run = json.loads(json.dumps(run))
+        run["machine"].pop("reference")
+        (tmp_path / name).write_text(json.dumps(run))
+    assert main(["bench", "merge", str(tmp_path / "f.json"), str(tmp_path / "g.json"),
+                 "--out", str(tmp_path / "v")]) == 2
+    # one run with a reference and one without, on one processor: other numerics, refused
+    old = json.loads((tmp_path / "b" / "static.json").read_text())
+    old["machine"].pop("reference")
+    (tmp_path / "h.json").write_text(json.dumps(old))
+    assert main(["bench", "merge", str(tmp_path / "a" / "static.json"), str(tmp_path / "h.json"),
+                 "--out", str(tmp_path / "u")]) == 2

@@ -1,0 +1,48 @@
+"""One answer on every processor: the emulated processors, and the reference episode that
+lets `swarm bench merge` join tables measured on different machines (docs/determinism.md).
+
+An x86 machine can stand in for an older one by holding numpy's kernels to a lower dispatch
+level and OpenBLAS to an older core type, per process (`EMULATED`, set in a child's
+environment, never in the test suite's own). `reference_episode()` runs a short seeded
+episode in process; two machines that give the same figures run the same numerics, so
+their episodes, and so their tables, are comparable.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Any
+
+# name -> environment of a child process; "native" is this machine as it is
+EMULATED: dict[str, dict[str, str]] = {
+    "native": {},
+    "sse4+sandybridge": {"NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4 AVX512_ICL AVX512_SPR",
+                         "OPENBLAS_CORETYPE": "Sandybridge"},
+    "avx2": {"NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"},
+    "prescott": {"OPENBLAS_CORETYPE": "Prescott"},
+}
+
+# the episode fields a clock measures: they differ from run to run
+CLOCKED = ("coord_wall_s", "wall_s", "inference_s")
+
+REFERENCE: dict[str, Any] = {"scenario": "default", "algo": "ks2", "seed": 0, "steps": 12}
+
+
+def episode_figures(episode: dict[str, Any]) -> dict[str, Any]:
+    """An episode's JSON without the fields a clock measures."""
+    return {k: v for k, v in episode.items() if k not in CLOCKED}
+
+
+def reference_episode() -> dict[str, Any]:
+    """The figures of the REFERENCE episode (a few seconds), and a 16-hex digest of them."""
+    from swarm.config import load_scenario
+    from swarm.episode import run_episode
+
+    r = REFERENCE
+    result = run_episode(load_scenario(r["scenario"]), r["algo"], r["seed"], r["steps"])
+    figures = episode_figures(result.as_dict())
+    digest = hashlib.sha256(json.dumps(figures, sort_keys=True).encode()).hexdigest()[:16]
+    return {**r, "figures": figures, "digest": digest}
+
+
+__all__ = ["CLOCKED", "EMULATED", "REFERENCE", "episode_figures", "reference_episode"]
