@@ -102,9 +102,9 @@ class TargetAgent:
     def _on_sense(self, msg: TargetSense) -> None:
         c0 = time.thread_time()
         goal, waypoint = decide(msg, self.cfg.world.size, *self.ranges)
-        self._cmd.put(encode(TargetCommand(msg.step, self.robot,
-                                           (float(goal[0]), float(goal[1])),
-                                           (float(waypoint[0]), float(waypoint[1])))))
+        self._cmd.put(encode(TargetCommand(step=msg.step, robot=self.robot,
+                                           goal=(float(goal[0]), float(goal[1])),
+                                           waypoint=(float(waypoint[0]), float(waypoint[1])))))
         self.stats.decide_s += time.thread_time() - c0
         self.stats.steps += 1
         if not self.stats.intruders or self.stats.intruders[-1] != msg.intruder:

@@ -168,8 +168,10 @@ def floor_agent(spec: dict[str, Any], connect: str, run: str, out_dir: str) -> N
         if replay is not None and spec["radio"]:
             pkt, n = replay
             radio.broadcast(dataclasses.replace(pkt, step=msg.step, round=msg.round), n)
-        done.put(encode(RoundDone(msg.step, msg.trigger, msg.round, robot, 0, True, -1,
-                                  replay is not None and spec["radio"], 0, 0, 0)))
+        done.put(encode(RoundDone(step=msg.step, trigger=msg.trigger, round=msg.round, robot=robot,
+                                  key=0, idle=True, task=-1,
+                                  sent=replay is not None and spec["radio"], packets=0, messages=0,
+                                  heard=0)))
         rounds += 1
     main_cpu = time.thread_time() - c0
     lat = list(radio.latencies)
@@ -267,7 +269,8 @@ def main() -> int:
             senders: dict[str, tuple[int, ...]] = {t: () for t in teams} if rnd == 1 else {
                 t: tuple(sorted(r for r in got if team_of[r] == t)) for t in teams}
             for t in teams:
-                gos[t].put(encode(RoundGo(step, 0, rnd, False, (), senders[t])))
+                gos[t].put(encode(RoundGo(step=step, trigger=0, round=rnd, stop=False, tasks=(),
+                                          senders=senders[t])))
             got = []
             for _ in specs:
                 try:
@@ -283,7 +286,7 @@ def main() -> int:
                         expected += len(neighbours[msg.robot])
         wall = time.monotonic() - t0
         c_self1, c_kids1 = resource.getrusage(resource.RUSAGE_SELF), _cpu(pids)
-        end_pub.put(encode(EpisodeEnd(0, "finished")))
+        end_pub.put(encode(EpisodeEnd(step=0, reason="finished")))
         for p in procs[:len(specs)]:
             p.join(timeout=60)
     finally:

@@ -35,7 +35,11 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser, handlers = _parser()
+    try:
+        parser, handlers = _parser()  # loads $SWARM_PLUGINS (swarm.coalition.registry)
+    except SwarmError as e:
+        print(f"swarm: error: {e}", file=sys.stderr)
+        return 2
     argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
     args.argv = list(argv)

@@ -188,6 +188,9 @@ def connect(endpoint: str, timeout: float) -> Any:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from swarm.launch import leave_with_supervisor
+
+    leave_with_supervisor()
     args = parser().parse_args(argv)
     return run(args)
 

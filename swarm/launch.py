@@ -4,17 +4,94 @@
 program; the target it hands over is `call`, which names the program instead of importing
 it, so the front end never imports a program (docs/architecture.md, "Layers") and the
 fork server's children unpickle nothing heavier than this module. Standard library only.
+
+Every process a supervisor (`swarm up`, `swarm lab up`) starts ends when the supervisor
+ends, however it ends: `supervise()` names the supervisor in the environment its children
+inherit, and `leave_with_supervisor()`, which each program calls first (`call` does it for
+the forked agents), watches it and, once it has gone, interrupts this process as Ctrl-C
+would, so that its own clean-up runs (a recording closed), and ends it outright
+ORPHAN_GRACE_S later.
 """
 from __future__ import annotations
 
 import gc
 import importlib
 import os
+import select
+import signal
+import threading
+import time
 from typing import Any
+
+SUPERVISOR_ENV = "SWARM_SUPERVISOR"  # the pid of the process that started this one
+ORPHAN_GRACE_S = 5.0  # after the supervisor is gone: the clean-up's time, then os._exit
+_watched: set[int] = set()  # the pid of each process here that watches its supervisor
+
+
+def supervise() -> None:
+    """Make this process the supervisor of every process it starts from now on."""
+    os.environ[SUPERVISOR_ENV] = str(os.getpid())
+
+
+def leave_with_supervisor() -> None:
+    """End this process once its supervisor (`$SWARM_SUPERVISOR`, if set) has ended: a
+    thread waits on the supervisor's pidfd (no pid reuse can fool it; polling where the
+    system has no pidfd). Gone already: it ends now. Once per process."""
+    text = os.environ.get(SUPERVISOR_ENV, "")
+    me = os.getpid()
+    if not text.isdigit() or int(text) == me or me in _watched:
+        return
+    _watched.add(me)
+    if threading.current_thread() is threading.main_thread() \
+            and signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        # a supervisor started in the background (a shell ignores Ctrl-C for those) or a
+        # fork server leaves SIGINT ignored: this process must still take `_orphaned`'s
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    pid = int(text)
+    fd: int | None = None
+    try:
+        fd = os.pidfd_open(pid)
+    except ProcessLookupError:
+        _orphaned()
+        return
+    except (AttributeError, OSError):
+        fd = None
+    threading.Thread(target=_watch, args=(pid, fd), name="supervisor-watch",
+                     daemon=True).start()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _watch(pid: int, fd: int | None) -> None:
+    if fd is not None:
+        select.select([fd], [], [])  # readable once the process has ended
+    else:
+        while _alive(pid):
+            time.sleep(0.5)
+    _orphaned()
+
+
+def _orphaned() -> None:
+    """The supervisor is gone: Ctrl-C to this process (its main thread runs its clean-up),
+    and os._exit after ORPHAN_GRACE_S whatever it does."""
+    timer = threading.Timer(ORPHAN_GRACE_S, os._exit, args=(1,))
+    timer.daemon = True
+    timer.start()
+    os.kill(os.getpid(), signal.SIGINT)
 
 
 def call(module: str, function: str, *args: Any) -> Any:
-    """`module.function(*args)`, importing `module` here (in the child)."""
+    """`module.function(*args)`, importing `module` here (in the child), which ends with
+    its supervisor (`leave_with_supervisor`)."""
+    leave_with_supervisor()
     return getattr(importlib.import_module(module), function)(*args)
 
 

@@ -8,30 +8,59 @@
 - `RealtimeClock`: the agents pace their rounds on their own wall clocks; the server takes
   the commands that arrived within the step's period and the tasks they report.
 
-Both publish the step's `TeamView` to the agents and the `WorldState` to the viewer.
+Both publish the step's `TeamView` to the agents and the `WorldState` to the viewer. A clock
+reaches its server only through `ClockHost`, what `world_server.server.WorldServer` offers
+it, so the two modules do not import each other.
 """
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from swarm.coalition.rounds import settled
+from swarm.config import ScenarioCfg
 from swarm.episode import Coordination, Episode
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.protocol.messages import RoundDone, RoundGo, VelocityCommand
 from swarm.world.view import DefenderView
 
-if TYPE_CHECKING:
-    from world_server.server import WorldServer
+
+class ClockHost(Protocol):
+    """What a clock asks of the world server that runs it."""
+
+    cfg: ScenarioCfg
+    ids: np.ndarray  # the defenders' world ids, in order
+    live: set[int]  # the defenders whose agents are live now
+    pace: float  # lockstep: steps per wall second at most (0: no limit)
+    # lockstep: (step, trigger, problem, executed assignment) of the last converged trigger
+    last_converged: tuple[int, int, CoalitionProblem, np.ndarray] | None
+
+    def publish_view(self, view: DefenderView, trigger: int,
+                     previous: dict[int, int]) -> None: ...
+
+    def publish_state(self, step: int, tasks_by_id: dict[int, int]) -> None: ...
+
+    def senses_early(self) -> None: ...
+
+    def go(self, go: RoundGo) -> None: ...
+
+    def wait_for(self, want: set[int], accept: Any, what: str, live: set[int] | None = None,
+                 deadline: float | None = None) -> dict[int, Any]: ...
+
+    def commands_lockstep(self, step: int,
+                          members: set[int]) -> dict[int, VelocityCommand]: ...
+
+    def commands_until(self, step: int, members: set[int],
+                       end: float) -> dict[int, VelocityCommand]: ...
 
 
 class _Clock:
     """What both clocks do: who is live, publishing the view and the state, commands."""
 
-    def __init__(self, server: WorldServer) -> None:
+    def __init__(self, server: ClockHost) -> None:
         self.server = server
         self.tick = 0.0  # monotonic time the step started
 
@@ -44,14 +73,9 @@ class _Clock:
     def begin(self, step: int, view: DefenderView, problem: CoalitionProblem, trigger: int,
               previous: dict[int, int]) -> None:
         self.server.publish_view(view, trigger, previous)
-        if self.server.clock == "realtime":
-            self.server.senses_early()
 
     def end(self, step: int, episode: Episode) -> None:
         self.server.publish_state(step, episode.tasks_by_id)
-        pace = self.server.pace
-        if pace > 0 and self.server.clock == "lockstep":  # no faster than `pace` steps/s
-            time.sleep(max(0.0, self.tick + 1.0 / pace - time.monotonic()))
 
     def _command_array(self, cmds: dict[int, VelocityCommand]) -> np.ndarray:
         """(D, 2) by defender: the commands received, zero (stand still) for the rest."""
@@ -62,6 +86,12 @@ class _Clock:
 
 
 class LockstepClock(_Clock):
+    def end(self, step: int, episode: Episode) -> None:
+        super().end(step, episode)
+        pace = self.server.pace
+        if pace > 0:  # no faster than `pace` steps/s
+            time.sleep(max(0.0, self.tick + 1.0 / pace - time.monotonic()))
+
     def coordinate(self, step: int, trigger: int, problem: CoalitionProblem,
                    team: TeamUtility) -> Coordination:
         """The lockstep rounds of one trigger; the executed assignment (problem indices)."""
@@ -76,12 +106,13 @@ class LockstepClock(_Clock):
             return lambda m: m.robot if isinstance(m, RoundDone) and m.step == step \
                 and m.trigger == trigger and m.round == rnd else None
 
-        s.go(RoundGo(step, trigger, 0, False, (), ()))
+        s.go(RoundGo(step=step, trigger=trigger, round=0, stop=False, tasks=(), senders=()))
         s.wait_for(members, done(0), "radio ready")
         rounds, converged, messages, packets = 0, False, 0, 0
         senders: tuple[int, ...] = ()
         for rnd in range(1, s.cfg.coordination.rounds + 1):
-            s.go(RoundGo(step, trigger, rnd, False, (), senders))
+            s.go(RoundGo(step=step, trigger=trigger, round=rnd, stop=False, tasks=(),
+                         senders=senders))
             got = s.wait_for(members, done(rnd), f"round {rnd}")
             rounds = rnd
             senders = tuple(sorted(r for r, m in got.items() if m.sent))
@@ -101,9 +132,9 @@ class LockstepClock(_Clock):
         assign = np.array([own[r.id] for r in problem.robots], dtype=np.int64)
         if converged:  # what the summary gives a checker (swarm.coalition.kss)
             s.last_converged = (step, trigger, problem, assign)
-        s.go(RoundGo(step, trigger, rounds, True,
-                     tuple(IDLE if a == IDLE else problem.tasks[a].id
-                           for a in assign.tolist()), ()))
+        s.go(RoundGo(step=step, trigger=trigger, round=rounds, stop=True,
+                     tasks=tuple(IDLE if a == IDLE else problem.tasks[a].id
+                           for a in assign.tolist()), senders=()))
         return Coordination(assign, messages, packets, rounds, converged,
                             time.perf_counter() - t0)
 
@@ -114,6 +145,11 @@ class LockstepClock(_Clock):
 
 
 class RealtimeClock(_Clock):
+    def begin(self, step: int, view: DefenderView, problem: CoalitionProblem, trigger: int,
+              previous: dict[int, int]) -> None:
+        super().begin(step, view, problem, trigger, previous)
+        self.server.senses_early()
+
     def coordinate(self, step: int, trigger: int, problem: CoalitionProblem,
                    team: TeamUtility) -> Coordination:
         """Nothing to call: the agents run the trigger's rounds on their own clocks."""

@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from swarm.coalition.algorithms import AGENT_ALGOS
-from swarm.config import ScenarioCfg, scenario_to_json
+from swarm.coalition.algorithms import names as algorithm_names
+from swarm.config import ScenarioCfg, load_inventory, load_scenario, scenario_to_json
 from swarm.episode import Episode, EpisodeResult
 from swarm.errors import SwarmError
 from swarm.model.problem import IDLE, CoalitionProblem, problem_to_json
@@ -67,10 +67,10 @@ from swarm.world import targets as tg
 from swarm.world.sim import target_ranges
 from swarm.world.view import DefenderView
 from world_server.clocks import LockstepClock, RealtimeClock
+from world_server.options import TARGET_MODES, ServerOptions
 from world_server.plant import Ros2Plant
 
 log = logging.getLogger("world_server")
-TARGET_MODES = ("world", "agents")  # who decides the TARGETs: the world, or their processes
 
 
 @dataclass
@@ -107,10 +107,10 @@ class WorldServer:
                              f"{targets!r}")
         if plant not in PLANTS:
             raise SwarmError(f"--plant must be one of {', '.join(PLANTS)}, got {plant!r}")
-        if algo not in AGENT_ALGOS:
-            raise SwarmError(f"agents run the KS family, the NAC family, GreedyNE and FastMaxSum "
-                             f"({', '.join(AGENT_ALGOS)}); --algo {algo!r} runs in-process "
-                             f"only (`swarm sim`)")
+        if algo not in algorithm_names(agents=True):
+            raise SwarmError(f"--algo {algo!r} has no agent (agents run "
+                             f"{', '.join(algorithm_names(agents=True))}); `swarm sim` runs every "
+                             f"algorithm in-process")
         self.cfg, self.seed, self.run = cfg, seed, keys.check_name(run, "run id")
         self.steps = cfg.world.steps if steps is None else steps
         self.clock, self.radio, self.algo, self.k = clock, radio, algo, k
@@ -133,7 +133,7 @@ class WorldServer:
             if targets == "agents" else []
         self.targets_live: set[int] = set()
         self._target_cmds: dict[int, TargetCommand] = {}  # robot -> its newest answer
-        self._sensed_at = -1  # realtime: the step whose senses went out with its view
+        self._sensed_early = -1  # realtime: the step whose senses went out with its view
         self._sensed_waypoints = np.empty((0, 2))  # the waypoints those senses carried
         # lockstep: (step, trigger, problem, executed assignment) of the last trigger whose
         # rounds converged
@@ -168,11 +168,12 @@ class WorldServer:
     def info(self) -> WorldInfo:
         w = self.world
         ids = self.ids.tolist()
-        return WorldInfo(self.run, self.cfg.name, self.seed, self.clock, self.radio,
-                         self.cfg.world.size, self.cfg.world.dt, self.steps,
-                         self.cfg.swat.comm_range, tuple(ids[:w.n_swat]),
-                         tuple(ids[w.n_swat:]), as_ints(w.target_ids), self.algo,
-                         self.k or 0, scenario_to_json(self.cfg))
+        return WorldInfo(run=self.run, scenario=self.cfg.name, seed=self.seed, clock=self.clock,
+                         radio=self.radio, size=self.cfg.world.size, dt=self.cfg.world.dt,
+                         steps=self.steps, radio_range=self.cfg.swat.comm_range,
+                         swat_ids=tuple(ids[:w.n_swat]), scout_ids=tuple(ids[w.n_swat:]),
+                         target_ids=as_ints(w.target_ids), algo=self.algo, k=self.k or 0,
+                         config=scenario_to_json(self.cfg))
 
     def _open(self) -> None:
         s, run = self.session, self.run
@@ -197,7 +198,7 @@ class WorldServer:
             return
         try:
             if self.episode.step_count < self.steps:  # (a finished episode said so)
-                self._pub_end.put(encode(EpisodeEnd(self.world.step_count, "closed")))
+                self._pub_end.put(encode(EpisodeEnd(step=self.world.step_count, reason="closed")))
         finally:
             self.session.close()
 
@@ -317,7 +318,7 @@ class WorldServer:
         res = self.episode.run()
         self.stats.steps_per_s = self.steps / res.wall_s if res.wall_s > 0 else 0.0
         self.stats.control_drops = self.drops.as_dict()
-        self._pub_end.put(encode(EpisodeEnd(self.steps, "finished")))
+        self._pub_end.put(encode(EpisodeEnd(step=self.steps, reason="finished")))
         return res
 
     def publish_view(self, view: DefenderView, trigger: int, previous: dict[int, int]) -> None:
@@ -351,11 +352,11 @@ class WorldServer:
             robot = self.target_robots[k]
             if robot in self.targets_live:
                 self._pub_sense[robot].put(encode(TargetSense(
-                    step, robot, int(w.target_ids[k]), as_poses(pose[k:k + 1])[0],
-                    as_points(w.waypoints[k:k + 1])[0], as_points(w.pool.pos[ri]),
-                    as_poses(np.column_stack([swats.xy[si], swats.heading[si]])),
-                    tuple(float(v) for v in swats.speed[si]))))
-        self._sensed_at = step
+                    step=step, robot=robot, intruder=int(w.target_ids[k]),
+                    pose=as_poses(pose[k:k + 1])[0], waypoint=as_points(w.waypoints[k:k + 1])[0],
+                    resources=as_points(w.pool.pos[ri]),
+                    swat_pose=as_poses(np.column_stack([swats.xy[si], swats.heading[si]])),
+                    swat_speed=tuple(float(v) for v in swats.speed[si]))))
         self._sensed_waypoints = w.waypoints.copy()
 
     def senses_early(self) -> None:
@@ -366,6 +367,7 @@ class WorldServer:
             w = self.world
             s = w.n_swat
             self.publish_senses(tg.Swats(w.pose[:s, :2], w.pose[:s, 2], w.last_cmd[:s, 0]))
+            self._sensed_early = w.step_count
 
     def _target_policy(self, swats: tg.Swats) -> tuple[np.ndarray, np.ndarray]:
         """The TARGET robots' decisions of this step (`World.target_policy`): each live one
@@ -376,7 +378,8 @@ class WorldServer:
         w, d = self.world, self.world.n_defenders
         step, size = w.step_count, self.cfg.world.size
         pose = w.pose[d:]
-        if self._sensed_at == step and self.clock == "realtime":
+        early = self._sensed_early == step  # realtime sent them with the view
+        if early:
             while self._pump(0.0) is not None:  # what is already here
                 pass
             got = {r: m for r, m in self._target_cmds.items() if m.step == step}
@@ -389,7 +392,7 @@ class WorldServer:
                                 lambda m: _target_command_of(m, step), "TARGET command",
                                 self.targets_live)
         return target_decisions(pose[:, :2], w.waypoints,
-                                self._sensed_waypoints if self.clock == "realtime" else None,
+                                self._sensed_waypoints if early else None,
                                 self.target_robots, got, size)
 
     def go(self, go: RoundGo) -> None:
@@ -411,12 +414,15 @@ class WorldServer:
             if self.mcap is not None:
                 self.mcap.step(*args, score, u)
         defenders = sorted(tasks_by_id)
-        self._pub_state.put(encode(WorldState(
-            step, w.time, sc.captures, sc.taken, sc.preserved, sc.score,
-            tuple(ids[:w.n_swat]), as_poses(w.pose[:w.n_swat]), tuple(ids[w.n_swat:d]),
-            as_poses(w.pose[w.n_swat:d]), as_ints(w.target_ids), as_poses(w.pose[d:]),
-            as_ints(w.pool.ids), as_points(w.pool.pos), float(self.result.utility),
-            tuple(defenders), tuple(int(tasks_by_id[r]) for r in defenders))))
+        state = WorldState(
+            step=step, time=w.time, captures=sc.captures, taken=sc.taken, preserved=sc.preserved,
+            score=sc.score, swat_ids=tuple(ids[:w.n_swat]), swat_pose=as_poses(w.pose[:w.n_swat]),
+            scout_ids=tuple(ids[w.n_swat:d]), scout_pose=as_poses(w.pose[w.n_swat:d]),
+            target_ids=as_ints(w.target_ids), target_pose=as_poses(w.pose[d:]),
+            resource_ids=as_ints(w.pool.ids), resource_pos=as_points(w.pool.pos),
+            utility=float(self.result.utility), defender_ids=tuple(defenders),
+            defender_task=tuple(int(tasks_by_id[r]) for r in defenders))
+        self._pub_state.put(encode(state))
 
     def summary(self) -> dict[str, Any]:
         last = None
@@ -432,6 +438,20 @@ class WorldServer:
                 "plant_drops": self.plant.drops if self.plant else {},
                 "plant_late": self.plant.late if self.plant else {},
                 "algo": self.algo, "clock": self.clock, "steps": self.steps}
+
+
+def start(opts: ServerOptions) -> WorldServer:
+    """The server `opts` describe: its scenario and inventory loaded (SwarmError if not)."""
+    cfg = load_scenario(opts.scenario)
+    if opts.robots is not None:
+        cfg = cfg.scaled(opts.robots)
+    inventory = load_inventory(opts.inventory) if opts.inventory else None
+    return WorldServer(cfg, opts.seed, run=opts.run, connect=[opts.connect], steps=opts.steps,
+                       clock=opts.clock, radio=opts.radio, algo=opts.algo, k=opts.k,
+                       deadline=opts.deadline, join_timeout=opts.join_timeout,
+                       viewers=opts.viewers, targets=opts.targets, pace=opts.pace,
+                       plant=opts.plant, inventory=inventory, trajectory=opts.trajectory,
+                       mcap=opts.mcap)
 
 
 def target_decisions(xy: np.ndarray, waypoints: np.ndarray, sensed: np.ndarray | None,

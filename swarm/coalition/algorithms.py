@@ -1,6 +1,7 @@
-"""Every coalition algorithm behind one call, by the names the CLI accepts.
+"""The built-in coalition algorithms, one registry entry each, and `solve`, the one call
+that runs any registered algorithm in-process (swarm.coalition.registry).
 
-Baselines: docs/baselines.md; KS-COAL: docs/ks_coal.md.
+Baselines: docs/baselines.md; KS-COAL: docs/ks_coal.md; NAC: docs/nac.md; RL: docs/rl.md.
 """
 from __future__ import annotations
 
@@ -9,91 +10,175 @@ from pathlib import Path
 
 import numpy as np
 
+from swarm.coalition import fast_max_sum as fms
+from swarm.coalition import greedy_ne as gne
 from swarm.coalition.exact import solve_exact
-from swarm.coalition.fast_max_sum import run_fast_max_sum
-from swarm.coalition.greedy_ne import run_greedy_ne
+from swarm.coalition.ks_coal import KS_WIRE
+from swarm.coalition.registry import Algorithm, Options, entries, register
 from swarm.coalition.result import SolveResult
-from swarm.coalition.runner import FMS_DAMPING, chain_budgets, nac_start, rl_plan, run_ks_coal
+from swarm.coalition.runner import (
+    FMS_DAMPING,
+    chain_budgets,
+    ks_family_robot,
+    nac_robot,
+    nac_start,
+    rl_plan,
+    rl_robot,
+    run_ks_coal,
+)
 from swarm.errors import SwarmError
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.transport.memory import MemoryNetwork
 
-KS_FAMILY = ("ks", "ks1", "ks2", "ks3", "ks4", "random_k")
-# NAC (docs/nac.md): KS-COAL with the network's k_i and nu_0; NACK its k_i from the previous
-# solution; NACInit its nu_0 with random k_i; HGAN the network's nu_0 as it is, no KS-COAL
-NAC_FAMILY = ("nac", "nack", "nacinit", "hgan")
-# RL (docs/rl.md): each robot's task from the shared policy on its own observation
+# ------------------------------------------------------------------ in-process solves
+
+def _ks_solve(algo: str):  # type: ignore[no-untyped-def]
+    def run(problem: CoalitionProblem, team: TeamUtility, o: Options) -> SolveResult:
+        ks = chain_budgets(problem, algo, o.k, o.seed)
+        return run_ks_coal(problem, ks, o.rounds, o.initial, o.network, team, o.refresh,
+                           algo=algo, budget=o.budget)
+    return run
+
+
+def _nac_solve(algo: str):  # type: ignore[no-untyped-def]
+    def run(problem: CoalitionProblem, team: TeamUtility, o: Options) -> SolveResult:
+        """The network's plan (k_i, nu_0), then KS-COAL from it (HGAN: none). The JSON
+        adds `k` (robot id -> k_i used; HGAN: the network's) and `initial` (robot id ->
+        task of the start)."""
+        ks, start, k_net, nu0, think = nac_start(problem, algo, o.k, o.seed, team, o.model,
+                                                 o.initial)
+        if algo == "hgan":
+            res = SolveResult("hgan", nu0, team.rho(nu0), 0, 0, 0, True, True, think)
+            ks, start = k_net, nu0
+        else:
+            res = run_ks_coal(problem, ks, o.rounds, start, o.network, team, o.refresh,
+                              algo=algo, budget=o.budget)
+            res.wall_s += think
+        ids = [r.id for r in problem.robots]
+        res.extra["k"] = {str(i): int(v) for i, v in zip(ids, ks)}
+        res.extra["initial"] = {str(i): int(t)
+                                for i, t in problem.assignment_to_ids(start).items()}
+        res.extra["inference_s"] = think
+        return res
+    return run
+
+
+def _rl_solve(problem: CoalitionProblem, team: TeamUtility, o: Options) -> SolveResult:
+    """Each robot's task chosen by the shared policy from its own observation; no exchange,
+    no rounds (like HGAN, it needs no message). The JSON adds `inference_s`."""
+    assign, think = rl_plan(problem, team, o.policy)
+    res = SolveResult("rl", assign, team.rho(assign), 0, 0, 0, True, True, think)
+    res.extra["inference_s"] = think
+    return res
+
+
+def _idle_solve(problem: CoalitionProblem, team: TeamUtility, o: Options) -> SolveResult:
+    assign = np.full(problem.n_robots, -1, dtype=np.int64)
+    return SolveResult("idle", assign, team.rho(assign), 0, 0, 0, True, True, 0.0)
+
+
+def _exact_solve(problem: CoalitionProblem, team: TeamUtility, o: Options) -> SolveResult:
+    t0 = time.perf_counter()
+    assign, u = solve_exact(problem, team)
+    return SolveResult("exact", assign, u, 0, 0, 0, True, True, time.perf_counter() - t0)
+
+
+def _gne_solve(problem: CoalitionProblem, team: TeamUtility, o: Options) -> SolveResult:
+    return gne.run_greedy_ne(problem, o.rounds, o.initial, o.network, team)
+
+
+def _gne_robot(problem: CoalitionProblem, index: int, team: TeamUtility,
+               o: Options) -> gne.GreedyNeRobot:
+    return gne.gne_robot(problem, index, team)
+
+
+def _fms_solve(problem: CoalitionProblem, team: TeamUtility, o: Options) -> SolveResult:
+    return fms.run_fast_max_sum(problem, o.rounds, o.seed, o.network, team, damping=FMS_DAMPING)
+
+
+def _fms_robot(problem: CoalitionProblem, index: int, team: TeamUtility,
+               o: Options) -> fms.FmsRobot:
+    return fms.fms_robot(problem, index, o.seed, FMS_DAMPING)
+
+
+# ------------------------------------------------------------------ the entries
+
+_KS_HELP = {"ks": "KS-COAL with the problem file's k_i (default 2; --k sets every robot's)",
+            "ks1": "KS-COAL, k = 1 for every robot (Nash stability)",
+            "ks2": "KS-COAL, k = 2 for every robot", "ks3": "KS-COAL, k = 3 for every robot",
+            "ks4": "KS-COAL, k = 4 for every robot",
+            "random_k": "KS-COAL with each robot's k drawn from 1..4 (--seed)"}
+for _name, _help in _KS_HELP.items():
+    register(Algorithm(name=_name, help=_help, solve=_ks_solve(_name),
+                       robot=ks_family_robot(_name), wire=KS_WIRE, family="ks"))
+register(Algorithm(name="greedy_ne", help="distributed GreedyNE, arbitrated best responses "
+                   "to a Nash-stable assignment (baseline)", solve=_gne_solve,
+                   robot=_gne_robot, wire=gne.GNE_WIRE, family="baseline"))
+register(Algorithm(name="fast_max_sum", help="FastMaxSum, max-sum message passing on the "
+                   "task-robot factor graph (baseline)", solve=_fms_solve, robot=_fms_robot,
+                   wire=fms.FMS_WIRE, family="baseline"))
+register(Algorithm(name="exact", help="the optimum by exhaustive search (small problems, "
+                   "in-process only)", solve=_exact_solve, family="floor"))
+register(Algorithm(name="idle", help="every robot idle, nothing said (the floor)",
+                   solve=_idle_solve, family="floor"))
+_NAC_HELP = {"nac": "NAC: the network's k_i and initial assignment, then KS-COAL",
+             "nack": "NACK: the network's k_i, KS-COAL from the previous solution",
+             "nacinit": "NACInit: the network's initial assignment, random k_i, then KS-COAL",
+             "hgan": "HGAN: the network's initial assignment as it is, no exchange"}
+for _name, _help in _NAC_HELP.items():
+    register(Algorithm(name=_name, help=_help, solve=_nac_solve(_name), robot=nac_robot(_name),
+                       wire=None if _name == "hgan" else KS_WIRE, family="nac", needs="model",
+                       exchanges=_name != "hgan"))
+register(Algorithm(name="rl", help="RL baseline: each robot's task from a shared policy on "
+                   "its own observation, no exchange", solve=_rl_solve, robot=rl_robot,
+                   family="learned", needs="policy", exchanges=False))
+
+
+def names(*, agents: bool = False, family: str | None = None) -> tuple[str, ...]:
+    """Registered algorithms (plugins included), in registration order: those an agent
+    process can run (`agents`), or those of one family."""
+    return tuple(n for n, a in entries().items()
+                 if (not agents or not a.in_process_only)
+                 and (family is None or a.family == family))
+
+
+def algorithm(name: str) -> Algorithm:
+    """The entry of `name`; SwarmError, in one line, if there is none."""
+    found = entries().get(name)
+    if found is None:
+        raise SwarmError(f"unknown algorithm {name!r} (known: {', '.join(names())})")
+    return found
+
+
+def algorithm_help() -> str:
+    """One line per algorithm, for a CLI's --help."""
+    return "; ".join(f"{n}: {a.help}" for n, a in entries().items())
+
+
+# The built-in names (a plugin's are in `names()`)
+KS_FAMILY = tuple(n for n, a in entries().items() if a.family == "ks")
+NAC_FAMILY = tuple(n for n, a in entries().items() if a.family == "nac")
 LEARNED = NAC_FAMILY + ("rl",)  # the paper's learned methods (section V.B)
-AGENT_ALGOS = KS_FAMILY + LEARNED + ("greedy_ne", "fast_max_sum")  # agent processes
-ALGORITHMS = ("ks", "ks1", "ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum",
-              "exact", "idle") + LEARNED
+AGENT_ALGOS = tuple(n for n, a in entries().items() if not a.in_process_only)
+ALGORITHMS = tuple(entries())
 
 
 def solve(problem: CoalitionProblem, algo: str, *, k: int | None = None, rounds: int = 200,
           seed: int = 0, initial: np.ndarray | None = None, team: TeamUtility | None = None,
           network: MemoryNetwork | None = None, refresh: int = 0, budget: int = 0,
           model: str | Path | None = None, policy: str | Path | None = None) -> SolveResult:
-    """Run `algo` on `problem`; the one entry point of the CLI, sim and benches.
+    """Run `algo` on `problem` in-process; the one entry point of the CLI, sim and benches.
 
     `k`, `refresh` and `budget` (chains extended per robot and round, 0: all) concern the KS
-    family only; `seed` draws Random-K's budgets and
-    FastMaxSum's tie-breaking preferences; max-sum ignores `initial`. `model` is the NAC
-    family's network file (default: the shipped one); RL's policy file is `policy`, else
-    $SWARM_RL_POLICY, else the shipped one.
+    and NAC families only; `seed` draws Random-K's budgets and FastMaxSum's tie-breaking
+    preferences; max-sum ignores `initial`. `model` is the NAC family's network file
+    (default: the shipped one); RL's policy file is `policy`, else $SWARM_RL_POLICY, else
+    the shipped one.
     """
-    if algo not in ALGORITHMS:
-        raise SwarmError(f"unknown algorithm {algo!r} (known: {', '.join(ALGORITHMS)})")
+    entry = algorithm(algo)
     if k is not None and k < 1:
         raise SwarmError(f"--k must be >= 1, got {k}")
-    team = team or TeamUtility(problem)
-    if algo == "idle":  # the floor: every robot idle, nothing said
-        assign = np.full(problem.n_robots, -1, dtype=np.int64)
-        return SolveResult("idle", assign, team.rho(assign), 0, 0, 0, True, True, 0.0)
-    if algo == "exact":
-        t0 = time.perf_counter()
-        assign, u = solve_exact(problem, team)
-        return SolveResult("exact", assign, u, 0, 0, 0, True, True, time.perf_counter() - t0)
-    if algo == "greedy_ne":
-        return run_greedy_ne(problem, rounds, initial, network, team)
-    if algo == "fast_max_sum":
-        return run_fast_max_sum(problem, rounds, seed, network, team, damping=FMS_DAMPING)
-    if algo == "rl":
-        return _rl(problem, team, policy)
-    if algo in NAC_FAMILY:
-        return _nac(problem, algo, k, rounds, seed, initial, team, network, refresh, budget,
-                    model)
-    ks = chain_budgets(problem, algo, k, seed)
-    return run_ks_coal(problem, ks, rounds, initial, network, team, refresh, algo=algo,
-                       budget=budget)
-
-
-def _nac(problem: CoalitionProblem, algo: str, k: int | None, rounds: int, seed: int,
-         initial: np.ndarray | None, team: TeamUtility, network: MemoryNetwork | None,
-         refresh: int, budget: int, model: str | Path | None) -> SolveResult:
-    """The NAC family: the network's plan (k_i, nu_0), then KS-COAL from it (HGAN: none).
-    The JSON adds `k` (robot id -> k_i used; HGAN: the network's) and `initial` (robot id
-    -> task of the start)."""
-    ks, start, k_net, nu0, think = nac_start(problem, algo, k, seed, team, model, initial)
-    if algo == "hgan":
-        res = SolveResult("hgan", nu0, team.rho(nu0), 0, 0, 0, True, True, think)
-        ks, start = k_net, nu0
-    else:
-        res = run_ks_coal(problem, ks, rounds, start, network, team, refresh, algo=algo,
-                          budget=budget)
-        res.wall_s += think
-    ids = [r.id for r in problem.robots]
-    res.extra["k"] = {str(i): int(v) for i, v in zip(ids, ks)}
-    res.extra["initial"] = {str(i): int(t) for i, t in problem.assignment_to_ids(start).items()}
-    res.extra["inference_s"] = think
-    return res
-
-
-def _rl(problem: CoalitionProblem, team: TeamUtility, policy: str | Path | None) -> SolveResult:
-    """The RL baseline: each robot's task chosen by the shared policy from its own
-    observation; no exchange, no rounds (like HGAN, it needs no message). The JSON adds
-    `inference_s`."""
-    assign, think = rl_plan(problem, team, policy)
-    res = SolveResult("rl", assign, team.rho(assign), 0, 0, 0, True, True, think)
-    res.extra["inference_s"] = think
-    return res
+    opts = Options(k=k, rounds=rounds, seed=seed, initial=initial, network=network,
+                   refresh=refresh, budget=budget, model=model, policy=policy)
+    return entry.solve(problem, team or TeamUtility(problem), opts)

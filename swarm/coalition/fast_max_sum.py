@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarm.coalition.fms_factor import EXACT_SCOPE, TaskFactor
+from swarm.coalition.registry import Wire
 from swarm.coalition.result import SolveResult
 from swarm.coalition.rounds import exchange_round
 from swarm.coalition.routing import Topology
@@ -210,14 +211,19 @@ def fms_robot(problem: CoalitionProblem, index: int, seed: int,
 
 def to_wire(pkt: FmsPacket, *, step: int, trigger: int, round: int) -> MaxSumPacket:
     """An FmsPacket as the radio carries it (header left for the radio to stamp)."""
-    return MaxSumPacket("", "", step, trigger, round, -1, -1, 0.0, (0, 0), (0.0, 0.0),
-                        tuple((m.hop, m.dest, m.task, m.robot, float(m.value),
-                               bool(m.to_factor)) for m in pkt.messages))
+    return MaxSumPacket(step=step, trigger=trigger, round=round,
+                        values=tuple((m.hop, m.dest, m.task, m.robot, float(m.value),
+                                      bool(m.to_factor)) for m in pkt.messages))
 
 
 def from_wire(msg: MaxSumPacket) -> FmsPacket:
     """The FmsPacket a MaxSumPacket carries."""
     return FmsPacket(tuple(FmsMessage(*v) for v in msg.values))
+
+
+# how FastMaxSum's packets cross a process boundary (swarm.coalition.registry)
+FMS_WIRE = Wire(packet=MaxSumPacket, to_wire=to_wire, from_wire=from_wire,
+                messages=lambda pkt: len(pkt.messages))
 
 
 def run_fast_max_sum(problem: CoalitionProblem, rounds: int = 20, seed: int = 0,

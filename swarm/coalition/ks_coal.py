@@ -25,9 +25,11 @@ from typing import Any
 import numpy as np
 
 from swarm.coalition.chains import EMPTY, BaseCache, apply, assignment_key
+from swarm.coalition.registry import Wire
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.protocol.coalition import Delta, KsPacket
+from swarm.protocol.messages import CoalitionPacket
 from swarm.transport.base import Envelope
 
 EPS = 1e-9  # an improvement must raise rho by more than this (docs/ks_coal.md)
@@ -484,3 +486,16 @@ def _own_switch(delta: tuple[Any, ...], switches: frozenset[tuple[int, int]],
 def message_count(pkt: KsPacket) -> int:
     """Chain messages in a packet; a best assignment alone counts as one message."""
     return pkt.messages
+
+
+def _heartbeat(robot: KsCoalRobot) -> KsPacket:
+    """What a robot with nothing to send says: its best's key and figure, no chain."""
+    return KsPacket(robot.key, robot.best_u, None, ())
+
+
+# how KS-COAL's packets cross a process boundary (swarm.coalition.registry)
+KS_WIRE = Wire(packet=CoalitionPacket, messages=message_count, heartbeat=_heartbeat,
+               to_wire=lambda pkt, *, step, trigger, round: CoalitionPacket.from_ks(
+                   pkt, step=step, trigger=trigger, round=round),
+               from_wire=lambda packet: packet.ks(),
+               empty=lambda packet: not packet.chains and packet.best is None)

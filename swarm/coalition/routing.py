@@ -15,8 +15,6 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
-from swarm.model.problem import CoalitionProblem
-
 UNREACHABLE = -1
 
 
@@ -42,20 +40,3 @@ class Topology:
         if d[src] <= 0:
             raise ValueError(f"no route from robot {src} to robot {dst}")
         return next(nb for nb in self.neighbors[src] if d[nb] == d[src] - 1)
-
-    def on_shortest_path(self, src: int, via: int, dsts: np.ndarray) -> bool:
-        """Whether `via` lies on a shortest path from `src` to one of `dsts` beyond it."""
-        d = self.dist
-        to = d[src, dsts]
-        return bool(np.any((to > d[src, via]) & (d[src, via] + d[via, dsts] == to)))
-
-
-def task_radius(problem: CoalitionProblem, topo: Topology | None = None) -> int:
-    """Most hops between two robots of one component capable of a common task (>= 1)."""
-    topo = topo or Topology(problem.neighbors)
-    radius = 1
-    for m in range(problem.n_tasks):
-        cap = np.flatnonzero(problem.capable[:, m])
-        if len(cap) > 1:
-            radius = max(radius, int(topo.dist[np.ix_(cap, cap)].max()))
-    return radius

@@ -1,21 +1,22 @@
 """Drives the KS-COAL robots round by round over the in-memory network.
 
 The same robots run in-process here (benches, tests, `swarm solve`, `swarm sim`) and one
-per process over Zenoh (agent/); only the radio differs. `ks_robot` builds one robot as
-this driver does, for an agent process.
+per process over Zenoh (agent/); only the radio differs. The robot factories
+(`ks_family_robot`, `nac_robot`, `rl_robot`) build one robot as this driver does, for an
+agent process; `swarm.coalition.algorithms` registers them.
 """
 from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from swarm.coalition.chains import BaseCache, assignment_key
-from swarm.coalition.fast_max_sum import FmsRobot, fms_robot
-from swarm.coalition.greedy_ne import GreedyNeRobot, gne_robot
 from swarm.coalition.ks_coal import KsCoalRobot, message_count
+from swarm.coalition.registry import Options, Robot
 from swarm.coalition.result import SolveResult
 from swarm.coalition.rounds import agree, exchange_round, settled
 from swarm.errors import SwarmError
@@ -28,7 +29,6 @@ DEFAULT_K = 2
 # max-sum's message damping as `solve` runs it: its best of 0, 0.5, 0.9 (docs/baselines.md)
 FMS_DAMPING = 0.5
 KS_FIXED = {"ks1": 1, "ks2": 2, "ks3": 3, "ks4": 4}
-NAC_KS = ("nac", "nack", "nacinit")  # the NAC family members that run KS-COAL (docs/nac.md)
 # where a NAC agent finds its model when none is given: every agent must hold the same file
 MODEL_ENV = "SWARM_NAC_MODEL"
 POLICY_ENV = "SWARM_RL_POLICY"  # the same for the RL policy
@@ -149,32 +149,35 @@ class PlanRobot:
         self.round += 1
 
 
-def ks_robot(problem: CoalitionProblem, index: int, algo: str, k: int | None, seed: int,
-             budget: int = 0, team: TeamUtility | None = None,
-             model: str | Path | None = None,
-             ) -> KsCoalRobot | PlanRobot | GreedyNeRobot | FmsRobot:
-    """Robot `index` of a KS-family or NAC-family run, built exactly as `solve` builds it
-    in-process (same k_i, same start, same budget): what one agent process runs at a
-    trigger. A NAC agent runs the network on the team graph of its own problem; an HGAN
-    agent executes the network's nu_0 (`PlanRobot`), an RL agent the policy's choices
-    (each robot needs only its own, from its own observation); a GreedyNE agent runs its
-    `GreedyNeRobot` (swarm.coalition.greedy_ne.gne_robot), a FastMaxSum agent its
-    `FmsRobot` (damping `FMS_DAMPING`, as `solve` runs it)."""
-    team = team or TeamUtility(problem)
-    if algo == "greedy_ne":
-        return gne_robot(problem, index, team)
-    if algo == "fast_max_sum":
-        return fms_robot(problem, index, seed, FMS_DAMPING)
-    if algo == "hgan":
-        _, _, _, nu0, _ = nac_start(problem, algo, k, seed, team, model)
-        return PlanRobot(index, nu0)
-    if algo == "rl":
-        return PlanRobot(index, rl_plan(problem, team)[0])
-    if algo in NAC_KS:
-        ks, start, _, _, _ = nac_start(problem, algo, k, seed, team, model)
-    else:
-        ks, start = chain_budgets(problem, algo, k, seed), problem.initial
-    return KsCoalRobot(index, problem, team, int(ks[index]), start, 0, BaseCache(team), budget)
+def ks_family_robot(algo: str) -> Callable[[CoalitionProblem, int, TeamUtility, Options],
+                                            KsCoalRobot]:
+    """The robot factory of a KS-family algorithm: robot `index` with its k_i
+    (`chain_budgets`) from the problem's start, as `run_ks_coal` builds it."""
+    def build(problem: CoalitionProblem, index: int, team: TeamUtility,
+              o: Options) -> KsCoalRobot:
+        ks = chain_budgets(problem, algo, o.k, o.seed)
+        return KsCoalRobot(index, problem, team, int(ks[index]), problem.initial, 0,
+                           BaseCache(team), o.budget)
+    return build
+
+
+def nac_robot(algo: str) -> Callable[[CoalitionProblem, int, TeamUtility, Options], Robot]:
+    """The robot factory of a NAC-family algorithm: the network runs on the team graph of
+    the robot's own problem (every robot that holds the problem computes the same plan);
+    NAC, NACK and NACInit then run KS-COAL from it, HGAN executes its nu_0 (`PlanRobot`)."""
+    def build(problem: CoalitionProblem, index: int, team: TeamUtility, o: Options) -> Robot:
+        ks, start, _, nu0, _ = nac_start(problem, algo, o.k, o.seed, team, o.model)
+        if algo == "hgan":
+            return PlanRobot(index, nu0)
+        return KsCoalRobot(index, problem, team, int(ks[index]), start, 0, BaseCache(team),
+                           o.budget)
+    return build
+
+
+def rl_robot(problem: CoalitionProblem, index: int, team: TeamUtility, o: Options) -> PlanRobot:
+    """An RL robot: the policy's choices (each robot needs only its own, from its own
+    observation), executed with no exchange."""
+    return PlanRobot(index, rl_plan(problem, team, o.policy)[0])
 
 
 def _agree(problem: CoalitionProblem, robots: list[KsCoalRobot]) -> bool:

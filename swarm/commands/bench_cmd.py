@@ -22,10 +22,10 @@ SCHEDULER_HELP = (
 
 
 def _algos(text: str) -> list[str]:
-    from swarm.coalition.algorithms import ALGORITHMS
+    from swarm.coalition.algorithms import names as known
 
     names = [a.strip() for a in text.split(",") if a.strip()]
-    bad = [a for a in names if a not in ALGORITHMS or a == "exact"]
+    bad = [a for a in names if a not in known() or a == "exact"]
     if bad or not names:
         raise argparse.ArgumentTypeError(f"unknown algorithm(s) {', '.join(bad) or text!r}")
     return names

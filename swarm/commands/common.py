@@ -1,9 +1,7 @@
 """What the subcommands share: argument types and the end-of-episode line."""
 from __future__ import annotations
 
-import argparse
 import os
-from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -13,22 +11,8 @@ if TYPE_CHECKING:  # the CLI must start fast: `swarm router` imports this module
     from swarm.episode import EpisodeResult
 
 
-def at_least(minimum: int) -> Callable[[str], int]:
-    """An argparse type: an integer >= `minimum`, else a one-line error."""
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if v < minimum:
-            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {v}")
-        return v
+from swarm.argtypes import nonneg, positive  # noqa: F401 (the commands import them here)
 
-    return parse
-
-
-positive = at_least(1)
-nonneg = at_least(0)
 MODEL_HELP = "the NAC family's model file (default: the one shipped in the package)"
 POLICY_HELP = ("the RL policy file (`swarm rl train`; default: $SWARM_RL_POLICY, else the one "
                "shipped in the package)")

@@ -16,12 +16,10 @@ import sys
 import time
 from typing import Any
 
-from swarm.coalition.algorithms import AGENT_ALGOS
 from swarm.commands import lab as labnet
-from swarm.commands.common import POLICY_HELP, nonneg, positive
+from swarm.commands.common import POLICY_HELP, positive
+from swarm.commands.supervisor import Supervisor
 from swarm.commands.up_cmd import (
-    PACE_HELP,
-    Swarm,
     bridge_argv,
     plan_run,
     report,
@@ -29,8 +27,11 @@ from swarm.commands.up_cmd import (
     world_argv,
 )
 from swarm.errors import SwarmError
-from swarm.protocol.messages import CLOCKS, RADIOS
+from world_server.options import add_arguments
 
+# the world server's options that `swarm lab up` offers (world_server.options)
+LAB_OPTIONS = ("scenario", "robots", "steps", "seed", "clock", "radio", "algo", "k", "run",
+               "deadline", "pace")
 ROUTER_WAIT_S = 60.0  # a loaded 2-core machine starts 4 routers in 10-20 s
 ROUTER = ["-m", "swarm.transport.router"]  # imports only the transport
 
@@ -41,23 +42,14 @@ def register(sub: Any) -> dict[str, Any]:
     steps = lab.add_subparsers(dest="lab", metavar="STEP", required=True)
     p = steps.add_parser("up", help="make the hosts, run an episode across them, remove them")
     p.add_argument("--hosts", type=positive, required=True, help="robot hosts (namespaces)")
-    p.add_argument("--robots", type=positive, default=None,
-                   help="robots in all, the scenario's team mix scaled (default 170)")
-    p.add_argument("--scenario", default=None)
-    p.add_argument("--steps", type=positive, default=None)
-    p.add_argument("--seed", type=nonneg, default=0)
-    p.add_argument("--clock", choices=CLOCKS, default="lockstep")
-    p.add_argument("--radio", choices=RADIOS, default="sim")
-    p.add_argument("--algo", choices=AGENT_ALGOS, default="ks2")
-    p.add_argument("--k", type=positive, default=None)
+    add_arguments(p, LAB_OPTIONS, scenario=None, run=None,
+                  notes={"robots": "default 170, or the scenario's own count with --scenario",
+                         "scenario": "default: the default scenario",
+                         "run": "default: lab-<pid>"})
     p.add_argument("--model", default=None, help="the NAC model file every agent loads")
     p.add_argument("--policy", default=None, help=POLICY_HELP)
-    p.add_argument("--deadline", type=float, default=10.0,
-                   help="seconds the world server waits for an agent before going on")
-    p.add_argument("--pace", type=float, default=0.0, help=PACE_HELP)
     p.add_argument("--id", default=None, type=_lab_id,
                    help="the lab's id in its namespace names (4 hex digits; default random)")
-    p.add_argument("--run", default=None)
     p.add_argument("--run-dir", default=None)
     p.add_argument("--rrd", default=None)
     p.add_argument("--json", action="store_true")
@@ -115,7 +107,7 @@ def lab_up(args: argparse.Namespace) -> int:
         config = ["--config", str(where / "router-acl.json5")]
     placement = {r: host_of(r, args.hosts) for r in plan.defenders + plan.targets}
     (run_dir / "inventory.toml").write_text(labnet.inventory(lab, placement))
-    swarm = Swarm(run_dir)
+    swarm = Supervisor(run_dir)
     t0 = time.monotonic()
     lab.up()
     try:
@@ -154,7 +146,7 @@ def lab_up(args: argparse.Namespace) -> int:
                            "inventory": str(run_dir / "inventory.toml")}})
 
 
-def _wait_listening(lab: labnet.Lab, hosts: int, swarm: Swarm) -> None:
+def _wait_listening(lab: labnet.Lab, hosts: int, swarm: Supervisor) -> None:
     """Until every router listens (its port open in its namespace), or a clear error."""
     want = [(lab.hub, lab.hub_address(1))] + [(lab.host(i), lab.host_address(i))
                                               for i in range(1, hosts + 1)]

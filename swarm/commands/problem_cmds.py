@@ -6,7 +6,7 @@ import json
 from collections import Counter
 from typing import Any
 
-from swarm.coalition.algorithms import ALGORITHMS, solve
+from swarm.coalition.algorithms import algorithm_help, names, solve
 from swarm.commands.common import MODEL_HELP, POLICY_HELP, nonneg, positive
 from swarm.config import load_scenario, scenario_names
 from swarm.errors import SwarmError
@@ -18,7 +18,8 @@ from swarm.tasks import load_problem
 def register(sub: Any) -> dict[str, Any]:
     p = sub.add_parser("solve", help="solve a coalition-problem file")
     p.add_argument("file")
-    p.add_argument("--algo", choices=ALGORITHMS, default="ks")
+    p.add_argument("--algo", choices=names(), default="ks", metavar="ALGO",
+                   help=f"the coalition algorithm (default ks). {algorithm_help()}")
     p.add_argument("--k", type=positive, default=None, help="chain budget for every robot")
     p.add_argument("--rounds", type=positive, default=200, help="communication rounds at most")
     p.add_argument("--seed", type=nonneg, default=0)

@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from swarm.coalition.algorithms import ALGORITHMS
+from swarm.coalition.algorithms import names
 from swarm.commands.common import (
     MODEL_HELP,
     POLICY_HELP,
@@ -22,7 +22,6 @@ from swarm.episode import EpisodeResult, run_episode, snapshot_problem
 from swarm.errors import SwarmError
 from swarm.model.problem import save_problem
 
-SIM_ALGOS = tuple(a for a in ALGORITHMS if a != "exact")
 TOTAL_KEYS = ("captures", "taken", "preserved", "score", "utility", "messages", "packets",
               "coord_wall_s")
 
@@ -55,9 +54,12 @@ def _scenario(args: argparse.Namespace) -> ScenarioCfg:
 
 
 def register(sub: Any) -> dict[str, Any]:
+    sim_algos = tuple(a for a in names() if a != "exact")
     p = sub.add_parser("sim", help="run whole episodes in-process")
     p.add_argument("--scenario", default="default", help="a shipped scenario name or a path")
-    p.add_argument("--algo", choices=SIM_ALGOS, default="greedy_ne")
+    p.add_argument("--algo", choices=sim_algos, default="greedy_ne", metavar="ALGO",
+                   help=f"how the defenders coordinate (default greedy_ne): "
+                        f"{', '.join(sim_algos)}")
     p.add_argument("--k", type=positive, default=None, help="chain budget for --algo ks")
     p.add_argument("--seeds", type=parse_seeds, default=[0], help="e.g. 0, 0-9 or 1,4,7")
     p.add_argument("--steps", type=positive, default=None, help="default: the scenario's")
@@ -70,7 +72,7 @@ def register(sub: Any) -> dict[str, Any]:
     s.add_argument("--scenario", default="default")
     s.add_argument("--seed", type=nonneg, default=0)
     s.add_argument("--step", type=nonneg, default=50)
-    s.add_argument("--algo", choices=SIM_ALGOS, default="greedy_ne",
+    s.add_argument("--algo", choices=sim_algos, default="greedy_ne", metavar="ALGO",
                    help="how the defenders coordinate up to that step")
     s.add_argument("--robots", type=positive, default=None)
     s.add_argument("-o", "--output", required=True)

@@ -28,13 +28,10 @@ from swarm.protocol.messages import CONSUMER_CHECKED, MESSAGE_TYPES, Message
 SCHEMA = 2
 MAX_SIZE = 1 << 20  # bytes; a coalition packet of 100 robots is a few kB
 
-REASONS = ("not_bytes", "oversized", "malformed", "envelope", "version", "unknown_tag",
-           "fields", "types", "values")
-
-
 @dataclass
 class DropCounter:
-    """Refused payloads by reason (codec reasons above, radio reasons in transport.radio).
+    """Refused payloads by reason: the codec's (`decode`) and a radio's
+    (`swarm.transport.packets`), all listed in docs/protocol.md.
 
     Not locked: one counter per receiving thread (each radio has its own)."""
 
@@ -209,6 +206,25 @@ _BY_TAG: dict[str, _Schema] = {cls.TAG: _schema(cls) for cls in MESSAGE_TYPES}
 _BY_TYPE: dict[type[Any], _Schema] = {s.cls: s for s in _BY_TAG.values()}
 
 
+def register_message(cls: type[Any]) -> type[Any]:
+    """Teach the codec one more message type: a dataclass with a unique `TAG` whose fields
+    are of the types the built-in messages use (an algorithm of one's own registers its
+    packet, a `RadioHeader` subclass, so: swarm.coalition.registry). Usable as a class
+    decorator; ValueError if the tag is taken or a field's type cannot be checked."""
+    tag = getattr(cls, "TAG", None)
+    if not isinstance(tag, str) or not tag:
+        raise ValueError(f"register_message: {cls.__name__} has no TAG")
+    known = _BY_TAG.get(tag)
+    if known is not None and known.cls is not cls:
+        raise ValueError(f"register_message: tag {tag!r} is taken by {known.cls.__name__}")
+    try:
+        schema = _schema(cls)
+    except TypeError as err:
+        raise ValueError(f"register_message: {cls.__name__}: {err}") from None
+    _BY_TAG[tag], _BY_TYPE[cls] = schema, schema
+    return cls
+
+
 def encode(msg: Message) -> bytes:
     """msgpack bytes of `msg`; ValueError if a field breaks its type (or the size guard)."""
     schema = _BY_TYPE.get(type(msg))
@@ -222,7 +238,7 @@ def encode(msg: Message) -> bytes:
             raise ValueError(f"encode: {type(msg).__name__}.{name} = "
                              f"{getattr(msg, name)!r} is not a valid wire value") from None
     try:
-        data: bytes = msgpack.packb([SCHEMA, msg.TAG, values], use_bin_type=True)
+        data: bytes = msgpack.packb([SCHEMA, schema.cls.TAG, values], use_bin_type=True)
     except (TypeError, ValueError, OverflowError) as err:  # in a field the reader checks
         raise ValueError(f"encode: {type(msg).__name__} holds a value msgpack cannot "
                          f"carry ({err})") from None
@@ -298,7 +314,7 @@ def _decode(data: Any) -> Message | str:
     except _Bad:
         return "types"
     try:
-        msg: Message = schema.cls(*checked)
+        msg: Message = schema.cls(**dict(zip(schema.names, checked)))
     except ValueError:
         return "values"
     return msg

@@ -53,7 +53,7 @@ def _same_length(ids: tuple[Any, ...], rows: tuple[Any, ...], what: str) -> None
         raise ValueError(f"{what}: {len(ids)} ids but {len(rows)} positions")
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class WorldInfo:
     """What the world server announces once per run (and answers on request)."""
 
@@ -81,7 +81,7 @@ class WorldInfo:
             raise ValueError(f"radio must be one of {RADIOS}, got {self.radio!r}")
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class VelocityCommand:
     """An agent's unicycle command for one step (held over the step)."""
 
@@ -93,7 +93,7 @@ class VelocityCommand:
     task: int  # the task the robot works on this step (-1 idle), for the viewer
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class WorldState:
     """The whole world at one step, for the viewer bridge only (never sent to agents)."""
 
@@ -124,26 +124,33 @@ class WorldState:
         _same_length(self.resource_ids, self.resource_pos, "resources")
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class RadioHeader:
     """The header every packet between agents carries, stamped by the radio on
     `broadcast`: the receiver checks it (foreign run or team, own echo, range) and orders
     packets of one sender by `seq`; `step`, `trigger` and `round` say which coordination
-    round the packet belongs to. The wire lists these fields first, in this order."""
+    round the packet belongs to. The wire lists these fields first, in this order. A
+    packet is built by keyword with `step`, `trigger` and `round`; the radio stamps the
+    rest (their defaults are blanks)."""
 
-    run: str
-    team: str
+    run: str = ""
+    team: str = ""
     step: int  # simulation step of the trigger
     trigger: int  # index of the coordination trigger in the episode
     round: int  # communication round within the trigger
-    sender: int  # world id of the sending robot
-    seq: int  # per-sender sequence number, stamped by the radio
-    sent_at: float  # sender's wall clock (Unix seconds) when sent, for latency figures
-    cell: Cell  # the sender's cell, the last two chunks of the key it was published on
-    position: Point  # the sender's position when it sent, metres
+    sender: int = -1  # world id of the sending robot
+    seq: int = -1  # per-sender sequence number, stamped by the radio
+    sent_at: float = 0.0  # sender's wall clock (Unix seconds) when sent, for latency figures
+    cell: Cell = (0, 0)  # the sender's cell, the last two chunks of the key it was published on
+    position: Point = (0.0, 0.0)  # the sender's position when it sent, metres
+
+    @property
+    def messages(self) -> int:
+        """The algorithm messages the packet bundles (each packet type says)."""
+        return 1
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class CoalitionPacket(RadioHeader):
     """One KS-COAL packet (`KsPacket`) after the radio's header (`RadioHeader`)."""
 
@@ -156,8 +163,8 @@ class CoalitionPacket(RadioHeader):
     @classmethod
     def from_ks(cls, ks: KsPacket, *, step: int, trigger: int, round: int) -> CoalitionPacket:
         """Wrap a KsPacket; the header is left blank for the radio to stamp."""
-        return cls("", "", step, trigger, round, -1, -1, 0.0, (0, 0), (0.0, 0.0),
-                   ks.key, ks.utility, ks.best, ks.chains)
+        return cls(step=step, trigger=trigger, round=round, key=ks.key, utility=ks.utility,
+                   best=ks.best, chains=ks.chains)
 
     def ks(self) -> KsPacket:
         """The KsPacket this packet carries (what `KsCoalRobot.step` reads)."""
@@ -178,7 +185,7 @@ WireDecision = tuple[int, int, tuple[WireEntry, ...], tuple[tuple[int, int], ...
 RECORD_KINDS = ("request", "confirm", "decision")
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class GreedyPacket(RadioHeader):
     """One GreedyNE packet (`swarm.coalition.greedy_ne.GnePacket`) after the radio's header
     (`RadioHeader`). Its records are split by kind, and
@@ -206,7 +213,7 @@ class GreedyPacket(RadioHeader):
         return self.size
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class MaxSumPacket(RadioHeader):
     """One FastMaxSum packet (`swarm.coalition.fast_max_sum.FmsPacket`) after the radio's
     header (`RadioHeader`). Each message is (hop, dest, task, robot, value,
@@ -220,11 +227,10 @@ class MaxSumPacket(RadioHeader):
         return len(self.values)
 
 
-RADIO_PACKETS = (CoalitionPacket, GreedyPacket, MaxSumPacket)  # what radios carry
-RadioPacket = CoalitionPacket | GreedyPacket | MaxSumPacket
+RadioPacket = RadioHeader  # what radios carry: the built-in packets above, and a plugin's
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class TeamView:
     """What the defenders know at one step (a `DefenderView`), as the world server
     publishes it to every agent, plus what each agent needs to take its turn in lockstep.
@@ -276,7 +282,7 @@ class TeamView:
             raise ValueError("cluster columns differ in length")
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class RoundGo:
     """The lockstep clock's call for coalition round `round` of the trigger at `step`.
 
@@ -296,7 +302,7 @@ class RoundGo:
     senders: tuple[int, ...]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class RoundDone:
     """An agent's answer to `RoundGo` (lockstep clock): it has stepped and broadcast.
 
@@ -319,7 +325,7 @@ class RoundDone:
     heard: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class EpisodeEnd:
     """The world server's last word: the episode is over (or aborted); agents exit."""
 
@@ -328,7 +334,7 @@ class EpisodeEnd:
     reason: str
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class TargetSense:
     """What one TARGET robot senses at a step (the world server's stand-in for its
     sensors), sent to that robot only: its pose, the exploration waypoint its team holds
@@ -349,7 +355,7 @@ class TargetSense:
         _same_length(self.swat_speed, self.swat_pose, "swat speeds")
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class TargetCommand:
     """A TARGET robot's decision for one step: the point it steers to (its controller
     tracks it over the step) and the waypoint it explores towards from now on."""
@@ -363,7 +369,7 @@ class TargetCommand:
 
 Message = (WorldInfo | VelocityCommand | WorldState | CoalitionPacket | TeamView | RoundGo
            | RoundDone | EpisodeEnd | TargetSense | TargetCommand | GreedyPacket
-           | MaxSumPacket)
+           | MaxSumPacket | RadioHeader)  # the last: a plugin's packet (codec.register_message)
 MESSAGE_TYPES: tuple[type[Any], ...] = (WorldInfo, VelocityCommand, WorldState,
                                         CoalitionPacket, TeamView, RoundGo, RoundDone,
                                         EpisodeEnd, TargetSense, TargetCommand, GreedyPacket,

@@ -9,7 +9,8 @@ and the robots' goal points by `swarm.tasks.motion.motion_goals`.
 from __future__ import annotations
 
 from swarm.model.problem import load_problem, problem_from_json
-from swarm.tasks.capture import Capture, capture_time_estimate, safe_region_far_point
+from swarm.tasks.apollonius import capture_time_estimate, safe_region_far_point
+from swarm.tasks.capture import Capture
 from swarm.tasks.defend import Defend, ring_radius
 from swarm.tasks.explore import Explore
 

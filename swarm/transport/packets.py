@@ -13,12 +13,8 @@ from collections.abc import Iterable
 
 from swarm.protocol import keys
 from swarm.protocol.codec import DropCounter, coal_header, decode, encode
-from swarm.protocol.messages import RADIO_PACKETS, Cell, Point, RadioPacket
+from swarm.protocol.messages import Cell, Point, RadioHeader, RadioPacket
 from swarm.transport.base import Counters
-
-# drop reasons a radio adds to the codec's
-RADIO_REASONS = ("not_coalition", "foreign_run", "foreign_team", "out_of_range",
-                 "not_neighbour", "overflow")
 
 
 def as_point(position: Iterable[float]) -> Point:
@@ -66,20 +62,20 @@ class PacketFilter:
         if msg is None:
             self.counters.dropped += 1
             return None
-        if isinstance(msg, RADIO_PACKETS) and msg.sender == self.robot \
+        if isinstance(msg, RadioHeader) and msg.sender == self.robot \
                 and msg.run == self.run and msg.team == self.team:
             self.echoes += 1
             return None
         reason = self._refusal(msg, here)
         if reason is None:
-            assert isinstance(msg, RADIO_PACKETS)
+            assert isinstance(msg, RadioHeader)
             return msg
         self.drops.add(reason)
         self.counters.dropped += 1
         return None
 
     def _refusal(self, msg: object, here: Point) -> str | None:
-        if not isinstance(msg, RADIO_PACKETS):
+        if not isinstance(msg, RadioHeader):
             return "not_coalition"
         if msg.run != self.run:
             return "foreign_run"

@@ -23,6 +23,9 @@ def serve(listen: Sequence[str], connect: Sequence[str], config: str | None) -> 
 
 
 def main(argv: list[str] | None = None) -> int:
+    from swarm.launch import leave_with_supervisor
+
+    leave_with_supervisor()
     p = argparse.ArgumentParser(prog="python -m swarm.transport.router")
     p.add_argument("--listen", action="append", default=None)
     p.add_argument("--connect", action="append", default=[])

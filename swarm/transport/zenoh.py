@@ -41,7 +41,7 @@ import zenoh
 from swarm.errors import TransportError
 from swarm.protocol import keys
 from swarm.protocol.codec import DropCounter
-from swarm.protocol.messages import RADIO_PACKETS, RADIOS, Point, RadioPacket
+from swarm.protocol.messages import RADIOS, Point, RadioHeader, RadioPacket
 from swarm.transport.base import Counters, Envelope
 from swarm.transport.packets import Header, PacketFilter, as_point
 
@@ -281,9 +281,9 @@ class ZenohRadio:
     def broadcast(self, payload: RadioPacket, messages: int) -> None:
         """Stamp the header on `payload` and publish it on the key of our cell; counted
         for the neighbours `reach` named (one when it named none)."""
-        if not isinstance(payload, RADIO_PACKETS):
-            raise TypeError(f"a ZenohRadio carries coalition packets (CoalitionPacket, "
-                            f"GreedyPacket), not {type(payload)}")
+        if not isinstance(payload, RadioHeader):
+            raise TypeError(f"a ZenohRadio carries coalition packets (RadioHeader "
+                            f"subclasses: CoalitionPacket, GreedyPacket, ...), not {type(payload)}")
         with self._lock:
             self._check_open()
             _, data = self._header.stamp(payload, self._position)

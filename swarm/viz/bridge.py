@@ -184,11 +184,12 @@ def run_bridge(connect: str, run: str, viewer: str, rrd: str | None, web_port: i
     except KeyboardInterrupt:
         pass
     finally:
+        rr.disconnect()  # flushes and closes the sinks (the .rrd is complete), first: with
+        # the router gone (its supervisor killed) closing the session can take seconds
         token.undeclare()
         for s in subs:
             s.undeclare()
         session.close()
-        rr.disconnect()  # flushes and closes the sinks (the .rrd is complete)
         if server is not None:
             _stop_group(server)
     log.info("logged %d steps%s", logged, f" to {rrd}" if rrd else "")

@@ -31,6 +31,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from swarm.launch import leave_with_supervisor
+
+    leave_with_supervisor()
     p = argparse.ArgumentParser(prog="python -m swarm.viz",
                                 description="log a running swarm to a Rerun recording")
     add_arguments(p)

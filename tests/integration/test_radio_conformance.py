@@ -36,8 +36,8 @@ CAPACITY = 64
 
 
 def packet(rnd: int = 0, best: tuple[int, ...] | None = (1, -1, 2)) -> CoalitionPacket:
-    return CoalitionPacket("", "", 7, 1, rnd, -1, -1, 0.0, (0, 0), (0.0, 0.0), 12345, 0.75,
-                           best, CHAINS)
+    return CoalitionPacket(step=7, trigger=1, round=rnd, key=12345, utility=0.75, best=best,
+                           chains=CHAINS)
 
 
 def send(radio: Radio, pkt: CoalitionPacket) -> None:
@@ -45,8 +45,9 @@ def send(radio: Radio, pkt: CoalitionPacket) -> None:
 
 
 def foreign(run: str, team: str, position: Point) -> bytes:
-    pkt = CoalitionPacket(run, team, 7, 1, 0, 99, 0, 0.0, keys.cell_of(position, RANGE), position,
-                          1, 0.1, None, ())
+    pkt = CoalitionPacket(run=run, team=team, step=7, trigger=1, round=0, sender=99, seq=0,
+                          cell=keys.cell_of(position, RANGE), position=position, key=1,
+                          utility=0.1, best=None, chains=())
     return encode(pkt)
 
 
@@ -323,8 +324,9 @@ def test_malformed_bytes_on_a_coal_key_are_dropped_and_counted(zenoh_fabric):
     rx = fabric.radio(0, (10.0, 10.0))
     tx = fabric.radio(1, (12.0, 10.0))
     fabric.settle()
-    info = WorldInfo(RUN, "default", 1, "lockstep", "sim", 100.0, 1.0, 200, 20.0, (0,), (1,),
-                     (2,), "ks2", 0, "{}")
+    info = WorldInfo(run=RUN, scenario="default", seed=1, clock="lockstep", radio="sim", size=100.0,
+                     dt=1.0, steps=200, radio_range=20.0, swat_ids=(0,), scout_ids=(1,),
+                     target_ids=(2,), algo="ks2", k=0, config="{}")
     for junk in (b"\xc1", b"not msgpack at all", os.urandom(64), encode(info), b""):
         fabric.inject(junk, (11.0, 11.0))
     fabric.deliver()

@@ -288,9 +288,13 @@ def test_junk_and_impossible_views_are_dropped_and_counted(up, tmp_path):
     run.wait_live()
     session = client_session(f"tcp/127.0.0.1:{run.port}")
     try:
-        impossible = TeamView(10**6, 0.0, -1, 100.0, (0,), (False,), ((1.0, 1.0, 0.0),), (1.0,),
-                              (-1,), (), (), 0.9, ((1.0, 1.0),) * 101, 1.0, (0.5,) * 101, 0,
-                              (), 5.0, (), (), (), (), ())
+        impossible = TeamView(step=10**6, time=0.0, trigger=-1, size=100.0, ids=(0,),
+                              is_scout=(False,), pose=((1.0, 1.0, 0.0),), speed=(1.0,), tasks=(-1,),
+                              target_ids=(), target_pos=(), target_speed=0.9,
+                              region_centers=((1.0, 1.0),) * 101, region_half=1.0,
+                              region_uncertainty=(0.5,) * 101, grid=0, cell_age=(), cell=5.0,
+                              resources=(), cluster_means=(), cluster_std=(), cluster_weight=(),
+                              cluster_count=())
         for team in ("swat", "scout"):
             for key in (keys.team_view("junk", team), keys.round_go("junk", team)):
                 session.put(key, b"\xc1 not msgpack")

@@ -89,7 +89,7 @@ def test_scenarios_lists_all(capsys):
 
 
 def test_swarm_ups_progress_line_says_step_rate_eta_agents_per_team_and_score():
-    from swarm.commands.up_cmd import progress_line
+    from swarm.commands.progress import progress_line
 
     line = progress_line(50, 200, 0.5, {"swat": 100, "scout": 19}, {"swat": 100, "scout": 20},
                          48, 49, 1)

@@ -595,8 +595,8 @@ def test_any_chains_off_the_wire_are_checked_by_the_robot(junk, valid_at):
     for k, v in enumerate(valid_at):
         if v:
             chains.insert(min(k, len(chains)), good[k % 2])
-    pkt = CoalitionPacket("r", "swat", 0, 0, 1, 1, 0, 0.0, (0, 0), (0.0, 0.0), rb.key,
-                          rb.best_u, None, tuple(chains))
+    pkt = CoalitionPacket(run="r", team="swat", step=0, trigger=0, round=1, sender=1, seq=0,
+                          key=rb.key, utility=rb.best_u, best=None, chains=tuple(chains))
     got = decode(encode(pkt))
     assert isinstance(got, CoalitionPacket) and repr(got.chains) == repr(pkt.chains)  # (NaN)
     before, grown = rb.rejected, rb.grown

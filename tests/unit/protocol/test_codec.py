@@ -49,35 +49,53 @@ def placed(item: st.SearchStrategy) -> st.SearchStrategy:
         lambda rows: (tuple(r[0] for r in rows), tuple(r[1] for r in rows)))
 
 
-infos = st.builds(WorldInfo, names, st.text(max_size=20),
-                  ints, st.sampled_from(["lockstep", "realtime"]), st.sampled_from(["sim", "real"]),
-                  reals, reals, ids, reals, *[st.lists(ids, max_size=5).map(tuple)] * 3, names,
-                  ids, st.text(max_size=40))
-commands = st.builds(VelocityCommand, ids, ids, reals, reals, st.integers(-1, 100))
+infos = st.builds(WorldInfo, run=names, scenario=st.text(max_size=20), seed=ints,
+                  clock=st.sampled_from(["lockstep", "realtime"]),
+                  radio=st.sampled_from(["sim", "real"]), size=reals, dt=reals, steps=ids,
+                  radio_range=reals, swat_ids=st.lists(ids, max_size=5).map(tuple),
+                  scout_ids=st.lists(ids, max_size=5).map(tuple),
+                  target_ids=st.lists(ids, max_size=5).map(tuple), algo=names, k=ids,
+                  config=st.text(max_size=40))
+commands = st.builds(VelocityCommand, step=ids, robot=ids, v=reals, omega=reals,
+                     task=st.integers(-1, 100))
 states = st.builds(lambda s, t, c, k, p, sc, a, b, c2, r, u, dt: WorldState(
-    s, t, c, k, p, sc, *a, *b, *c2, *r, u, *dt), ids, reals, ids, ids, ids, ints, placed(poses),
-    placed(poses), placed(poses), placed(points), reals, placed(st.integers(-1, 2000)))
+    step=s, time=t, captures=c, taken=k, preserved=p, score=sc, swat_ids=a[0], swat_pose=a[1],
+    scout_ids=b[0], scout_pose=b[1], target_ids=c2[0], target_pose=c2[1], resource_ids=r[0],
+    resource_pos=r[1], utility=u, defender_ids=dt[0], defender_task=dt[1]),
+    ids, reals, ids, ids, ids, ints, placed(poses), placed(poses), placed(poses),
+    placed(points), reals, placed(st.integers(-1, 2000)))
 deltas = st.lists(st.tuples(ids, st.integers(-1, 50)), max_size=4).map(tuple)
 chains = st.lists(st.tuples(deltas, st.integers(0, 4), reals), max_size=5).map(tuple)
-packets = st.builds(CoalitionPacket, names, names, ids, ids, ids, ids, ids, reals,
-                    st.tuples(ints, ints), points, st.integers(0, 2**63 - 1), reals,
-                    st.none() | st.lists(st.integers(-1, 50), max_size=8).map(tuple), chains)
-dones = st.builds(RoundDone, ids, ids, ids, ids, st.integers(0, 2**63 - 1), st.booleans(),
-                  st.integers(-1, 2000), st.booleans(), ids, ids, ids)
-gos = st.builds(RoundGo, ids, ids, ids, st.booleans(),
-                st.lists(st.integers(-1, 2000), max_size=6).map(tuple),
-                st.lists(ids, max_size=6).map(tuple))
-ends = st.builds(EpisodeEnd, ids, st.text(max_size=20))
+packets = st.builds(CoalitionPacket, run=names, team=names, step=ids, trigger=ids, round=ids,
+                    sender=ids, seq=ids, sent_at=reals, cell=st.tuples(ints, ints),
+                    position=points, key=st.integers(0, 2**63 - 1), utility=reals,
+                    best=st.none() | st.lists(st.integers(-1, 50), max_size=8).map(tuple),
+                    chains=chains)
+dones = st.builds(RoundDone, step=ids, trigger=ids, round=ids, robot=ids,
+                  key=st.integers(0, 2**63 - 1), idle=st.booleans(),
+                  task=st.integers(-1, 2000), sent=st.booleans(), packets=ids, messages=ids,
+                  heard=ids)
+gos = st.builds(RoundGo, step=ids, trigger=ids, round=ids, stop=st.booleans(),
+                tasks=st.lists(st.integers(-1, 2000), max_size=6).map(tuple),
+                senders=st.lists(ids, max_size=6).map(tuple))
+ends = st.builds(EpisodeEnd, step=ids, reason=st.text(max_size=20))
+
+HEADER = {"run": "r1", "team": "swat", "step": 5, "trigger": 1, "round": 2, "sender": 0, "seq": 4,
+          "sent_at": 1.7e9, "cell": (2, 3), "position": (45.0, 61.0)}
 
 
 def _view(n: int, t: int, g: int, k: int) -> TeamView:
-    return TeamView(4, 4.0, -1 if n % 2 else 1, 100.0, tuple(range(n)),
-                    tuple(i % 3 == 0 for i in range(n)), ((1.0, 2.0, 0.5),) * n, (1.0,) * n,
-                    tuple(range(-1, n - 1)), tuple(range(t)), ((3.0, 4.0),) * t, 0.9,
-                    ((16.5, 16.5),), 16.5, (0.25,), g, tuple(None if i % 2 else 1.5
-                                                             for i in range(g * g)),
-                    5.0, ((7.0, 8.0),), ((9.0, 9.5),) * k, (0.75,) * k, (1.0 / max(k, 1),) * k,
-                    (2,) * k)
+    return TeamView(step=4, time=4.0, trigger=-1 if n % 2 else 1, size=100.0,
+                    ids=tuple(range(n)), is_scout=tuple(i % 3 == 0 for i in range(n)),
+                    pose=((1.0, 2.0, 0.5),) * n, speed=(1.0,) * n,
+                    tasks=tuple(range(-1, n - 1)), target_ids=tuple(range(t)),
+                    target_pos=((3.0, 4.0),) * t, target_speed=0.9,
+                    region_centers=((16.5, 16.5),), region_half=16.5,
+                    region_uncertainty=(0.25,), grid=g,
+                    cell_age=tuple(None if i % 2 else 1.5 for i in range(g * g)), cell=5.0,
+                    resources=((7.0, 8.0),), cluster_means=((9.0, 9.5),) * k,
+                    cluster_std=(0.75,) * k, cluster_weight=(1.0 / max(k, 1),) * k,
+                    cluster_count=(2,) * k)
 
 
 views = st.builds(_view, st.integers(0, 6), st.integers(0, 4), st.integers(0, 3),
@@ -87,26 +105,34 @@ ANY_MESSAGE = st.one_of(infos, commands, states, packets, dones, gos, ends, view
 
 def sample(tag: str):
     return {
-        "info": WorldInfo("r1", "default", 7, "lockstep", "sim", 100.0, 1.0, 200, 20.0,
-                          (0, 1), (2,), (3, 4), "ks2", 0, '{"name": "default"}'),
-        "cmd": VelocityCommand(3, 1, 0.8, -0.2, 2),
-        "state": WorldState(3, 3.0, 1, 0, 5, 1, (0,), ((1.0, 1.0, 0.0),), (), (), (), (),
-                            (9,), ((5.0, 5.0),), 2.5, (0,), (1002,)),
-        "coal": CoalitionPacket("r1", "swat", 5, 1, 2, 0, 4, 1.7e9, (2, 3), (45.0, 61.0), 2**62, 0.4,
-                                (1, -1), ((((0, 1),), 2, 0.25),)),
+        "info": WorldInfo(run="r1", scenario="default", seed=7, clock="lockstep", radio="sim",
+                          size=100.0, dt=1.0, steps=200, radio_range=20.0, swat_ids=(0, 1),
+                          scout_ids=(2,), target_ids=(3, 4), algo="ks2", k=0,
+                          config='{"name": "default"}'),
+        "cmd": VelocityCommand(step=3, robot=1, v=0.8, omega=-0.2, task=2),
+        "state": WorldState(step=3, time=3.0, captures=1, taken=0, preserved=5, score=1,
+                            swat_ids=(0,), swat_pose=((1.0, 1.0, 0.0),), scout_ids=(),
+                            scout_pose=(), target_ids=(), target_pose=(), resource_ids=(9,),
+                            resource_pos=((5.0, 5.0),), utility=2.5, defender_ids=(0,),
+                            defender_task=(1002,)),
+        "coal": CoalitionPacket(**HEADER, key=2**62, utility=0.4, best=(1, -1),
+                                chains=((((0, 1),), 2, 0.25),)),
         "view": _view(3, 2, 2, 1),
-        "go": RoundGo(3, 0, 2, False, (), (4, 7)),
-        "done": RoundDone(3, 0, 1, 4, 2**40, True, 1002, True, 3, 6, 2),
-        "end": EpisodeEnd(200, "finished"),
-        "tsense": TargetSense(3, 120, 171, (4.0, 5.0, 0.5), (60.0, 70.0), ((4.5, 5.5),),
-                              ((9.0, 9.0, 3.1),), (1.2,)),
-        "tcmd": TargetCommand(3, 120, (5.0, 6.0), (60.0, 70.0)),
-        "gne": GreedyPacket("r1", "swat", 5, 1, 2, 0, 4, 1.7e9, (2, 3), (45.0, 61.0),
-                            (0, 2, 1), ((1, -1, 4, 0.5, None, 0, 1, 7, 7),),
-                            ((1, 1, -1, 4, 9, True, 7, 3),),
-                            ((7, 2, ((1, -1, 4, 3),), ((2, 5),), ((3, 1, 0.25),), ()),), 3),
-        "fms": MaxSumPacket("r1", "swat", 5, 1, 2, 0, 4, 1.7e9, (2, 3), (45.0, 61.0),
-                            ((3, 7, 2, 1, -0.125, True), (1, 1, 2, 1, 0.5, False))),
+        "go": RoundGo(step=3, trigger=0, round=2, stop=False, tasks=(), senders=(4, 7)),
+        "done": RoundDone(step=3, trigger=0, round=1, robot=4, key=2**40, idle=True, task=1002,
+                          sent=True, packets=3, messages=6, heard=2),
+        "end": EpisodeEnd(step=200, reason="finished"),
+        "tsense": TargetSense(step=3, robot=120, intruder=171, pose=(4.0, 5.0, 0.5),
+                              waypoint=(60.0, 70.0), resources=((4.5, 5.5),),
+                              swat_pose=((9.0, 9.0, 3.1),), swat_speed=(1.2,)),
+        "tcmd": TargetCommand(step=3, robot=120, goal=(5.0, 6.0), waypoint=(60.0, 70.0)),
+        "gne": GreedyPacket(**HEADER, kinds=(0, 2, 1),
+                            requests=((1, -1, 4, 0.5, None, 0, 1, 7, 7),),
+                            confirms=((1, 1, -1, 4, 9, True, 7, 3),),
+                            decisions=((7, 2, ((1, -1, 4, 3),), ((2, 5),), ((3, 1, 0.25),), ()),),
+                            size=3),
+        "fms": MaxSumPacket(**HEADER, values=((3, 7, 2, 1, -0.125, True),
+                                              (1, 1, 2, 1, 0.5, False))),
     }[tag]
 
 
@@ -148,8 +174,11 @@ def test_coalition_packet_wraps_a_ks_packet():
 
 def test_numpy_arrays_become_plain_tuples_at_the_edge():
     pose = as_poses(np.array([[1.0, 2.0, 3.0]]))
-    state = WorldState(0, 0.0, 0, 0, 0, 0, (2,), pose, (), (), as_ints(np.array([5, 6])),
-                       pose * 2, (7,), as_points(np.array([[3, 4.5]])), 0.0, (), ())
+    state = WorldState(step=0, time=0.0, captures=0, taken=0, preserved=0, score=0, swat_ids=(2,),
+                       swat_pose=pose, scout_ids=(), scout_pose=(),
+                       target_ids=as_ints(np.array([5, 6])), target_pose=pose * 2,
+                       resource_ids=(7,), resource_pos=as_points(np.array([[3, 4.5]])), utility=0.0,
+                       defender_ids=(), defender_task=())
     assert decode(encode(state)) == state
     assert type(state.target_ids[0]) is int and state.resource_pos[0] == (3.0, 4.5)
 
@@ -301,7 +330,7 @@ def test_non_finite_floats_are_refused(bad):
     fields[2] = bad
     dropped(_payload(SCHEMA, "cmd", fields), "types")
     with pytest.raises(ValueError, match="v"):
-        encode(VelocityCommand(1, 1, bad, 0.0, -1))
+        encode(VelocityCommand(step=1, robot=1, v=bad, omega=0.0, task=-1))
 
 
 def test_values_the_types_cannot_express():
@@ -317,8 +346,10 @@ def test_oversized_payloads_are_dropped_before_unpacking():
     dropped(b"\x00" * (MAX_SIZE + 1), "oversized")
     big = sample("done")
     with pytest.raises(ValueError, match="limit"):
-        encode(WorldState(0, 0.0, 0, 0, 0, 0, (), (), (), (), (), (), tuple(range(200_000)),
-                          ((0.0, 0.0),) * 200_000, 0.0, (), ()))
+        encode(WorldState(step=0, time=0.0, captures=0, taken=0, preserved=0, score=0, swat_ids=(),
+                          swat_pose=(), scout_ids=(), scout_pose=(), target_ids=(), target_pose=(),
+                          resource_ids=tuple(range(200_000)), resource_pos=((0.0, 0.0),) * 200_000,
+                          utility=0.0, defender_ids=(), defender_task=()))
     assert decode(encode(big)) == big
 
 
@@ -340,7 +371,7 @@ def test_decode_counts_in_the_module_counter_by_default():
 
 def test_encode_refuses_what_would_not_decode():
     with pytest.raises(ValueError, match="step"):
-        encode(EpisodeEnd(np.int64(3), "x"))
+        encode(EpisodeEnd(step=np.int64(3), reason="x"))
     with pytest.raises(ValueError, match="not a wire message"):
         encode(KsPacket(1, 0.0, None, ()))  # type: ignore[arg-type]
 

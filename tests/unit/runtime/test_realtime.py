@@ -6,7 +6,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from agent.runtime import Agent
+from agent.base import Agent
+from agent.realtime import RealtimeAgent
 from swarm.config import load_scenario
 from swarm.episode import Episode, InProcess
 from swarm.model.problem import IDLE
@@ -53,15 +54,15 @@ def test_a_triggers_best_is_executed_on_a_later_steps_problem_by_task_id():
 
 def test_a_round_waits_for_every_neighbour_still_working():
     tr = SimpleNamespace(round=0, neighbour_ids=(11, 12, 13), heard={}, quiet={})
-    assert Agent._ready(None, tr)  # the first round needs nobody
+    assert RealtimeAgent._ready(None, tr)  # the first round needs nobody
     tr.round = 2
-    assert not Agent._ready(None, tr)  # nobody heard in round 2 yet
+    assert not RealtimeAgent._ready(None, tr)  # nobody heard in round 2 yet
     tr.heard = {11: 2, 12: 2}
-    assert not Agent._ready(None, tr)  # 13 still missing
+    assert not RealtimeAgent._ready(None, tr)  # 13 still missing
     tr.quiet = {13: True}  # 13's last packet was a heartbeat: it has settled
-    assert Agent._ready(None, tr)
+    assert RealtimeAgent._ready(None, tr)
     tr.quiet = {13: False}
     tr.heard[13] = 1  # heard, but only in round 1
-    assert not Agent._ready(None, tr)
+    assert not RealtimeAgent._ready(None, tr)
     tr.heard[13] = 3  # ahead of us
-    assert Agent._ready(None, tr)
+    assert RealtimeAgent._ready(None, tr)

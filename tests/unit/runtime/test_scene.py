@@ -8,17 +8,23 @@ from swarm.viz.scene import scene, task_colour
 
 
 def _view() -> TeamView:
-    return TeamView(7, 7.0, -1, 100.0, (0, 1, 2, 3), (False, False, False, True),
-                    ((10.0, 10.0, 0.0),) * 4, (1.0,) * 4, (-1,) * 4, (5,), ((50.0, 50.0),),
-                    0.9, ((16.5, 16.5), (50.0, 16.5)), 16.5, (0.5, 0.5), 1, (None,), 100.0,
-                    (), ((80.0, 80.0),), (1.5,), (1.0,), (0,))
+    return TeamView(step=7, time=7.0, trigger=-1, size=100.0, ids=(0, 1, 2, 3),
+                    is_scout=(False, False, False, True), pose=((10.0, 10.0, 0.0),) * 4,
+                    speed=(1.0,) * 4, tasks=(-1,) * 4, target_ids=(5,), target_pos=((50.0, 50.0),),
+                    target_speed=0.9, region_centers=((16.5, 16.5), (50.0, 16.5)), region_half=16.5,
+                    region_uncertainty=(0.5, 0.5), grid=1, cell_age=(None,), cell=100.0,
+                    resources=(), cluster_means=((80.0, 80.0),), cluster_std=(1.5,),
+                    cluster_weight=(1.0,), cluster_count=(0,))
 
 
 def _state(tasks: tuple[int, ...]) -> WorldState:
-    return WorldState(7, 7.0, 2, 1, 9, 1, (0, 1, 2), ((1.0, 2.0, 0.0), (3.0, 4.0, 0.0),
-                                                      (5.0, 6.0, 0.0)),
-                      (3,), ((7.0, 8.0, 1.0),), (5,), ((40.0, 45.0, 0.0),), (11,),
-                      ((81.0, 79.0),), 3.25, (0, 1, 2, 3), tasks)
+    return WorldState(step=7, time=7.0, captures=2, taken=1, preserved=9, score=1,
+                      swat_ids=(0, 1, 2),
+                      swat_pose=((1.0, 2.0, 0.0), (3.0, 4.0, 0.0), (5.0, 6.0, 0.0)), scout_ids=(3,),
+                      scout_pose=((7.0, 8.0, 1.0),), target_ids=(5,),
+                      target_pose=((40.0, 45.0, 0.0),), resource_ids=(11,),
+                      resource_pos=((81.0, 79.0),), utility=3.25, defender_ids=(0, 1, 2, 3),
+                      defender_task=tasks)
 
 
 def test_each_defender_is_linked_to_its_tasks_place():

@@ -14,7 +14,7 @@ ROBOTS = [170, 171, 172]
 
 
 def test_answers_steer_and_missing_ones_hold():
-    got = {170: TargetCommand(4, 170, (12.0, 11.0), (120.0, -5.0))}
+    got = {170: TargetCommand(step=4, robot=170, goal=(12.0, 11.0), waypoint=(120.0, -5.0))}
     goal, way = target_decisions(XY, WAYPOINTS, None, ROBOTS, got, 100.0)
     assert goal.tolist() == [[12.0, 11.0], [50.0, 50.0], [90.0, 20.0]]
     assert way.tolist() == [[100.0, 0.0], [60.0, 80.0], [95.0, 95.0]]  # clipped; kept
@@ -26,7 +26,8 @@ def test_realtime_a_waypoint_redrawn_since_the_senses_stands():
     one, and its answer (about the old waypoint) must not bring the old one back."""
     sensed = WAYPOINTS.copy()
     sensed[1] = (50.0, 50.0)  # what its senses carried: the waypoint it has now reached
-    got = {r: TargetCommand(4, r, (1.0, 2.0), (50.0, 50.0)) for r in ROBOTS}
+    got = {r: TargetCommand(step=4, robot=r, goal=(1.0, 2.0), waypoint=(50.0, 50.0))
+           for r in ROBOTS}
     goal, way = target_decisions(XY, WAYPOINTS, sensed, ROBOTS, got, 100.0)
     assert goal[1].tolist() == [60.0, 80.0] and way[1].tolist() == [60.0, 80.0]
     assert goal[0].tolist() == [1.0, 2.0] and way[0].tolist() == [50.0, 50.0]

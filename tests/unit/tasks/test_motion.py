@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from swarm.model.problem import IDLE
+from swarm.tasks.apollonius import safe_region_far_point
 from swarm.tasks.build import problem_from_view
-from swarm.tasks.capture import safe_region_far_point
 from swarm.tasks.defend import ring_radius
 from swarm.tasks.kinds import task_id
 from swarm.tasks.motion import motion_goals

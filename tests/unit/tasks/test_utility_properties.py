@@ -15,16 +15,15 @@ from swarm.model.utility import (
     WeightedCap,
     batch_values,
 )
-from swarm.tasks.capture import (
+from swarm.tasks.apollonius import (
     apollonius_disc,
     capture_time_estimate,
     disc_exit,
     escape_directions,
-    make_capture,
-    make_capture_time,
     safe_extent,
     safe_region_far_point,
 )
+from swarm.tasks.capture import make_capture, make_capture_time
 from swarm.tasks.defend import defenders_needed, make_defend, ring_radius
 from swarm.tasks.explore import make_explore, sweep_rate
 
