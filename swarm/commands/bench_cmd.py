@@ -21,6 +21,17 @@ SCHEDULER_HELP = (
     "tcp://HOST:8786 --nworkers 2 --nthreads 1. See docs/sweeps.md")
 
 
+def _methods(text: str) -> list[str]:
+    from swarm.bench.accel import METHODS
+
+    got = [m.strip() for m in text.split(",") if m.strip()]
+    bad = [m for m in got if m not in METHODS]
+    if bad or not got:
+        raise argparse.ArgumentTypeError(f"unknown method {', '.join(bad) or text!r}; "
+                                         f"known: {', '.join(METHODS)}")
+    return got
+
+
 def _algos(text: str) -> list[str]:
     from swarm.coalition.algorithms import names as known
 
@@ -106,6 +117,22 @@ def register(sub: Any) -> dict[str, Any]:
                    help="the exhaustive search's size bound per problem")
     k.add_argument("--rounds", type=positive, default=400, help="enough to converge")
     k.add_argument("--out", default="results", help="output folder")
+    a = kinds.add_parser("accel", help="acceleration on held-out triggers: each method's "
+                                       "utility against rounds and messages (paper Fig. 5)")
+    a.add_argument("--methods", type=_methods, default=None,
+                   help="comma-separated (default: all: ks1..ks4, ks1_nu0, ks2_nu0, nac, "
+                        "nack, nacinit, hgan, greedy_ne, fast_max_sum, oracle_k)")
+    a.add_argument("--seeds", type=parse_seeds, default=None,
+                   help="episodes the triggers come from (default 20-22: held out)")
+    a.add_argument("--steps", type=positive, default=None, help="default: the scenario's")
+    a.add_argument("--per-seed", type=positive, default=10_000,
+                   help="at most this many triggers of each episode (its first)")
+    a.add_argument("--rounds", type=positive, default=40)
+    a.add_argument("--jobs", type=positive, default=None,
+                   help=f"worker processes, one episode each (default {os.cpu_count() or 1})")
+    a.add_argument("--quick", action="store_true", help="reduced size (the test suite's)")
+    a.add_argument("--model", default=None, help=MODEL_HELP)
+    a.add_argument("--out", default="results", help="output folder")
     m = kinds.add_parser("merge", help="one static, dynamic or novel table from runs that "
                                        "hold different methods or cases")
     m.add_argument("runs", nargs="+",
@@ -153,6 +180,18 @@ def cmd_bench(args: argparse.Namespace) -> int:
         kpays.run_kpays(args.seeds, args.steps, args.per_snapshot, args.max_robots,
                         args.max_assignments, args.rounds, out, command)
         print(f"wrote {out / 'kpays.json'} and kpays.md")
+        return 0
+    if args.bench == "accel":
+        from swarm.bench import accel
+
+        seeds = args.seeds if args.seeds is not None else ([20] if args.quick else
+                                                            list(accel.SEEDS))
+        accel.run_accel(args.methods or accel.METHODS, seeds,
+                        args.steps or (12 if args.quick else None), args.rounds,
+                        args.per_seed, args.jobs or os.cpu_count() or 1, args.quick,
+                        args.model, out, command)
+        print((out / "accel.md").read_text())
+        print(f"wrote {out / 'accel.json'} and its .md/.png beside it")
         return 0
     if args.bench == "static":
         snaps = args.snapshots or (static.SNAPSHOTS[:2] if args.quick else static.SNAPSHOTS)

@@ -8,7 +8,8 @@ each solved by KS-COAL under random K, as labelled graphs.
 the static bench does), with the same two labels per robot:
 
 - k*: the number J* of the robot's switches that were part of an improvement of the best
-  during that solve, quantised to {1, 2, 3} (0 or 1 -> 1, 2 -> 2, 3 or more -> 3);
+  during that solve, quantised to {1, 2, 3} (0 or 1 -> 1, 2 -> 2, 3 or more -> 3):
+  `swarm.coalition.klabel`, which `swarm bench accel`'s oracle reads too;
 - the task the solve gave it (nu*), or -1 for idle.
 
 One `.npz` per episode (`episode_SEED.npz`) holds its samples; `data.json` says how they
@@ -26,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm.coalition.algorithms import solve
+from swarm.coalition.klabel import K_LEVELS, LABEL_ALGO, k_label, quantise_k
 from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import Coordination, Episode, InProcess
 from swarm.errors import SwarmError
@@ -36,8 +37,7 @@ from swarm.model.team import TeamUtility
 from swarm.nac.graph import NacGraph, team_graph
 from swarm.schedule import trigger_seed
 
-ALGO = "random_k"  # the labelling solver (paper: "a random choice of K")
-K_LEVELS = (1, 2, 3)
+ALGO = LABEL_ALGO  # the labelling solver (paper: "a random choice of K")
 STARTS = ("previous", "idle")
 FIELDS = ("robots", "tasks", "robot_type", "task_kind", "edge_robot", "edge_task", "edge_attr",
           "robot_init", "task_init")
@@ -54,11 +54,6 @@ def fingerprint() -> str:
     """12 hex digits: the features of the reference problems (swarm.fingerprint), so what
     a feature means -- the graph, the utilities, the tasks -- and not how it is computed."""
     return behaviour_fingerprint(_features)
-
-
-def quantise_k(raising: np.ndarray) -> np.ndarray:
-    """J* -> k* in {1, 2, 3}."""
-    return np.clip(np.asarray(raising, dtype=np.int64), K_LEVELS[0], K_LEVELS[-1])
 
 
 @dataclass(frozen=True)
@@ -85,12 +80,11 @@ class Labelling(InProcess):
                    team: TeamUtility) -> Coordination:
         graph = team_graph(problem, problem.initial, team)
         idle = team_graph(problem, np.full(problem.n_robots, IDLE, dtype=np.int64), team)
-        out = solve(problem, ALGO, rounds=self.cfg.coordination.rounds,
-                    seed=trigger_seed(self.seed, step), team=team,
-                    budget=self.cfg.coordination.chains_per_round)
+        k, out = k_label(problem, team, seed=trigger_seed(self.seed, step),
+                         rounds=self.cfg.coordination.rounds,
+                         budget=self.cfg.coordination.chains_per_round)
         ks = out.extra["k"]
         ks = np.full(problem.n_robots, ks) if isinstance(ks, int) else np.asarray(ks)
-        k = quantise_k(np.asarray(out.extra["raising_switches"]))
         for g, start in ((graph, "previous"), (idle, "idle")):
             self.samples.append(Sample(g, k, out.assignment.copy(), ks.astype(np.int64),
                                        self.seed, step, start))
@@ -173,3 +167,8 @@ def make_data(cfg: ScenarioCfg, seeds: Sequence[int], steps: int | None, out: Pa
 def scenario(name: str, quick: bool) -> ScenarioCfg:
     cfg = load_scenario(name)
     return cfg.scaled(24) if quick else cfg
+
+
+__all__ = ["ALGO", "FIELDS", "K_LEVELS", "STARTS", "Labelling", "Sample", "episode_samples",
+           "fingerprint", "load_dir", "load_samples", "make_data", "quantise_k",
+           "save_samples", "scenario"]

@@ -1,0 +1,280 @@
+"""`swarm bench accel`: how fast each method reaches a good assignment on held-out triggers
+(the paper's Fig. 5: team utility against communication rounds).
+
+The triggers are replayed from dynamic episodes of the default scene driven by KS2, with
+seeds that no training data (100-111) and no dynamic table (0-9) uses; each trigger's
+problem is taken as the episode met it, from its real start (the previous solution).
+Every method then solves every trigger for `rounds` rounds (no early stop past
+convergence matters: a converged run holds its figures), with the episode's chain budget
+per round:
+
+- KS1..KS4 from the previous solution, KS1 and KS2 from NAC's nu0 (the network's start
+  with a fixed k: what NAC gains from its K head is NAC against these);
+- NAC, NACK, NACInit, HGAN, GreedyNE, FastMaxSum;
+- `oracle_k`: NAC's nu0 with the K *label* (`swarm.coalition.klabel`) in place of the K
+  head's output: how much a perfect K head could add.
+
+Two utilities are recorded after each round: `best`, the highest rho any robot holds as
+its best (the anytime figure: it never falls), and `executed`, rho of what the team would
+do if the rounds stopped there (each robot its own task from its own best; it can fall
+while robots disagree). Per trigger the *best known* is the highest utility any method
+reached within the rounds; a method *reaches* it at the first round its executed utility
+is within `TARGET` of it. Paired differences (NAC minus each) carry 95% bootstrap
+intervals over the triggers.
+"""
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarm.bench.harness import machine, markdown_table, pyplot, write_outputs
+from swarm.coalition.algorithms import solve
+from swarm.coalition.klabel import k_label
+from swarm.coalition.result import SolveResult
+from swarm.coalition.runner import nac_start, run_ks_coal
+from swarm.config import ScenarioCfg, load_scenario
+from swarm.episode import Coordination, Episode, InProcess
+from swarm.model.problem import CoalitionProblem
+from swarm.model.team import TeamUtility
+from swarm.schedule import trigger_seed
+
+SEEDS = (20, 21, 22)  # held out: training uses 100-111, the dynamic tables 0-9
+DRIVER = "ks2"  # the algorithm the episodes that yield the triggers run
+ROUNDS = 40
+AT = (1, 2, 3, 5, 10, 20)  # round budgets of the table
+TARGET = 0.995  # reached: within 0.5% of the best known
+METHODS = ("ks1", "ks2", "ks3", "ks4", "ks1_nu0", "ks2_nu0", "nac", "nack", "nacinit", "hgan",
+           "greedy_ne", "fast_max_sum", "oracle_k")
+REFERENCE = "nac"  # the paired differences are this method minus each
+BOOTSTRAP = 2000
+
+
+class Recording(InProcess):
+    """`InProcess` with the driver that keeps every trigger's problem (its real start)."""
+
+    def __init__(self, cfg: ScenarioCfg, seed: int) -> None:
+        super().__init__(cfg, DRIVER, seed)
+        self.triggers: list[tuple[int, CoalitionProblem]] = []
+
+    def coordinate(self, step: int, trigger: int, problem: CoalitionProblem,
+                   team: TeamUtility) -> Coordination:
+        self.triggers.append((step, problem))
+        return super().coordinate(step, trigger, problem, team)
+
+
+def triggers_of(cfg: ScenarioCfg, seed: int, steps: int | None) -> list[tuple[int, CoalitionProblem]]:
+    """(step, problem) of every trigger of the driver's episode of `seed`."""
+    rec = Recording(cfg, seed)
+    Episode(cfg, seed, rec, algo=DRIVER, steps=steps).run()
+    return rec.triggers
+
+
+def run_method(method: str, problem: CoalitionProblem, cfg: ScenarioCfg, seed: int,
+               rounds: int, model: str | None = None) -> SolveResult:
+    """One method on one trigger's problem, as the table runs it."""
+    team = TeamUtility(problem)
+    budget = cfg.coordination.chains_per_round
+    if method in ("ks1_nu0", "ks2_nu0", "oracle_k"):
+        _, _, _, nu0, think = nac_start(problem, "nac", None, seed, team, model)
+        if method == "oracle_k":
+            ks, _ = k_label(problem, TeamUtility(problem), seed=seed,
+                            rounds=cfg.coordination.rounds, budget=budget)
+        else:
+            ks = np.full(problem.n_robots, int(method[2]), dtype=np.int64)
+        res = run_ks_coal(problem, ks, rounds, nu0, team=team, algo=method, budget=budget)
+        res.wall_s += think
+        return res
+    return solve(problem, method, rounds=rounds, seed=seed, team=team, budget=budget,
+                 model=model)
+
+
+def curves(res: SolveResult, start: float, rounds: int) -> dict[str, list[float]]:
+    """Per round 0..rounds: best held, executed utility and messages, held after the run
+    stopped (a method without rounds, HGAN, holds its utility from round 0)."""
+    h = res.history
+    if not h:
+        return {"best": [res.utility] * (rounds + 1), "executed": [res.utility] * (rounds + 1),
+                "messages": [float(res.messages)] * (rounds + 1)}
+    out: dict[str, list[float]] = {}
+    for key, name, first in (("best", "best", start), ("utility", "executed", start),
+                             ("messages", "messages", 0.0)):
+        vals = [first] + [float(x[key]) for x in h]
+        vals += [vals[-1]] * (rounds + 1 - len(vals))
+        out[name] = vals[:rounds + 1]
+    out["best"] = list(np.maximum.accumulate(np.maximum(out["best"], start)))
+    return out
+
+
+def _job(args: tuple[ScenarioCfg, int, int | None, Sequence[str], int, int, str | None]
+         ) -> list[dict[str, Any]]:
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    cfg, seed, steps, methods, rounds, limit, model = args
+    out = []
+    for step, problem in triggers_of(cfg, seed, steps)[:limit]:
+        start = TeamUtility(problem).rho(problem.initial)
+        runs: dict[str, Any] = {}
+        for m in methods:
+            t0 = time.perf_counter()
+            res = run_method(m, problem, cfg, trigger_seed(seed, step), rounds, model)
+            runs[m] = curves(res, start, rounds) | {
+                "rounds": res.rounds, "converged": res.converged,
+                "wall_s": time.perf_counter() - t0}
+        out.append({"seed": seed, "step": step, "robots": problem.n_robots,
+                    "tasks": problem.n_tasks, "start": start, "runs": runs})
+    return out
+
+
+def run_accel(methods: Sequence[str] = METHODS, seeds: Sequence[int] = SEEDS,
+              steps: int | None = None, rounds: int = ROUNDS, per_seed: int = 10_000,
+              jobs: int = 1, quick: bool = False, model: str | None = None,
+              out_dir: Path = Path("results"), command: str = "") -> dict[str, Any]:
+    """Replay the seeds' episodes, solve each trigger with every method, write
+    results/accel.json, .md and .png; the data."""
+    cfg = load_scenario("default")
+    if quick:
+        cfg = cfg.scaled(24)
+    work = [(cfg, s, steps, tuple(methods), rounds, per_seed, model) for s in seeds]
+    if jobs <= 1:
+        per = [t for w in work for t in _job(w)]
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            per = [t for ts in pool.map(_job, work) for t in ts]
+    data = {"kind": "accel", "machine": machine(), "command": command, "scenario": cfg.name,
+            "driver": DRIVER, "seeds": list(seeds), "steps": steps or cfg.world.steps,
+            "rounds": rounds, "target": TARGET, "triggers": per}
+    write_accel(data, out_dir)
+    return data
+
+
+def _bootstrap(diff: np.ndarray, stat: Any = np.mean, reps: int = BOOTSTRAP,
+               seed: int = 0) -> list[float]:
+    """[statistic, 2.5% and 97.5% bootstrap quantiles] of `diff` over its rows."""
+    if len(diff) == 0:
+        return [float("nan")] * 3
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(diff), size=(reps, len(diff)))
+    boot = stat(diff[idx], axis=1)
+    lo, hi = np.quantile(boot, [0.025, 0.975])
+    return [float(stat(diff)), float(lo), float(hi)]
+
+
+def summarise(data: dict[str, Any]) -> dict[str, Any]:
+    """Per method: mean best and executed utility over best known at each budget in AT;
+    share of triggers reached; median rounds and messages to reach; NAC's paired
+    differences against it (executed utility at 2, 5, 10 rounds; rounds and messages to
+    reach), each with its 95% bootstrap interval."""
+    per = data["triggers"]
+    if not per:
+        return {}
+    rounds = data["rounds"]
+    methods = list(per[0]["runs"])
+    known = np.array([max(max(r["best"][-1], max(r["executed"])) for r in t["runs"].values())
+                      for t in per])
+    known = np.maximum(known, 1e-12)
+    reach: dict[str, np.ndarray] = {}
+    msgs: dict[str, np.ndarray] = {}
+    ex: dict[str, np.ndarray] = {}
+    for m in methods:
+        e = np.array([t["runs"][m]["executed"] for t in per])  # (T, rounds + 1)
+        mm = np.array([t["runs"][m]["messages"] for t in per])
+        hit = e >= data["target"] * known[:, None]
+        first = np.where(hit.any(axis=1), hit.argmax(axis=1), rounds + 1)
+        reach[m] = first.astype(float)
+        msgs[m] = np.where(first <= rounds, mm[np.arange(len(per)), np.minimum(first, rounds)],
+                           np.inf)
+        ex[m] = e
+    out: dict[str, Any] = {"best_known_mean": float(known.mean()), "methods": {}}
+    for m in methods:
+        b = np.array([t["runs"][m]["best"] for t in per])
+        row: dict[str, Any] = {f"best@{r}": float(np.mean(b[:, r] / known))
+                               for r in AT if r <= rounds}
+        row |= {f"executed@{r}": float(np.mean(ex[m][:, r] / known)) for r in AT if r <= rounds}
+        row["reached"] = float(np.mean(reach[m] <= rounds))
+        row["rounds_to_reach_median"] = float(np.median(reach[m]))
+        med = float(np.median(msgs[m]))
+        row["messages_to_reach_median"] = med if np.isfinite(med) else None  # None: never
+        if REFERENCE in methods and m != REFERENCE:
+            for r in (2, 5, 10):
+                if r <= rounds:
+                    row[f"{REFERENCE}_minus_executed@{r}"] = _bootstrap(
+                        ex[REFERENCE][:, r] - ex[m][:, r])
+            row[f"{REFERENCE}_minus_rounds_to_reach"] = _bootstrap(
+                reach[REFERENCE] - reach[m], np.median)
+            finite = np.isfinite(msgs[REFERENCE]) & np.isfinite(msgs[m])
+            row[f"{REFERENCE}_minus_messages_to_reach"] = _bootstrap(
+                msgs[REFERENCE][finite] - msgs[m][finite], np.median)
+        out["methods"][m] = row
+    return out
+
+
+def _ci(v: Any, fmt: str = ".4f") -> str:
+    s, lo, hi = v
+    return f"{s:+{fmt}} [{lo:+{fmt}}, {hi:+{fmt}}]"
+
+
+def write_accel(data: dict[str, Any], out_dir: Path) -> dict[str, Any]:
+    summary = summarise(data)
+    data["summary"] = summary
+    rows, diffs = [], []
+    at = [r for r in AT if r <= data["rounds"]]
+    for m, v in summary.get("methods", {}).items():
+        rows.append([m, *(f"{v[f'best@{r}']:.4f} / {v[f'executed@{r}']:.4f}" for r in at),
+                     f"{v['reached']:.2f}", f"{v['rounds_to_reach_median']:.0f}",
+                     "never" if v["messages_to_reach_median"] is None
+                     else f"{v['messages_to_reach_median']:.0f}"])
+        if f"{REFERENCE}_minus_rounds_to_reach" in v:
+            diffs.append([m, *(_ci(v[f"{REFERENCE}_minus_executed@{r}"])
+                               for r in (2, 5, 10) if r <= data["rounds"]),
+                          _ci(v[f"{REFERENCE}_minus_rounds_to_reach"], ".1f"),
+                          _ci(v[f"{REFERENCE}_minus_messages_to_reach"], ".0f")])
+    n = len(data["triggers"])
+    table = (f"{n} triggers; utility over the best known (best held / executed) after each "
+             f"round budget; reached: within {data['target']} of the best known within "
+             f"{data['rounds']} rounds (medians count a miss as {data['rounds'] + 1} rounds "
+             f"and infinite messages)\n\n"
+             + markdown_table(["method", *(f"r={r}" for r in at), "reached",
+                               "rounds to reach", "messages to reach"], rows)
+             + f"\n\n{REFERENCE} minus each, paired over the triggers, 95% bootstrap "
+               f"intervals (executed utility: mean; rounds and messages to reach: median)\n\n"
+             + markdown_table(["method", *(f"executed r={r}" for r in (2, 5, 10)
+                                           if r <= data["rounds"]),
+                               "rounds to reach", "messages to reach"], diffs))
+    write_outputs("accel", data, table, out_dir, _plot(data))
+    return data
+
+
+def _plot(data: dict[str, Any]) -> Any:
+    per = data["triggers"]
+    plt = pyplot()
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.2))
+    if not per:
+        return fig
+    known = np.array([max(max(r["best"][-1], max(r["executed"])) for r in t["runs"].values())
+                      for t in per])
+    known = np.maximum(known, 1e-12)
+    colors = plt.get_cmap("tab20").colors
+    for j, m in enumerate(per[0]["runs"]):
+        e = np.mean([np.asarray(t["runs"][m]["executed"]) / k for t, k in zip(per, known)],
+                    axis=0)
+        mm = np.mean([t["runs"][m]["messages"] for t in per], axis=0)
+        style = {"color": colors[j % 20], "label": m,
+                 "linewidth": 2.2 if m == REFERENCE else 1.2}
+        ax[0].plot(np.arange(len(e)), e, **style)
+        ax[1].plot(np.maximum(mm, 1.0), e, **style)
+    ax[0].set(xlabel="communication round", ylabel="executed utility / best known",
+              title=f"utility vs rounds ({len(per)} held-out triggers)")
+    ax[1].set(xlabel="messages so far (mean)", ylabel="executed utility / best known",
+              title="utility vs messages", xscale="log")
+    ax[0].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    return fig
+
+
+__all__ = ["METHODS", "SEEDS", "curves", "run_accel", "run_method", "summarise",
+           "triggers_of", "write_accel"]

@@ -1,0 +1,69 @@
+"""`swarm bench accel` on a small scene: what it records and how it judges it."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from swarm.bench import accel
+from swarm.coalition.klabel import K_LEVELS, k_label
+from swarm.config import load_scenario
+from swarm.model.team import TeamUtility
+
+METHODS = ("ks1", "ks2", "ks1_nu0", "nac", "hgan", "greedy_ne", "oracle_k")
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("accel")
+    data = accel.run_accel(METHODS, seeds=[20], steps=12, rounds=6, per_seed=4, quick=True,
+                           out_dir=out)
+    return data, out
+
+
+def test_every_trigger_is_solved_by_every_method_from_its_real_start(run):
+    data, out = run
+    assert 1 <= len(data["triggers"]) <= 4
+    for t in data["triggers"]:
+        assert set(t["runs"]) == set(METHODS)
+        for m, r in t["runs"].items():
+            assert len(r["best"]) == len(r["executed"]) == len(r["messages"]) == 7
+            assert np.all(np.diff(r["best"]) >= 0), m  # the anytime figure never falls
+            assert np.all(np.diff(r["messages"]) >= 0), m
+            assert r["best"][0] >= t["start"] - 1e-12
+        # KS1 from the previous solution starts where the episode left the team
+        assert t["runs"]["ks1"]["executed"][0] == t["start"]
+    written = json.loads((out / "accel.json").read_text())
+    assert written["summary"] == data["summary"]
+    assert (out / "accel.png").stat().st_size > 0 and (out / "accel.md").read_text()
+
+
+def test_the_summary_judges_against_the_best_known(run):
+    data, _ = run
+    s = data["summary"]["methods"]
+    for m, row in s.items():
+        assert 0.0 <= row["reached"] <= 1.0
+        for key, v in row.items():
+            if key.startswith(("best@", "executed@")):
+                assert v <= 1.0 + 1e-12, (m, key)  # nothing beats the best known
+    assert "nac_minus_executed@2" not in s["nac"]
+    lo_hi = s["ks1"]["nac_minus_executed@5"]
+    assert lo_hi[1] <= lo_hi[0] <= lo_hi[2]
+
+
+def test_the_oracle_takes_the_training_label():
+    cfg = load_scenario("default").scaled(24)
+    (_, problem), *_ = accel.triggers_of(cfg, 20, 12)
+    k, res = k_label(problem, TeamUtility(problem), seed=7, rounds=cfg.coordination.rounds,
+                     budget=cfg.coordination.chains_per_round)
+    assert k.shape == (problem.n_robots,) and set(k.tolist()) <= set(K_LEVELS)
+    assert res.algo == "random_k"
+
+
+def test_the_bootstrap_interval_holds_the_statistic_and_excludes_zero_for_a_clear_shift():
+    diff = np.full(50, 0.3) + np.linspace(-0.05, 0.05, 50)
+    s, lo, hi = accel._bootstrap(diff)
+    assert lo <= s <= hi and lo > 0
+    s, lo, hi = accel._bootstrap(np.linspace(-1, 1, 51))
+    assert lo < 0 < hi
