@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
+          "accel": "Acceleration on held-out triggers (paper Fig. 5, from the real start)",
           "dynamic": "Long-term performance over dynamic scenes (paper Fig. 6)",
           "novel": "Novel scenarios (paper Table I)",
           "kpays": "Where k pays: KS1, KS2, KS3 against the exact optimum",
@@ -17,6 +18,10 @@ TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "determinism": "One answer on every processor (docs/determinism.md)"}
 
 
+# a run without a reference episode ran the processor-dependent numerics of its time
+STALE = ("**Stale:** this run carries no reference episode, so it was made before the "
+         "decisions became processor-independent (docs/determinism.md): its figures are of "
+         "older code and may not be reproduced at HEAD. Run it again.")
 COMMANDS = {"bench_ks_coal": "python benchmarks/bench_ks_coal.py --ks 1,2,3,4 --timeout 300",
             "bench_nac": "python benchmarks/bench_nac.py --repeats 200 --out docs/results/bench_nac.json",
             "bench_world": "python benchmarks/bench_world.py",
@@ -142,6 +147,8 @@ def build_report(results: Path, out: Path) -> Path:
         parts += ["", f"## {title}", "",
                   f"Command: `{command}`  ",
                   f"Machine: {_machine(data.get('machine', {}))}", ""]
+        if not isinstance(data.get("machine", {}).get("reference"), dict):
+            parts += [STALE, ""]
         md = results / f"{name}.md"
         if md.exists():
             parts.append(md.read_text().rstrip())

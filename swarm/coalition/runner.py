@@ -51,9 +51,11 @@ def nac_start(problem: CoalitionProblem, algo: str, k: int | None, seed: int,
               initial: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                            np.ndarray, float]:
     """(k_i, start, the network's k_i, its nu_0, inference seconds) of a NAC-family run:
-    NAC takes both of the network's outputs; NACK its k_i and the previous solution
-    (`initial`, default the problem's); NACInit its nu_0 and Random-K's k_i; `k` (--k)
-    overrides the network's k_i. The same on every robot that holds the problem."""
+    NAC takes the network's k_i and starts from the better of its nu_0 and the previous
+    solution (`initial`, default the problem's); NACK its k_i and the previous solution;
+    NACInit its nu_0 and Random-K's k_i; `k` (--k) overrides the network's k_i. The same on
+    every robot that holds the problem: the choice of start compares two utilities every
+    robot computes alike (docs/determinism.md), so it needs no message."""
     from swarm.nac.infer import load_model, plan
 
     t0 = time.perf_counter()
@@ -68,7 +70,12 @@ def nac_start(problem: CoalitionProblem, algo: str, k: int | None, seed: int,
     else:
         ks = k_net if k is None else np.full(problem.n_robots, k, dtype=np.int64)
     prev = problem.initial if initial is None else np.asarray(initial, dtype=np.int64)
-    start = prev if algo == "nack" else nu0
+    if algo == "nack":
+        start = prev
+    elif algo == "nac" and team.rho(prev) >= team.rho(nu0):
+        start = prev  # the better of the two starts (ties: the previous, fewer moves)
+    else:
+        start = nu0
     return ks, start, k_net, nu0, think
 
 

@@ -133,7 +133,12 @@ def _guarantee(problem: CoalitionProblem, model_path: Path) -> None:
     ks = np.array([res.extra["k"][str(r.id)] for r in problem.robots])
     assert np.array_equal(ks, k)
     assert is_kss(problem, res.assignment, ks, team)
-    assert res.utility >= team.rho(nu0) - 1e-12
+    # it starts from the better of nu_0 and the previous solution, and ends no lower
+    prev = problem.initial
+    better = prev if team.rho(prev) >= team.rho(nu0) else nu0
+    start = np.array([res.extra["initial"][str(r.id)] for r in problem.robots])
+    assert np.array_equal(start, better)
+    assert res.utility >= max(team.rho(nu0), team.rho(prev)) - 1e-12
 
 
 def test_the_shipped_model_matches_the_feature_code():
