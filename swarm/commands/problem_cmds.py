@@ -6,6 +6,8 @@ import json
 from collections import Counter
 from typing import Any
 
+import numpy as np
+
 from swarm.coalition.algorithms import algorithm_help, names, solve
 from swarm.commands.common import MODEL_HELP, POLICY_HELP, nonneg, positive
 from swarm.config import load_scenario, scenario_names
@@ -50,7 +52,27 @@ def cmd_solve(args: argparse.Namespace) -> int:
           f"converged {res.converged}  consensus {res.consensus}")
     print(f"  messages {res.messages}  packets {res.packets}  wall {res.wall_s:.3f} s")
     print(f"  {problem.n_robots} robots: {problem.n_robots - n_idle} assigned, {n_idle} idle")
+    for line in assignment_lines(problem, res.assignment):
+        print("  " + line)
     return 0
+
+
+def assignment_lines(problem: CoalitionProblem, assign: np.ndarray) -> list[str]:
+    """The answer, one line per coalition: `task 10 (capture_time): robots 1, 4` (robot and
+    task ids as in the file), then the idle robots."""
+    team = TeamUtility(problem)
+    by_task: dict[int, list[int]] = {}
+    for i, j in enumerate(assign.tolist()):
+        by_task.setdefault(int(j), []).append(problem.robots[i].id)
+    lines = []
+    for j, t in enumerate(problem.tasks):
+        if j in by_task:
+            members = tuple(int(i) for i in np.flatnonzero(assign == j))
+            lines.append(f"task {t.id} ({t.kind}, f = {team.f(j, members):.4g}): robots "
+                         + ", ".join(str(r) for r in by_task[j]))
+    if IDLE in by_task:
+        lines.append("idle: robots " + ", ".join(str(r) for r in by_task[IDLE]))
+    return lines
 
 
 def summary(problem: CoalitionProblem) -> list[str]:

@@ -40,10 +40,13 @@ def follow(router: Any, run: str, teams: dict[str, int], steps: int,
     try:
         announced = False
         reported = 0
+        final: dict[str, int] | None = None  # who was live at the last step
         while world.poll() is None:
             time.sleep(0.2)
-            up = {team: len(ids) for team, ids in live.items()}
             msg = state["msg"]
+            up = final or {team: len(ids) for team, ids in live.items()}
+            if msg is not None and msg.step + 1 >= steps and final is None:
+                final = up  # the robots leave once the episode is over: not lost
             if not announced:
                 bar.show(f"agents live {sum(up.values())}/{agents}")
                 if sum(up.values()) >= agents or msg is not None:

@@ -36,9 +36,21 @@ def test_solve_ks_matches_exact_on_small_complete(example, capsys):
     assert ks["utility"] == pytest.approx(ex["utility"])
 
 
-def test_solve_human_summary(example, capsys):
-    assert main(["solve", str(example)]) == 0
-    assert "utility" in capsys.readouterr().out
+def test_solve_human_summary_gives_the_assignment(example, capsys):
+    assert main(["solve", str(example), "--algo", "exact", "--json"]) == 0
+    want = json.loads(capsys.readouterr().out)["assignment"]
+    assert main(["solve", str(example), "--algo", "exact"]) == 0
+    out = capsys.readouterr().out
+    assert "utility" in out
+    said: dict[str, int] = {}  # robot id -> task id, from the lines the human reads
+    for line in out.splitlines():
+        line = line.strip()
+        if line.startswith("task "):
+            task = int(line.split()[1])
+            said |= {r: task for r in line.split("robots ")[1].split(", ")}
+        elif line.startswith("idle: robots "):
+            said |= {r: -1 for r in line.removeprefix("idle: robots ").split(", ")}
+    assert said == want
 
 
 def test_check_prints_summary(example, capsys):
