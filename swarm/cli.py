@@ -10,37 +10,35 @@ from swarm.errors import SwarmError
 Command = Callable[[argparse.Namespace], int]
 
 
-def _parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
-    from swarm.commands import (
-        bench_cmd,
-        credentials,
-        fleet_cmd,
-        lab_cmd,
-        nac_cmd,
-        problem_cmds,
-        rl_cmd,
-        sim_cmd,
-        up_cmd,
-    )
+def _parser(argv: list[str]) -> tuple[argparse.ArgumentParser, dict[str, Command]]:
+    """The parser for `argv`: with a known command first, that command's module registers
+    its parsers (only it is imported); otherwise every command is listed by its help
+    (`swarm.commands.COMMANDS`), so `swarm --help` imports no command module."""
+    import importlib
+
+    from swarm.commands import COMMANDS
 
     parser = argparse.ArgumentParser(
         prog="swarm", description="Distributed K-serial stable coalitions for robot teams.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     handlers: dict[str, Command] = {}
-    for module in (problem_cmds, sim_cmd, bench_cmd, nac_cmd, rl_cmd, up_cmd, lab_cmd,
-                   credentials, fleet_cmd):
-        for name, handler in module.register(sub).items():
-            handlers[name] = handler
+    chosen = argv[0] if argv and argv[0] in COMMANDS else None
+    if chosen is not None:
+        module = importlib.import_module(f"swarm.commands.{COMMANDS[chosen][0]}")
+        handlers.update(module.register(sub))
+    else:
+        for name, (_, text) in COMMANDS.items():
+            sub.add_parser(name, help=text)
     return parser, handlers
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
     try:
-        parser, handlers = _parser()  # loads $SWARM_PLUGINS (swarm.coalition.registry)
+        parser, handlers = _parser(argv)  # may load $SWARM_PLUGINS (swarm.coalition.registry)
     except SwarmError as e:
         print(f"swarm: error: {e}", file=sys.stderr)
         return 2
-    argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
     args.argv = list(argv)
     if args.command is None:

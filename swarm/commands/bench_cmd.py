@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from swarm.bench.harness import NON_LEARNED
+from swarm.commands import add_parser
 from swarm.commands.common import MODEL_HELP, nonneg, positive
 from swarm.commands.sim_cmd import parse_seeds
 from swarm.errors import SwarmError
@@ -74,7 +75,7 @@ def _snapshots(text: str) -> list[tuple[int, int]]:
 
 
 def register(sub: Any) -> dict[str, Any]:
-    b = sub.add_parser("bench", help="the paper's experiments: static, dynamic, novel")
+    b = add_parser(sub, "bench")
     kinds = b.add_subparsers(dest="bench", metavar="KIND", required=True)
     for kind in ("static", "dynamic", "novel"):
         p = kinds.add_parser(kind, help=f"the {kind} experiment")

@@ -33,6 +33,7 @@ import secrets
 from pathlib import Path
 from typing import Any
 
+from swarm.commands import add_parser
 from swarm.errors import SwarmError
 
 # the teams', the world server's, the viewer's, and the routers' own (router to router)
@@ -43,8 +44,7 @@ ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "declare_queryab
 
 
 def register(sub: Any) -> dict[str, Any]:
-    p = sub.add_parser("credentials", help="per-team passwords and the router config that "
-                                           "checks them (access control), for a deployment")
+    p = add_parser(sub, "credentials")
     p.add_argument("--out", required=True, help="folder to write them to (created)")
     p.add_argument("--listen", default="tcp/0.0.0.0:7447",
                    help="the endpoint the router config listens on")

@@ -5,6 +5,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from swarm.commands import add_parser
 from swarm.errors import SwarmError
 
 TRAJECTORY = "trajectory.npz"
@@ -13,11 +14,9 @@ TRAJECTORY = "trajectory.npz"
 def register(sub: Any) -> dict[str, Any]:
     from swarm import fleet
 
-    f = sub.add_parser("fleet", help="a fake fleet: simulated robots speaking ROS 2 over "
-                                     "rmw_zenoh's keys (the rehearsal of --plant ros2)")
+    f = add_parser(sub, "fleet")
     fleet.add_arguments(f)
-    e = sub.add_parser("export", help="a run directory's trajectory as an MCAP file "
-                                      "(rosbag2 layout: Foxglove, ros2 bag, Rerun)")
+    e = add_parser(sub, "export")
     e.add_argument("run_dir", help="a `swarm up` run directory (it holds trajectory.npz)")
     e.add_argument("-o", "--output", required=True, help="the .mcap file to write")
     return {"fleet": fleet.run, "export": cmd_export}

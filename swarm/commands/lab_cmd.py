@@ -16,6 +16,7 @@ import sys
 import time
 from typing import Any
 
+from swarm.commands import add_parser
 from swarm.commands import lab as labnet
 from swarm.commands.common import POLICY_HELP, positive
 from swarm.commands.supervisor import Supervisor
@@ -37,8 +38,7 @@ ROUTER = ["-m", "swarm.transport.router"]  # imports only the transport
 
 
 def register(sub: Any) -> dict[str, Any]:
-    lab = sub.add_parser("lab", help="rehearse a deployment on one machine: one network "
-                                     "namespace per host (needs root)")
+    lab = add_parser(sub, "lab")
     steps = lab.add_subparsers(dest="lab", metavar="STEP", required=True)
     p = steps.add_parser("up", help="make the hosts, run an episode across them, remove them")
     p.add_argument("--hosts", type=positive, required=True, help="robot hosts (namespaces)")

@@ -9,6 +9,7 @@ import shlex
 from pathlib import Path
 from typing import Any
 
+from swarm.commands import add_parser
 from swarm.commands.common import positive
 from swarm.commands.sim_cmd import parse_seeds
 from swarm.errors import SwarmError
@@ -17,7 +18,7 @@ NAC_EXTRA = 'swarm nac train needs the nac extra: pip install -e ".[nac]"'
 
 
 def register(sub: Any) -> dict[str, Any]:
-    n = sub.add_parser("nac", help="NAC: training data, training, evaluation")
+    n = add_parser(sub, "nac")
     kinds = n.add_subparsers(dest="nac", metavar="STEP", required=True)
     d = kinds.add_parser("data", help="labelled snapshots of random-K episodes")
     d.add_argument("--scenario", default="default")

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from swarm.coalition.algorithms import algorithm_help, names, solve
+from swarm.commands import add_parser
 from swarm.commands.common import MODEL_HELP, POLICY_HELP, nonneg, positive
 from swarm.config import load_scenario, scenario_names
 from swarm.errors import SwarmError
@@ -18,7 +19,7 @@ from swarm.tasks import load_problem
 
 
 def register(sub: Any) -> dict[str, Any]:
-    p = sub.add_parser("solve", help="solve a coalition-problem file")
+    p = add_parser(sub, "solve")
     p.add_argument("file")
     p.add_argument("--algo", choices=names(), default="ks", metavar="ALGO",
                    help=f"the coalition algorithm (default ks). {algorithm_help()}")
@@ -32,9 +33,9 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--model", default=None, help=MODEL_HELP)
     p.add_argument("--policy", default=None, help=POLICY_HELP)
-    c = sub.add_parser("check", help="validate a coalition-problem file and summarise it")
+    c = add_parser(sub, "check")
     c.add_argument("file")
-    s = sub.add_parser("scenarios", help="list the shipped scenarios")
+    s = add_parser(sub, "scenarios")
     s.add_argument("--json", action="store_true")
     return {"solve": cmd_solve, "check": cmd_check, "scenarios": cmd_scenarios}
 

@@ -8,6 +8,7 @@ import shlex
 from pathlib import Path
 from typing import Any
 
+from swarm.commands import add_parser
 from swarm.commands.common import positive
 from swarm.errors import SwarmError
 
@@ -15,7 +16,7 @@ RL_EXTRAS = 'swarm rl train needs the nac and rl extras: pip install -e ".[nac,r
 
 
 def register(sub: Any) -> dict[str, Any]:
-    r = sub.add_parser("rl", help="the RL baseline: train its shared policy")
+    r = add_parser(sub, "rl")
     steps = r.add_subparsers(dest="rl", metavar="STEP", required=True)
     t = steps.add_parser("train", help="PPO on the PettingZoo environment, one shared policy")
     t.add_argument("-o", "--output", required=True, help="the policy file (.npz)")

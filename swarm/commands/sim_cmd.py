@@ -8,6 +8,7 @@ from collections.abc import Callable
 from typing import Any
 
 from swarm.coalition.algorithms import names
+from swarm.commands import add_parser
 from swarm.commands.common import (
     MODEL_HELP,
     POLICY_HELP,
@@ -55,7 +56,7 @@ def _scenario(args: argparse.Namespace) -> ScenarioCfg:
 
 def register(sub: Any) -> dict[str, Any]:
     sim_algos = tuple(a for a in names() if a != "exact")
-    p = sub.add_parser("sim", help="run whole episodes in-process")
+    p = add_parser(sub, "sim")
     p.add_argument("--scenario", default="default", help="a shipped scenario name or a path")
     p.add_argument("--algo", choices=sim_algos, default="greedy_ne", metavar="ALGO",
                    help=f"how the defenders coordinate (default greedy_ne): "
@@ -68,7 +69,7 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--model", default=None, help=MODEL_HELP)
     p.add_argument("--policy", default=None, help=POLICY_HELP)
-    s = sub.add_parser("snapshot", help="write the coalition problem of a simulation step")
+    s = add_parser(sub, "snapshot")
     s.add_argument("--scenario", default="default")
     s.add_argument("--seed", type=nonneg, default=0)
     s.add_argument("--step", type=nonneg, default=50)

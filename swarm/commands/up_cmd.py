@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from swarm.coalition.runner import MODEL_ENV
-from swarm.commands import capacity
+from swarm.commands import add_parser, capacity
 from swarm.commands.common import POLICY_HELP, positive, print_episode, use_policy
 from swarm.commands.fleet_cmd import TRAJECTORY
 from swarm.commands.progress import follow
@@ -45,8 +45,7 @@ UP_OPTIONS = ("scenario", "robots", "steps", "seed", "clock", "radio", "algo", "
 
 
 def register(sub: Any) -> dict[str, Any]:
-    p = sub.add_parser("up", help="run the swarm on this host: router, world server, one "
-                                  "process per robot, Rerun bridge")
+    p = add_parser(sub, "up")
     add_arguments(p, UP_OPTIONS, scenario=None, run=None,
                   notes={"robots": f"default {DEFAULT_ROBOTS}, or the scenario's own count "
                                    f"with --scenario",
@@ -73,14 +72,14 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--fleet", choices=("none", "fake"), default="none",
                    help="with --plant ros2: also start `swarm fleet --fake` (simulated "
                         "robots) instead of waiting for real ones")
-    r = sub.add_parser("router", help="run a Zenoh router (one per host)")
+    r = add_parser(sub, "router")
     r.add_argument("--listen", action="append", default=None,
                    help="endpoint, e.g. tcp/192.168.1.10:7447 (repeatable; default loopback)")
     r.add_argument("--connect", action="append", default=[],
                    help="another host's router (repeatable)")
     r.add_argument("--config", default=None,
                    help="a Zenoh router config file (access control, TLS): deploy/")
-    viz_cli.add_arguments(sub.add_parser("viz", help="the Rerun bridge: log a running swarm"))
+    viz_cli.add_arguments(add_parser(sub, "viz"))
     return {"up": cmd_up, "router": cmd_router, "viz": viz_cli.run}
 
 

@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import pytest
 
@@ -131,3 +133,31 @@ def test_swarm_up_refuses_a_bad_ros2_inventory_before_starting(tmp_path, capsys,
 def test_fleet_and_inventory_go_with_the_ros2_plant(capsys):
     assert main(["up", "--fleet", "fake", "--robots", "12"]) == 2
     assert "go with --plant ros2" in capsys.readouterr().err
+
+
+def test_every_command_is_listed_once_and_registered_by_its_module():
+    import argparse
+    import importlib
+
+    from swarm.commands import COMMANDS
+
+    registered: dict[str, str] = {}
+    for module in sorted({m for m, _ in COMMANDS.values()}):
+        sub = argparse.ArgumentParser().add_subparsers()
+        for name in importlib.import_module(f"swarm.commands.{module}").register(sub):
+            assert name not in registered, name
+            registered[name] = module
+    assert registered == {name: m for name, (m, _) in COMMANDS.items()}
+
+
+def test_swarm_help_lists_every_command_without_importing_one():
+    code = ("import sys\nfrom swarm.cli import main\ntry:\n    main(['--help'])\n"
+            "except SystemExit:\n    pass\n"
+            "print(sorted(m for m in sys.modules if m.startswith('swarm.commands.')), "
+            "'numpy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    from swarm.commands import COMMANDS
+
+    assert out.splitlines()[-1] == "[] False"
+    assert all(f"    {name}" in out for name in COMMANDS)
