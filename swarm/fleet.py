@@ -21,6 +21,7 @@ motion itself stays exact); `--latency S` delays every pose by S seconds.
 from __future__ import annotations
 
 import argparse
+import functools
 import heapq
 import logging
 import queue
@@ -69,7 +70,9 @@ class FakeFleet:
         self._pose_pub = [self.node.publisher(r.pose_topic, r.pose_type, r.domain)
                           for r in robots]
         for i, r in enumerate(robots):
-            self.node.subscribe(r.cmd_topic, ros2.TWIST, self._on(i, "cmd", ros2.decode_twist),
+            self.node.subscribe(r.cmd_topic, r.cmd_type,
+                                self._on(i, "cmd", functools.partial(ros2.decode_command,
+                                                                     msgtype=r.cmd_type)),
                                 r.domain)
             self.node.subscribe(r.reset_topic, ros2.POSE_COV_STAMPED,
                                 self._on(i, "reset", lambda b: ros2.decode_pose(

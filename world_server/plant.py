@@ -74,7 +74,7 @@ class Ros2Plant:
         self._stale: set[int] = set()
         self.t_ns = 0  # simulated time of the sub-step about to run
         self._arrivals = 0  # realtime: poses heard, the order that stands for stamps
-        self._cmd = [self.node.publisher(r.cmd_topic, ros2.TWIST, r.domain) for r in robots]
+        self._cmd = [self.node.publisher(r.cmd_topic, r.cmd_type, r.domain) for r in robots]
         self._reset = [self.node.publisher(r.reset_topic, ros2.POSE_COV_STAMPED, r.domain)
                        for r in robots]
         for r in robots:
@@ -135,7 +135,9 @@ class Ros2Plant:
         stamp = self.t_ns if self.lockstep else time.time_ns()
         for r in range(len(self.robots)):
             if r not in self._transit:
-                self._cmd[r].publish(ros2.encode_twist(cmd[r, 0], cmd[r, 1]), stamp)
+                rb = self.robots[r]
+                self._cmd[r].publish(ros2.encode_command(rb.cmd_type, cmd[r, 0], cmd[r, 1],
+                                                         stamp), stamp)
         self.t_ns += h_ns
         if self.lockstep:
             want = [r for r in range(len(self.robots))

@@ -34,6 +34,8 @@ import numpy as np
 from swarm.errors import SwarmError
 
 TWIST = "geometry_msgs/msg/Twist"
+TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"  # ros2_control's diff-drive on Jazzy
+CMD_TYPES = {"twist": TWIST, "twist_stamped": TWIST_STAMPED}  # the inventory's cmd_vel_type
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 ODOMETRY = "nav_msgs/msg/Odometry"
 POSE_COV_STAMPED = "geometry_msgs/msg/PoseWithCovarianceStamped"  # reset_pose
@@ -223,7 +225,30 @@ def encode_twist(v: float, omega: float) -> bytes:
 
 def decode_twist(data: bytes) -> tuple[float, float]:
     """(v, omega) of a CDR Twist; RosInputError when it is not one or is not finite."""
-    m = deserialize(data, TWIST)
+    return _planar(deserialize(data, TWIST))
+
+
+def encode_command(msgtype: str, v: float, omega: float, stamp_ns: int = 0,
+                   frame: str = "base_link") -> bytes:
+    """A velocity command as `msgtype` (TWIST, or TWIST_STAMPED with `stamp_ns` and
+    `frame` in its header)."""
+    if msgtype == TWIST:
+        return encode_twist(v, omega)
+    if msgtype == TWIST_STAMPED:
+        return serialize(msg_class(TWIST_STAMPED)(header=_header(stamp_ns, frame),
+                                                  twist=twist(v, omega)), TWIST_STAMPED)
+    raise SwarmError(f"not a velocity command type: {msgtype!r}")
+
+
+def decode_command(data: bytes, msgtype: str) -> tuple[float, float]:
+    """(v, omega) of a CDR Twist or TwistStamped; RosInputError when it is not one or is
+    not finite."""
+    if msgtype == TWIST_STAMPED:
+        return _planar(deserialize(data, TWIST_STAMPED).twist)
+    return decode_twist(data)
+
+
+def _planar(m: Any) -> tuple[float, float]:
     v, w = float(m.linear.x), float(m.angular.z)
     if not (math.isfinite(v) and math.isfinite(w)):
         raise RosInputError("non-finite Twist")
@@ -260,8 +285,8 @@ def decode_pose(data: bytes, msgtype: str) -> tuple[int, float, float, float]:
 @dataclass(frozen=True)
 class RosRobot:
     """One robot's ROS 2 side: its name (`<team>_<world id>`, the default namespace), the
-    domain, its pose topic and type, its cmd_vel topic, and its reset_pose topic (where
-    the world server puts a robot that re-enters: world_server.plant)."""
+    domain, its pose topic and type, its cmd_vel topic and type, and its reset_pose topic
+    (where the world server puts a robot that re-enters: world_server.plant)."""
 
     robot: int  # world id
     name: str
@@ -270,6 +295,7 @@ class RosRobot:
     pose_type: str  # POSE_STAMPED or ODOMETRY
     cmd_topic: str
     reset_topic: str
+    cmd_type: str = TWIST  # TWIST or TWIST_STAMPED
 
 
 def robot_name(team: str, robot: int) -> str:
@@ -284,16 +310,17 @@ def teams_of(n_swat: int, n_scout: int, n_target: int) -> dict[int, str]:
 
 def ros_robots(teams: dict[int, str], inventory: dict[str, Any] | None = None) -> list[RosRobot]:
     """Every robot's topics: world id -> team in `teams`, overridden by the inventory's
-    `[ros2]` table (`domain`, `pose_type` = "pose" | "odometry") and its
-    `[ros2.robots.<name>]` tables (`pose`, `pose_type`, `cmd_vel`, `reset_pose`,
-    `domain`)."""
+    `[ros2]` table (`domain`, `pose_type` = "pose" | "odometry", `cmd_vel_type` = "twist" |
+    "twist_stamped") and its `[ros2.robots.<name>]` tables (`pose`, `pose_type`,
+    `cmd_vel`, `cmd_vel_type`, `reset_pose`, `domain`)."""
     ros = dict((inventory or {}).get("ros2", {}))
     per = dict(ros.pop("robots", {}))
-    unknown = set(ros) - {"domain", "pose_type"}
+    unknown = set(ros) - {"domain", "pose_type", "cmd_vel_type"}
     if unknown:
         raise SwarmError(f"inventory [ros2]: unknown keys {sorted(unknown)}")
     domain = _domain(ros.get("domain", 0))
     kind = ros.get("pose_type", "pose")
+    cmd_kind = ros.get("cmd_vel_type", "twist")
     names = {robot_name(t, r): r for r, t in teams.items()}
     stray = set(per) - set(names)
     if stray:
@@ -303,18 +330,24 @@ def ros_robots(teams: dict[int, str], inventory: dict[str, Any] | None = None) -
     for r, team in sorted(teams.items()):
         name = robot_name(team, r)
         own = dict(per.get(name, {}))
-        bad = set(own) - {"pose", "pose_type", "cmd_vel", "reset_pose", "domain"}
+        bad = set(own) - {"pose", "pose_type", "cmd_vel", "cmd_vel_type", "reset_pose",
+                          "domain"}
         if bad:
             raise SwarmError(f"inventory [ros2.robots.{name}]: unknown keys {sorted(bad)}")
         k = own.get("pose_type", kind)
         if k not in POSE_TYPES:
             raise SwarmError(f"inventory: pose_type must be one of {sorted(POSE_TYPES)}, "
                              f"got {k!r} ({name})")
+        c = own.get("cmd_vel_type", cmd_kind)
+        if c not in CMD_TYPES:
+            raise SwarmError(f"inventory: cmd_vel_type must be one of {sorted(CMD_TYPES)}, "
+                             f"got {c!r} ({name})")
         default_pose = f"/{name}/" + ("odom" if k == "odometry" else "pose")
         dom = _domain(own["domain"]) if "domain" in own else domain
         out.append(RosRobot(r, name, dom, check_topic(own.get("pose", default_pose)),
                             POSE_TYPES[k], check_topic(own.get("cmd_vel", f"/{name}/cmd_vel")),
-                            check_topic(own.get("reset_pose", f"/{name}/reset_pose"))))
+                            check_topic(own.get("reset_pose", f"/{name}/reset_pose")),
+                            CMD_TYPES[c]))
     return out
 
 

@@ -152,3 +152,25 @@ def test_bad_ros_input_is_dropped_and_counted_and_the_episode_goes_on(up, tmp_pa
     for key in ("captures", "taken", "score"):
         assert got["episode"][key] == want["episode"][key], key
     assert not group_alive(fleet.pid)
+
+
+@pytest.mark.timeout(300)
+def test_twist_stamped_commands_drive_the_fleet_as_twists_do(up, tmp_path):
+    """`cmd_vel_type = "twist_stamped"` (ros2_control's diff-drive controller on Jazzy): the
+    world server publishes TwistStamped on cmd_vel, the fleet takes them, the episode is
+    the simulated plant's."""
+    steps = 30
+    common = ("--steps", str(steps), "--seed", str(SEED))
+    sim = Up(tmp_path / "sim", *common)
+    up.append(sim)
+    want = sim.finish()
+    inv = tmp_path / "inventory.toml"
+    inv.write_text('[ros2]\ncmd_vel_type = "twist_stamped"\n')
+    ros = Up(tmp_path / "ros", *common, "--plant", "ros2", "--fleet", "fake", "--inventory",
+             str(inv))
+    up.append(ros)
+    got = ros.finish()
+    for key in ("captures", "taken", "score", "messages"):
+        assert got["episode"][key] == want["episode"][key], key
+    assert got["plant_drops"] == {} and got["plant_late"] == {}
+    assert f"{ROBOTS * steps * 10} commands taken" in (ros.dir / "fleet.log").read_text()

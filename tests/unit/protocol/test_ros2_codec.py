@@ -34,6 +34,26 @@ def test_twist_bytes_are_the_cdr_encapsulation_and_six_doubles():
         "RIHS01_9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a")
 
 
+def test_twist_stamped_bytes_key_and_hash_are_ros_2s():
+    """ros2_control's diff-drive controller on Jazzy takes a TwistStamped on cmd_vel."""
+    data = ros2.encode_command(ros2.TWIST_STAMPED, 1.0, 0.5, 1_700_000_000_123_456_789)
+    # header: stamp (int32 sec, uint32 nanosec), frame_id (uint32 length with its NUL),
+    # padding to the doubles' 8-byte alignment, then the twist's six doubles
+    assert data == (bytes([0, 1, 0, 0]) + struct.pack("<iI", 1_700_000_000, 123_456_789)
+                    + struct.pack("<I", 10) + b"base_link\0" + bytes(2)
+                    + struct.pack("<6d", 1.0, 0, 0, 0, 0, 0.5))
+    assert ros2.decode_command(data, ros2.TWIST_STAMPED) == (1.0, 0.5)
+    assert ros2.decode_command(ros2.encode_command(ros2.TWIST, 2.0, -1.0), ros2.TWIST) == (
+        2.0, -1.0)
+    # the hash `ros2 topic info -v` shows for geometry_msgs/msg/TwistStamped on Jazzy
+    assert ros2.topic_key(0, "/cmd_vel", ros2.TWIST_STAMPED) == (
+        "0/cmd_vel/geometry_msgs::msg::dds_::TwistStamped_/"
+        "RIHS01_5f0fcd4f81d5d06ad9b4c4c63e3ea51b82d6ae4d0558f1d475229b1121db6f64")
+    with pytest.raises(ros2.RosInputError, match="non-finite"):
+        ros2.decode_command(ros2.encode_command(ros2.TWIST_STAMPED, math.nan, 0.0),
+                            ros2.TWIST_STAMPED)
+
+
 @pytest.mark.parametrize("msgtype", [ros2.POSE_STAMPED, ros2.ODOMETRY, ros2.POSE_COV_STAMPED])
 def test_planar_poses_round_trip(msgtype):
     for yaw in (0.0, 0.3, -3.0, math.pi / 2, -math.pi):
@@ -129,6 +149,12 @@ def test_robot_topics_default_and_from_the_inventory():
     assert (got["swat_1"].pose_topic, got["swat_1"].pose_type, got["swat_1"].cmd_topic) == (
         "/ugv1/amcl_pose", ros2.POSE_STAMPED, "/ugv1/cmd_vel")
     assert got["swat_1"].domain == 3 and got["scout_2"].domain == 7
+    assert all(r.cmd_type == ros2.TWIST for r in got.values())  # the default
+    inv = {"ros2": {"cmd_vel_type": "twist_stamped",
+                    "robots": {"scout_2": {"cmd_vel_type": "twist"}}}}
+    got = {r.name: r for r in ros2.ros_robots(teams, inv)}
+    assert got["swat_0"].cmd_type == got["target_3"].cmd_type == ros2.TWIST_STAMPED
+    assert got["scout_2"].cmd_type == ros2.TWIST
 
 
 @pytest.mark.parametrize("inv, why", [
@@ -138,6 +164,7 @@ def test_robot_topics_default_and_from_the_inventory():
     ({"ros2": {"domain": 400}}, "domain"),
     ({"ros2": {"robots": {"swat_0": {"cmd_vel": "cmd vel"}}}}, "bad ROS 2 topic"),
     ({"ros2": {"colour": "red"}}, "unknown keys"),
+    ({"ros2": {"cmd_vel_type": "twist_with_covariance"}}, "cmd_vel_type"),
 ])
 def test_a_bad_inventory_is_one_clear_error(inv, why):
     with pytest.raises(SwarmError, match=why):
