@@ -19,6 +19,7 @@ from agent.realtime import RealtimeAgent
 from agent.stats import write_stats
 from swarm.errors import SwarmError
 from swarm.launch import settle_gc
+from swarm.protocol import keys
 from swarm.protocol.codec import DropCounter
 from swarm.transport.zenoh import client_session
 
@@ -29,6 +30,10 @@ def open_agent(robot: int, connect: list[str], run: str, timeout: float = 60.0) 
     """Robot `robot`'s agent in run `run`, a client of `connect`: it asks the world server
     for the run (`WorldInfo`) and is the agent of the run's clock. SwarmError, in one
     line, if it cannot join (the session is closed then)."""
+    try:  # a bad name is its own one-line error, before any connection
+        keys.check_name(run, "run id")
+    except ValueError as e:
+        raise SwarmError(str(e)) from None
     session = client_session(connect)
     drops = DropCounter()
     try:
