@@ -15,11 +15,20 @@ from typing import Any
 
 from swarm.argtypes import nonneg, nonneg_float, positive
 from swarm.coalition.algorithms import names
+from swarm.protocol import keys
 from swarm.protocol.messages import CLOCKS, PLANTS, RADIOS
 
 TARGET_MODES = ("world", "agents")  # who decides the TARGETs: the world, or their processes
 PACE_HELP = ("lockstep: at most this many steps per wall second (0: as fast as the agents "
              "answer); the episode is the same, only slower")
+
+
+def run_id(text: str) -> str:
+    """An argparse type: a run id usable in key expressions, else a one-line error."""
+    try:
+        return keys.check_name(text, "run id")
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def _flag(help: str, **argparse_kw: Any) -> Any:
@@ -79,7 +88,7 @@ def flags() -> dict[str, dict[str, Any]]:
     algos = names(agents=True)
     return {
         "connect": _flag("the Zenoh router"),
-        "run": _flag("run id: the keys are swarm/<run>/..."),
+        "run": _flag("run id: the keys are swarm/<run>/...", type=run_id),
         "scenario": _flag("a shipped scenario name or a path"),
         "robots": _flag("robots in all, the scenario's team mix scaled", type=positive),
         "seed": _flag("the episode's seed", type=nonneg),

@@ -43,7 +43,10 @@ def test_swarm_up_gives_the_server_its_own_options_and_the_runs(tmp_path):
                                 trajectory=str(Path(tmp_path) / "trajectory.npz"))
 
 
-def test_a_bad_value_is_a_one_line_error(capsys):
+@pytest.mark.parametrize("argv, why", [(["--deadline", "-1"], "must be a finite number >= 0.0"),
+                                       (["--run", "bad run"], "run id 'bad run' contains ' '")])
+def test_a_bad_value_is_a_one_line_error(capsys, argv, why):
     with pytest.raises(SystemExit):
-        parser().parse_args(["--deadline", "-1"])
-    assert "must be a finite number >= 0.0" in capsys.readouterr().err
+        parser().parse_args(argv)
+    err = capsys.readouterr().err
+    assert why in err and "Traceback" not in err
