@@ -38,6 +38,8 @@ from swarm.viz.scene import Scene, headings, outlines, region_lines, scene, task
 
 log = logging.getLogger("viz")
 TEAM_COLOURS = {"swat": (40, 110, 240), "scout": (40, 200, 120), "target": (230, 50, 50)}
+RESOURCE_COLOUR, GMM_COLOUR = (250, 200, 40), (250, 160, 0)
+LEGEND_GAP = 6.0  # metres between the territory's south edge and the legend row
 
 
 SERVER_MEMORY = "512MB"  # the web server's buffer for late viewers (oldest dropped first)
@@ -52,8 +54,9 @@ def blueprint(size: float) -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial2DView(origin="world", name="territory",
-                              visual_bounds=rrb.VisualBounds2D(x_range=[-2.0, size + 2.0],
-                                                               y_range=[-2.0, size + 2.0])),
+                              visual_bounds=rrb.VisualBounds2D(
+                                  x_range=[-2.0, size + 2.0],
+                                  y_range=[-2.0, size + LEGEND_GAP + 4.0])),
             rrb.TimeSeriesView(origin="score", name="captures, taken, score, utility"),
             column_shares=[3, 1]),
         rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
@@ -109,6 +112,39 @@ def log_static(size: float, regions: int) -> None:
                                             colors=(70, 70, 70), radii=0.08), static=True)
     for name in SCALARS:
         rr.log(f"score/{name}", rr.SeriesLines(names=name, widths=2.0), static=True)
+    log_legend(size)
+
+
+def legend() -> list[tuple[str, tuple[int, ...], str]]:
+    """What the map's colours mean: (label, colour, "point" | "line"), in the legend row's
+    order."""
+    return [("SWAT (UGV)", TEAM_COLOURS["swat"], "point"),
+            ("SCOUT (UAV)", TEAM_COLOURS["scout"], "point"),
+            ("TARGET (intruder)", TEAM_COLOURS["target"], "point"),
+            ("resource", RESOURCE_COLOUR, "point"),
+            ("cluster estimate (2 sigma)", GMM_COLOUR, "line"),
+            ("robot -> task link, one colour per task", task_colour(3), "line"),
+            ("idle", task_colour(-1), "line")]
+
+
+def log_legend(size: float) -> None:
+    """The legend, as a row of labelled marks below the territory (static)."""
+    entries = legend()
+    y = size + LEGEND_GAP  # screen y grows southwards
+    step = (size + 4.0) / len(entries)
+    points = [(label, c, -2.0 + step * (k + 0.1)) for k, (label, c, kind) in enumerate(entries)
+              if kind == "point"]
+    lines = [(label, c, -2.0 + step * (k + 0.1)) for k, (label, c, kind) in enumerate(entries)
+             if kind == "line"]
+    rr.log("world/legend/marks", rr.Points2D([(x, y) for _, _, x in points], radii=1.0,
+                                             colors=[c for _, c, _ in points],
+                                             labels=[lab for lab, _, _ in points],
+                                             show_labels=True), static=True)
+    rr.log("world/legend/lines", rr.LineStrips2D([[(x - 1.5, y), (x + 1.5, y)]
+                                                  for _, _, x in lines], radii=0.25,
+                                                 colors=[c for _, c, _ in lines],
+                                                 labels=[lab for lab, _, _ in lines],
+                                                 show_labels=True), static=True)
 
 
 def log_scene(sc: Scene, sensing: dict[str, float], size: float) -> None:
@@ -128,9 +164,9 @@ def log_scene(sc: Scene, sensing: dict[str, float], size: float) -> None:
         [north_up(link, size) for link in sc.links],
         colors=[task_colour(t) for t in sc.link_tasks], radii=0.12))
     rr.log("world/resources", rr.Points2D(north_up(sc.resources, size), radii=0.5,
-                                          colors=(250, 200, 40)))
+                                          colors=RESOURCE_COLOUR))
     rr.log("world/gmm", rr.LineStrips2D([north_up(ring, size) for ring in sc.rings],
-                                        colors=(250, 160, 0), radii=0.12))
+                                        colors=GMM_COLOUR, radii=0.12))
     for name, value in sc.scalars.items():
         rr.log(f"score/{name}" if name in SCALARS else f"counts/{name}", rr.Scalars(value))
 

@@ -79,3 +79,17 @@ def test_the_map_is_drawn_north_up():
 
     assert north_up(np.array([[10.0, 90.0], [5.0, 0.0]]), 100.0).tolist() == [[10.0, 10.0],
                                                                               [5.0, 100.0]]
+
+
+def test_the_legend_says_what_every_colour_of_the_map_means():
+    import rerun as rr
+
+    from swarm.viz.bridge import GMM_COLOUR, RESOURCE_COLOUR, TEAM_COLOURS, legend, log_static
+
+    said = {colour: label for label, colour, _ in legend()}
+    for colour in (*TEAM_COLOURS.values(), RESOURCE_COLOUR, GMM_COLOUR, task_colour(-1)):
+        assert colour in said
+    assert {"SWAT (UGV)", "SCOUT (UAV)", "TARGET (intruder)", "idle"} <= set(said.values())
+    rr.init("legend-test")
+    rr.memory_recording()  # logged nowhere but memory: the calls themselves are checked
+    log_static(100.0, 3)
