@@ -39,7 +39,8 @@ from swarm.viz.scene import Scene, headings, outlines, region_lines, scene, task
 log = logging.getLogger("viz")
 TEAM_COLOURS = {"swat": (40, 110, 240), "scout": (40, 200, 120), "target": (230, 50, 50)}
 RESOURCE_COLOUR, GMM_COLOUR = (250, 200, 40), (250, 160, 0)
-LEGEND_GAP = 6.0  # metres between the territory's south edge and the legend row
+# the legend: a column this far right of the territory, this wide, a row every LEGEND_ROW
+LEGEND_GAP, LEGEND_WIDTH, LEGEND_ROW = 4.0, 30.0, 9.0
 
 
 SERVER_MEMORY = "512MB"  # the web server's buffer for late viewers (oldest dropped first)
@@ -55,8 +56,8 @@ def blueprint(size: float) -> rrb.Blueprint:
         rrb.Horizontal(
             rrb.Spatial2DView(origin="world", name="territory",
                               visual_bounds=rrb.VisualBounds2D(
-                                  x_range=[-2.0, size + 2.0],
-                                  y_range=[-2.0, size + LEGEND_GAP + 4.0])),
+                                  x_range=[-2.0, size + LEGEND_GAP + LEGEND_WIDTH],
+                                  y_range=[-2.0, size + 2.0])),
             rrb.TimeSeriesView(origin="score", name="captures, taken, score, utility"),
             column_shares=[3, 1]),
         rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
@@ -116,34 +117,31 @@ def log_static(size: float, regions: int) -> None:
 
 
 def legend() -> list[tuple[str, tuple[int, ...], str]]:
-    """What the map's colours mean: (label, colour, "point" | "line"), in the legend row's
-    order."""
+    """What the map's colours mean: (label, colour, "point" | "line"), top to bottom."""
     return [("SWAT (UGV)", TEAM_COLOURS["swat"], "point"),
             ("SCOUT (UAV)", TEAM_COLOURS["scout"], "point"),
             ("TARGET (intruder)", TEAM_COLOURS["target"], "point"),
             ("resource", RESOURCE_COLOUR, "point"),
-            ("cluster estimate (2 sigma)", GMM_COLOUR, "line"),
-            ("robot -> task link, one colour per task", task_colour(3), "line"),
+            ("cluster estimate", GMM_COLOUR, "line"),
+            ("task link (a colour a task)", task_colour(3), "line"),
             ("idle", task_colour(-1), "line")]
 
 
 def log_legend(size: float) -> None:
-    """The legend, as a row of labelled marks below the territory (static)."""
+    """The legend, as a column of labelled marks right of the territory (static)."""
     entries = legend()
-    y = size + LEGEND_GAP  # screen y grows southwards
-    step = (size + 4.0) / len(entries)
-    points = [(label, c, -2.0 + step * (k + 0.1)) for k, (label, c, kind) in enumerate(entries)
-              if kind == "point"]
-    lines = [(label, c, -2.0 + step * (k + 0.1)) for k, (label, c, kind) in enumerate(entries)
-             if kind == "line"]
-    rr.log("world/legend/marks", rr.Points2D([(x, y) for _, _, x in points], radii=1.0,
-                                             colors=[c for _, c, _ in points],
-                                             labels=[lab for lab, _, _ in points],
+    x = size + LEGEND_GAP + LEGEND_WIDTH / 2
+    rows = [(label, c, kind, LEGEND_ROW * (k + 1)) for k, (label, c, kind) in enumerate(entries)]
+    points = [r for r in rows if r[2] == "point"]
+    lines = [r for r in rows if r[2] == "line"]
+    rr.log("world/legend/marks", rr.Points2D([(x, y) for *_, y in points], radii=1.2,
+                                             colors=[c for _, c, _, _ in points],
+                                             labels=[lab for lab, *_ in points],
                                              show_labels=True), static=True)
-    rr.log("world/legend/lines", rr.LineStrips2D([[(x - 1.5, y), (x + 1.5, y)]
-                                                  for _, _, x in lines], radii=0.25,
-                                                 colors=[c for _, c, _ in lines],
-                                                 labels=[lab for lab, _, _ in lines],
+    rr.log("world/legend/lines", rr.LineStrips2D([[(x - 2.5, y), (x + 2.5, y)]
+                                                  for *_, y in lines], radii=0.35,
+                                                 colors=[c for _, c, _, _ in lines],
+                                                 labels=[lab for lab, *_ in lines],
                                                  show_labels=True), static=True)
 
 
