@@ -40,7 +40,7 @@ from swarm.coalition.result import SolveResult
 from swarm.coalition.runner import nac_start, run_ks_coal
 from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import Coordination, Episode, InProcess
-from swarm.model.problem import CoalitionProblem
+from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.schedule import trigger_seed
 
@@ -76,8 +76,9 @@ def triggers_of(cfg: ScenarioCfg, seed: int, steps: int | None) -> list[tuple[in
 
 
 def run_method(method: str, problem: CoalitionProblem, cfg: ScenarioCfg, seed: int,
-               rounds: int, model: str | None = None) -> SolveResult:
-    """One method on one trigger's problem, as the table runs it."""
+               rounds: int, model: str | None = None) -> tuple[SolveResult, np.ndarray]:
+    """One method on one trigger's problem, as the table runs it; and the assignment it
+    started from (what the team executes before its first round)."""
     team = TeamUtility(problem)
     budget = cfg.coordination.chains_per_round
     if method in ("ks1_nu0", "ks2_nu0", "oracle_k"):
@@ -89,14 +90,21 @@ def run_method(method: str, problem: CoalitionProblem, cfg: ScenarioCfg, seed: i
             ks = np.full(problem.n_robots, int(method[2]), dtype=np.int64)
         res = run_ks_coal(problem, ks, rounds, nu0, team=team, algo=method, budget=budget)
         res.wall_s += think
-        return res
-    return solve(problem, method, rounds=rounds, seed=seed, team=team, budget=budget,
-                 model=model)
+        return res, nu0
+    res = solve(problem, method, rounds=rounds, seed=seed, team=team, budget=budget,
+                model=model)
+    start = problem.initial
+    if "initial" in res.extra:  # the NAC family says where it started (robot id -> task id)
+        task = {t.id: j for j, t in enumerate(problem.tasks)}
+        start = np.array([task.get(res.extra["initial"][str(r.id)], IDLE)
+                          for r in problem.robots], dtype=np.int64)
+    return res, start
 
 
 def curves(res: SolveResult, start: float, rounds: int) -> dict[str, list[float]]:
-    """Per round 0..rounds: best held, executed utility and messages, held after the run
-    stopped (a method without rounds, HGAN, holds its utility from round 0)."""
+    """Per round 0..rounds: best held, executed utility and messages, from `start` (the
+    utility of the method's own start) and held after the run stopped (a method without
+    rounds, HGAN, holds its utility from round 0)."""
     h = res.history
     if not h:
         return {"best": [res.utility] * (rounds + 1), "executed": [res.utility] * (rounds + 1),
@@ -117,12 +125,13 @@ def _job(args: tuple[ScenarioCfg, int, int | None, Sequence[str], int, int, str 
     cfg, seed, steps, methods, rounds, limit, model = args
     out = []
     for step, problem in triggers_of(cfg, seed, steps)[:limit]:
-        start = TeamUtility(problem).rho(problem.initial)
+        team = TeamUtility(problem)
+        start = team.rho(problem.initial)
         runs: dict[str, Any] = {}
         for m in methods:
             t0 = time.perf_counter()
-            res = run_method(m, problem, cfg, trigger_seed(seed, step), rounds, model)
-            runs[m] = curves(res, start, rounds) | {
+            res, first = run_method(m, problem, cfg, trigger_seed(seed, step), rounds, model)
+            runs[m] = curves(res, team.rho(first), rounds) | {
                 "rounds": res.rounds, "converged": res.converged,
                 "wall_s": time.perf_counter() - t0}
         out.append({"seed": seed, "step": step, "robots": problem.n_robots,

@@ -31,9 +31,13 @@ def test_every_trigger_is_solved_by_every_method_from_its_real_start(run):
             assert len(r["best"]) == len(r["executed"]) == len(r["messages"]) == 7
             assert np.all(np.diff(r["best"]) >= 0), m  # the anytime figure never falls
             assert np.all(np.diff(r["messages"]) >= 0), m
-            assert r["best"][0] >= t["start"] - 1e-12
-        # KS1 from the previous solution starts where the episode left the team
+            assert r["best"][0] == r["executed"][0]  # round 0: the method's own start
+        # KS1 from the previous solution starts where the episode left the team; the
+        # methods from nu0 all start at nu0's utility, and NAC at the better of the two
         assert t["runs"]["ks1"]["executed"][0] == t["start"]
+        nu0 = t["runs"]["ks1_nu0"]["executed"][0]
+        assert t["runs"]["hgan"]["executed"][0] == nu0
+        assert t["runs"]["nac"]["executed"][0] == max(nu0, t["start"])
     written = json.loads((out / "accel.json").read_text())
     assert written["summary"] == data["summary"]
     assert (out / "accel.png").stat().st_size > 0 and (out / "accel.md").read_text()
