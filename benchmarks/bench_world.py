@@ -22,7 +22,6 @@ import argparse
 import copy
 import json
 import os
-import platform
 import sys
 import time
 from collections.abc import Callable
@@ -47,16 +46,11 @@ WARMUP = 3  # untimed calls before each measured series
 
 
 def machine_info() -> dict[str, Any]:
-    """Where the figures come from: platform, CPUs, interpreter, numeric libraries."""
-    import scipy
-    import sklearn
+    """Where the figures come from (`swarm.bench.harness.machine`: platform, CPUs, the
+    libraries, the commit, the reference episode), with the CPUs usable and the load."""
+    from swarm.bench.harness import machine
 
-    info: dict[str, Any] = {
-        "platform": platform.platform(), "machine": platform.machine(),
-        "processor": platform.processor(), "cpu_count": os.cpu_count(),
-        "python": platform.python_version(), "numpy": np.__version__,
-        "scipy": scipy.__version__, "sklearn": sklearn.__version__,
-    }
+    info = machine()
     if hasattr(os, "sched_getaffinity"):
         info["cpus_usable"] = len(os.sched_getaffinity(0))
     if hasattr(os, "getloadavg"):
@@ -266,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     st = state["_state"]
     print(f"{cfg.name}: {cfg.swat.count} SWAT, {cfg.scout.count} SCOUT, {cfg.target.count} "
           f"TARGET; seed {args.seed}, coordination by {args.algo}")
-    print(f"machine: {machine['platform']}, {machine['cpu_count']} CPUs, python "
+    print(f"machine: {machine.get('cpu', machine['platform'])}, {machine['cpus']} CPUs, python "
           f"{machine['python']}, numpy {machine['numpy']}, load {machine.get('loadavg')}")
     print_table(f"(a) step {st['step']} repeated from its state ({repeats} repeats; "
                 f"{st['robots']} defenders, {st['moving']} moving, {st['tasks']} tasks; "
