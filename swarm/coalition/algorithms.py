@@ -122,7 +122,8 @@ register(Algorithm(name="exact", help="the optimum by exhaustive search (small p
                    "in-process only)", solve=_exact_solve, family="floor"))
 register(Algorithm(name="idle", help="every robot idle, nothing said (the floor)",
                    solve=_idle_solve, family="floor"))
-_NAC_HELP = {"nac": "NAC: the network's k_i and initial assignment, then KS-COAL",
+_NAC_HELP = {"nac": "NAC: the network's k_i, KS-COAL from the better of its initial "
+                    "assignment and the previous solution",
              "nack": "NACK: the network's k_i, KS-COAL from the previous solution",
              "nacinit": "NACInit: the network's initial assignment, random k_i, then KS-COAL",
              "hgan": "HGAN: the network's initial assignment as it is, no exchange"}
@@ -156,7 +157,8 @@ def algorithm_help() -> str:
     return "; ".join(f"{n}: {a.help}" for n, a in entries().items())
 
 
-# The built-in names (a plugin's are in `names()`)
+# The names registered when this module is first imported: the built-ins, and those of any
+# plugin $SWARM_PLUGINS named then (`names()` is the live list)
 KS_FAMILY = tuple(n for n, a in entries().items() if a.family == "ks")
 NAC_FAMILY = tuple(n for n, a in entries().items() if a.family == "nac")
 LEARNED = NAC_FAMILY + ("rl",)  # the paper's learned methods (section V.B)
