@@ -84,7 +84,7 @@ def run_method(method: str, problem: CoalitionProblem, cfg: ScenarioCfg, seed: i
     if method in ("ks1_nu0", "ks2_nu0", "oracle_k"):
         _, _, _, nu0, think = nac_start(problem, "nac", None, seed, team, model)
         if method == "oracle_k":
-            ks, _ = k_label(problem, TeamUtility(problem), seed=seed,
+            ks, _ = k_label(problem, team, seed=seed,
                             rounds=cfg.coordination.rounds, budget=budget)
         else:
             ks = np.full(problem.n_robots, int(method[2]), dtype=np.int64)
@@ -173,6 +173,13 @@ def _bootstrap(diff: np.ndarray, stat: Any = np.mean, reps: int = BOOTSTRAP,
     return [float(stat(diff)), float(lo), float(hi)]
 
 
+def best_known(per: list[dict[str, Any]]) -> np.ndarray:
+    """Per trigger, the highest utility any method reached (held or executed), > 0."""
+    known = np.array([max(max(r["best"][-1], max(r["executed"])) for r in t["runs"].values())
+                      for t in per])
+    return np.maximum(known, 1e-12)
+
+
 def summarise(data: dict[str, Any]) -> dict[str, Any]:
     """Per method: mean best and executed utility over best known at each budget in AT;
     share of triggers reached; median rounds and messages to reach; NAC's paired
@@ -183,9 +190,7 @@ def summarise(data: dict[str, Any]) -> dict[str, Any]:
         return {}
     rounds = data["rounds"]
     methods = list(per[0]["runs"])
-    known = np.array([max(max(r["best"][-1], max(r["executed"])) for r in t["runs"].values())
-                      for t in per])
-    known = np.maximum(known, 1e-12)
+    known = best_known(per)
     reach: dict[str, np.ndarray] = {}
     msgs: dict[str, np.ndarray] = {}
     ex: dict[str, np.ndarray] = {}
@@ -264,9 +269,7 @@ def _plot(data: dict[str, Any]) -> Any:
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.2))
     if not per:
         return fig
-    known = np.array([max(max(r["best"][-1], max(r["executed"])) for r in t["runs"].values())
-                      for t in per])
-    known = np.maximum(known, 1e-12)
+    known = best_known(per)
     colors = plt.get_cmap("tab20").colors
     for j, m in enumerate(per[0]["runs"]):
         e = np.mean([np.asarray(t["runs"][m]["executed"]) / k for t, k in zip(per, known)],

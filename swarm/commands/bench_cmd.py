@@ -6,6 +6,7 @@ import argparse
 import json
 import os
 import shlex
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -22,36 +23,33 @@ SCHEDULER_HELP = (
     "tcp://HOST:8786 --nworkers 2 --nthreads 1. See docs/sweeps.md")
 
 
-def _methods(text: str) -> list[str]:
-    from swarm.bench.accel import METHODS
-
+def _listed(text: str, known: Sequence[str], what: str, show: bool = True) -> list[str]:
+    """An argparse type's body: the comma-separated names of `text`, each one of `known`,
+    else a one-line error naming the unknown ones (and, with `show`, the known ones)."""
     got = [m.strip() for m in text.split(",") if m.strip()]
-    bad = [m for m in got if m not in METHODS]
+    bad = [m for m in got if m not in known]
     if bad or not got:
-        raise argparse.ArgumentTypeError(f"unknown method {', '.join(bad) or text!r}; "
-                                         f"known: {', '.join(METHODS)}")
+        raise argparse.ArgumentTypeError(f"unknown {what} {', '.join(bad) or text!r}"
+                                         + (f" (known: {', '.join(known)})" if show else ""))
     return got
 
 
-def _algos(text: str) -> list[str]:
-    from swarm.coalition.algorithms import names as known
+def _methods(text: str) -> list[str]:
+    from swarm.bench.accel import METHODS
 
-    names = [a.strip() for a in text.split(",") if a.strip()]
-    bad = [a for a in names if a not in known() or a == "exact"]
-    if bad or not names:
-        raise argparse.ArgumentTypeError(f"unknown algorithm(s) {', '.join(bad) or text!r}")
-    return names
+    return _listed(text, METHODS, "method(s)")
+
+
+def _algos(text: str) -> list[str]:
+    from swarm.coalition.algorithms import names
+
+    return _listed(text, [a for a in names() if a != "exact"], "algorithm(s)", show=False)
 
 
 def _cases(text: str) -> list[str]:
     from swarm.bench.dynamic import NOVEL_CASES
 
-    names = [c.strip() for c in text.split(",") if c.strip()]
-    bad = [c for c in names if c not in NOVEL_CASES]
-    if bad or not names:
-        raise argparse.ArgumentTypeError(f"unknown case(s) {', '.join(bad) or text!r} "
-                                         f"(known: {', '.join(NOVEL_CASES)})")
-    return names
+    return _listed(text, NOVEL_CASES, "case(s)")
 
 
 def _ints(text: str) -> list[int]:
