@@ -51,13 +51,20 @@ class EpisodeResult:
     converged: int = 0  # triggers whose coordination converged within the round budget
     coord_wall_s: float = 0.0
     wall_s: float = 0.0
-    score_trace: list[int] = field(default_factory=list)
+    score_trace: list[int] = field(default_factory=list)  # the score after each step
+    # rho of the executed assignment at each step, and the captures so far after it
+    utility_trace: list[float] = field(default_factory=list)
+    capture_trace: list[int] = field(default_factory=list)
 
     def as_dict(self, trace: bool = False) -> dict[str, object]:
         d = asdict(self)
         if not trace:
-            d.pop("score_trace")
+            for name in TRACES:
+                d.pop(name)
         return d
+
+
+TRACES = ("score_trace", "utility_trace", "capture_trace")
 
 
 @dataclass(frozen=True)
@@ -225,11 +232,15 @@ class Episode:
         self.view, self.problem, self.assignment = view, problem, assign
         if self.on_assign is not None:
             self.on_assign(step, self.tasks_by_id)
-        res.utility += team.rho(assign)
+        rho = team.rho(assign)
+        res.utility += rho
         events = self.world.step(cmd)
         t7 = time.perf_counter()
         self.captured = events.captures > 0
-        res.score_trace.append(self.world.score().score)
+        sc = self.world.score()
+        res.score_trace.append(sc.score)
+        res.utility_trace.append(rho)
+        res.capture_trace.append(sc.captures)
         self.step_count += 1
         c.end(step, self)
         if self.phases is not None:

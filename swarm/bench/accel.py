@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm.bench.harness import machine, markdown_table, pyplot, write_outputs
+from swarm.bench.harness import bootstrap, machine, markdown_table, pyplot, write_outputs
 from swarm.coalition.algorithms import solve
 from swarm.coalition.klabel import k_label
 from swarm.coalition.result import SolveResult
@@ -52,7 +52,6 @@ TARGET = 0.995  # reached: within 0.5% of the best known
 METHODS = ("ks1", "ks2", "ks3", "ks4", "ks1_nu0", "ks2_nu0", "nac", "nack", "nacinit", "hgan",
            "greedy_ne", "fast_max_sum", "oracle_k")
 REFERENCE = "nac"  # the paired differences are this method minus each
-BOOTSTRAP = 2000
 
 
 class Recording(InProcess):
@@ -161,18 +160,6 @@ def run_accel(methods: Sequence[str] = METHODS, seeds: Sequence[int] = SEEDS,
     return data
 
 
-def _bootstrap(diff: np.ndarray, stat: Any = np.mean, reps: int = BOOTSTRAP,
-               seed: int = 0) -> list[float]:
-    """[statistic, 2.5% and 97.5% bootstrap quantiles] of `diff` over its rows."""
-    if len(diff) == 0:
-        return [float("nan")] * 3
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, len(diff), size=(reps, len(diff)))
-    boot = stat(diff[idx], axis=1)
-    lo, hi = np.quantile(boot, [0.025, 0.975])
-    return [float(stat(diff)), float(lo), float(hi)]
-
-
 def best_known(per: list[dict[str, Any]]) -> np.ndarray:
     """Per trigger, the highest utility any method reached (held or executed), > 0."""
     known = np.array([max(max(r["best"][-1], max(r["executed"])) for r in t["runs"].values())
@@ -216,12 +203,12 @@ def summarise(data: dict[str, Any]) -> dict[str, Any]:
         if REFERENCE in methods and m != REFERENCE:
             for r in (2, 5, 10):
                 if r <= rounds:
-                    row[f"{REFERENCE}_minus_executed@{r}"] = _bootstrap(
+                    row[f"{REFERENCE}_minus_executed@{r}"] = bootstrap(
                         ex[REFERENCE][:, r] - ex[m][:, r])
-            row[f"{REFERENCE}_minus_rounds_to_reach"] = _bootstrap(
+            row[f"{REFERENCE}_minus_rounds_to_reach"] = bootstrap(
                 reach[REFERENCE] - reach[m], np.median)
             finite = np.isfinite(msgs[REFERENCE]) & np.isfinite(msgs[m])
-            row[f"{REFERENCE}_minus_messages_to_reach"] = _bootstrap(
+            row[f"{REFERENCE}_minus_messages_to_reach"] = bootstrap(
                 msgs[REFERENCE][finite] - msgs[m][finite], np.median)
         out["methods"][m] = row
     return out

@@ -11,7 +11,10 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from swarm.bench.harness import (
+    bootstrap,
     cluster_facts,
     machine,
     markdown_table,
@@ -37,6 +40,9 @@ PAPER_NOVEL = {"greedy_ne": ((62, 19), (296, 38), (1161, 76), (198, 37)),
                "hgan": ((63, 14), (282, 31), (990, 88), (206, 27)),
                "rl": ((70, 31), (256, 75), (972, 100), (196, 57)),
                "nac": ((74, 13), (316, 10), (1202, 50), (211, 17))}
+CURVE_EVERY = 5  # steps between the points of an episode's curve
+REFERENCE = "nac"  # the paired differences are this method minus each
+PAIRED = ("utility", "captures", "score")
 CLUSTER_EXTRA = '--scheduler needs the cluster extra: pip install -e ".[cluster]"'
 CONNECT_TIMEOUT_S = 10.0  # to reach the scheduler
 WORKER_WAIT_S = 60.0  # for a first worker to join it
@@ -62,7 +68,20 @@ def timeless(x: Any) -> Any:
 def _job(args: Job) -> dict[str, Any]:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     cfg, algo, seed, steps, model = args
-    return run_episode(cfg, algo, seed, steps=steps, model=model).as_dict()
+    ep = run_episode(cfg, algo, seed, steps=steps, model=model)
+    return ep.as_dict() | {"curve": curve(ep.utility_trace, ep.capture_trace, ep.score_trace)}
+
+
+def curve(utility: Sequence[float], captures: Sequence[int], score: Sequence[int],
+          every: int = CURVE_EVERY) -> dict[str, list[Any]]:
+    """An episode over time (the paper's Fig. 6), every `every` steps and at the last:
+    the step count, the utility accumulated so far, the captures and the score so far."""
+    n = len(utility)
+    at = sorted({*range(every, n + 1, every), n} - {0})
+    total = np.cumsum(np.asarray(utility, dtype=np.float64))
+    return {"step": at, "utility": [float(total[s - 1]) for s in at],
+            "captures": [int(captures[s - 1]) for s in at],
+            "score": [int(score[s - 1]) for s in at]}
 
 
 def run_episodes(cfgs: Sequence[ScenarioCfg], algos: Sequence[str], seeds: Sequence[int],
@@ -212,8 +231,81 @@ def write_dynamic(data: dict[str, Any], out_dir: Path) -> None:
                      _pm(s["taken"]), _pm(s["coord_wall_s"])])
     table = markdown_table(["algo", "utility (mean ± std)", "vs GreedyNE", "score", "captures",
                             "taken", "coordination s"], rows)
-    write_outputs("dynamic", data, table, out_dir, _bars(summary, "dynamic scenes"))
+    paired = paired_differences(data["episodes"])
+    data["paired"] = paired
+    if paired:
+        table += (f"\n\n{REFERENCE} minus each, paired by seed: mean and 95% bootstrap interval "
+                  f"(seeds: where {REFERENCE} is higher / equal / lower)\n\n" + markdown_table(
+                      ["algo", *PAIRED, "seeds by utility", "seeds by captures"],
+                      [[a, *(_ci(p[m]) for m in PAIRED),
+                        *("/".join(map(str, p["wins"][m])) for m in ("utility", "captures"))]
+                       for a, p in paired.items()]))
+    write_outputs("dynamic", data, table, out_dir, _figure(data["episodes"], summary))
 
+
+def paired_differences(episodes: dict[str, list[dict[str, Any]]],
+                       reference: str = REFERENCE) -> dict[str, Any]:
+    """`reference` minus each method, paired by seed, per metric in `PAIRED`: [mean, 95%
+    bootstrap interval]; with the number of seeds where the reference is higher, equal, lower."""
+    if reference not in episodes:
+        return {}
+    ref = {e["seed"]: e for e in episodes[reference]}
+    out: dict[str, Any] = {}
+    for algo, eps in episodes.items():
+        both = [(ref[e["seed"]], e) for e in eps if algo != reference and e["seed"] in ref]
+        if not both:
+            continue
+        row: dict[str, Any] = {"seeds": len(both), "wins": {}}
+        for m in PAIRED:
+            d = np.array([a[m] - b[m] for a, b in both], dtype=np.float64)
+            row[m] = bootstrap(d)
+            row["wins"][m] = [int(np.sum(d > 0)), int(np.sum(d == 0)), int(np.sum(d < 0))]
+        out[algo] = row
+    return out
+
+
+def _ci(v: list[float]) -> str:
+    s, lo, hi = v
+    return f"{s:+.1f} [{lo:+.1f}, {hi:+.1f}]"
+
+
+def _figure(episodes: dict[str, list[dict[str, Any]]], summary: dict[str, Any]) -> Any:
+    """The bars (utility and score per method), and beside them the episode over time (the
+    paper's Fig. 6), mean over the seeds, where the episodes carry their curve: the utility
+    accumulated so far (less GreedyNE's on the same seed, where GreedyNE was run, so that
+    curves a few percent apart are told apart) and the captures so far."""
+    curves = {a: {e["seed"]: e["curve"] for e in eps} for a, eps in episodes.items()
+              if eps and all("curve" in e for e in eps)}
+    if not curves:
+        return _bars(summary, "dynamic scenes")
+    plt = pyplot()
+    fig, ax = plt.subplots(1, 4, figsize=(20, 4.5))
+    names = list(summary)
+    for axis, metric in zip(ax[:2], ("utility", "score")):
+        axis.bar(names, [summary[a][metric]["mean"] for a in names],
+                 yerr=[summary[a][metric]["std"] for a in names], capsize=4)
+        axis.set(title=f"{metric} (dynamic scenes)", ylabel=metric)
+        axis.tick_params(axis="x", rotation=45)
+    base = curves.get("greedy_ne")
+    for a, by_seed in curves.items():
+        steps = next(iter(by_seed.values()))["step"]
+        seeds = [s for s, c in by_seed.items() if c["step"] == steps and
+                 (base is None or (s in base and base[s]["step"] == steps))]
+        if not seeds:
+            continue
+        u = np.array([by_seed[s]["utility"] for s in seeds])
+        if base is not None:
+            u = u - np.array([base[s]["utility"] for s in seeds])
+        width = 2.2 if a == REFERENCE else 1.2
+        ax[2].plot(steps, u.mean(axis=0), label=a, lw=width)
+        ax[3].plot(steps, np.mean([by_seed[s]["captures"] for s in seeds], axis=0), label=a,
+                   lw=width)
+    ax[2].set(title="utility so far" + (", less GreedyNE's" if base is not None else ""),
+              xlabel="step", ylabel="utility")
+    ax[3].set(title="captures so far", xlabel="step", ylabel="captures")
+    ax[2].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    return fig
 
 def run_novel(algos: Sequence[str], seeds: Sequence[int], steps: int | None, jobs: int,
               quick: bool = False, out_dir: Path = Path("results"),

@@ -16,6 +16,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 RESULTS = Path("results")
+BOOTSTRAP = 2000  # resamples of a bootstrap interval
 NON_LEARNED = ("ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum", "idle")
 
 
@@ -130,6 +131,19 @@ def pyplot() -> Any:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def bootstrap(diff: np.ndarray, stat: Any = np.mean, reps: int = BOOTSTRAP,
+               seed: int = 0) -> list[float]:
+    """[statistic, 2.5% and 97.5% bootstrap quantiles] of `diff` over its rows (paired
+    differences: one row per trigger, seed or snapshot), resampled with a fixed seed."""
+    if len(diff) == 0:
+        return [float("nan")] * 3
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(diff), size=(reps, len(diff)))
+    boot = stat(diff[idx], axis=1)
+    lo, hi = np.quantile(boot, [0.025, 0.975])
+    return [float(stat(diff)), float(lo), float(hi)]
 
 
 def mean_std(values: Sequence[float]) -> tuple[float, float]:

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from swarm.bench import accel
+from swarm.bench.harness import bootstrap
 from swarm.coalition.klabel import K_LEVELS, k_label
 from swarm.config import load_scenario
 from swarm.model.team import TeamUtility
@@ -67,7 +68,7 @@ def test_the_oracle_takes_the_training_label():
 
 def test_the_bootstrap_interval_holds_the_statistic_and_excludes_zero_for_a_clear_shift():
     diff = np.full(50, 0.3) + np.linspace(-0.05, 0.05, 50)
-    s, lo, hi = accel._bootstrap(diff)
+    s, lo, hi = bootstrap(diff)
     assert lo <= s <= hi and lo > 0
-    s, lo, hi = accel._bootstrap(np.linspace(-1, 1, 51))
+    s, lo, hi = bootstrap(np.linspace(-1, 1, 51))
     assert lo < 0 < hi
