@@ -11,8 +11,9 @@ per round:
 - KS1..KS4 from the previous solution, KS1 and KS2 from NAC's nu0 (the network's start
   with a fixed k: what NAC gains from its K head is NAC against these);
 - NAC, NACK, NACInit, HGAN, GreedyNE, FastMaxSum;
-- `oracle_k`: NAC's nu0 with the K *label* (`swarm.coalition.klabel`) in place of the K
-  head's output: how much a perfect K head could add.
+- `oracle_chain`, `oracle_counterfactual`: NAC's nu0 with a K *label*
+  (`swarm.coalition.klabel`, taken from the real start as the training data takes it) in
+  place of the K head's output: how much a perfect K head of that label could add.
 
 Two utilities are recorded after each round: `best`, the highest rho any robot holds as
 its best (the anytime figure: it never falls), and `executed`, rho of what the team would
@@ -35,7 +36,7 @@ import numpy as np
 
 from swarm.bench.harness import bootstrap, machine, markdown_table, pyplot, write_outputs
 from swarm.coalition.algorithms import solve
-from swarm.coalition.klabel import k_label
+from swarm.coalition.klabel import LABELS, k_labels
 from swarm.coalition.result import SolveResult
 from swarm.coalition.runner import nac_start, run_ks_coal
 from swarm.config import ScenarioCfg, load_scenario
@@ -49,8 +50,9 @@ DRIVER = "ks2"  # the algorithm the episodes that yield the triggers run
 ROUNDS = 40
 AT = (1, 2, 3, 5, 10, 20)  # round budgets of the table
 TARGET = 0.995  # reached: within 0.5% of the best known
+ORACLES = {f"oracle_{name}": name for name in LABELS}  # method -> the K label it runs with
 METHODS = ("ks1", "ks2", "ks3", "ks4", "ks1_nu0", "ks2_nu0", "nac", "nack", "nacinit", "hgan",
-           "greedy_ne", "fast_max_sum", "oracle_k")
+           "greedy_ne", "fast_max_sum", *ORACLES)
 REFERENCE = "nac"  # the paired differences are this method minus each
 
 
@@ -80,11 +82,11 @@ def run_method(method: str, problem: CoalitionProblem, cfg: ScenarioCfg, seed: i
     started from (what the team executes before its first round)."""
     team = TeamUtility(problem)
     budget = cfg.coordination.chains_per_round
-    if method in ("ks1_nu0", "ks2_nu0", "oracle_k"):
+    if method in ("ks1_nu0", "ks2_nu0", *ORACLES):
         _, _, _, nu0, think = nac_start(problem, "nac", None, seed, team, model)
-        if method == "oracle_k":
-            ks, _ = k_label(problem, team, seed=seed,
-                            rounds=cfg.coordination.rounds, budget=budget)
+        if method in ORACLES:  # labelled as the training data is, from the real start
+            ks = k_labels(problem, team, problem.initial, rounds=cfg.coordination.rounds,
+                          budget=budget).of(ORACLES[method])
         else:
             ks = np.full(problem.n_robots, int(method[2]), dtype=np.int64)
         res = run_ks_coal(problem, ks, rounds, nu0, team=team, algo=method, budget=budget)

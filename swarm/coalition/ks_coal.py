@@ -86,6 +86,8 @@ class KsCoalRobot:
         self.rejected = 0  # received bests dropped as invalid
         # robot -> switches of it in the improvements this robot found (NAC's J*)
         self.raised: dict[int, int] = {}
+        # robot -> the fewest switches left on an improvement it took part in
+        self.raised_left: dict[int, int] = {}
         self._adopt(np.asarray(initial, dtype=np.int64).copy(), None)
 
     # ------------------------------------------------------------ state
@@ -113,6 +115,7 @@ class KsCoalRobot:
         self._base_task = self.evaluator.base_list[self.i]
         self.seen: dict[Delta, int] = {}
         self.cand: Delta = EMPTY
+        self.cand_left = 0  # the candidate chain's switches left after ours
         self.cand_gain = EPS
         self.rooted_round = self.round
         self._extend(EMPTY, self.k, 0.0)
@@ -168,7 +171,7 @@ class KsCoalRobot:
                     g2 = gain + leave + joins[m]
             seen[d2] = left
             if g2 > self.cand_gain:
-                self.cand, self.cand_gain = d2, g2
+                self.cand, self.cand_gain, self.cand_left = d2, g2, left
             pending.append((d2, left, g2))
 
     def _grow_last(self, delta: Delta, gain: float, own: int) -> None:
@@ -221,7 +224,7 @@ class KsCoalRobot:
             if seen.get(d2, -1) >= 0:
                 continue
             seen[d2] = 0
-            self.cand, self.cand_gain = d2, g2
+            self.cand, self.cand_gain, self.cand_left = d2, g2, 0
             cand_gain = g2
         seen[delta] = 0
 
@@ -265,6 +268,8 @@ class KsCoalRobot:
             self.changes += 1
             for r, _ in self.cand:  # the robots whose switches made this improvement
                 self.raised[r] = self.raised.get(r, 0) + 1
+                # and the fewest switches any chain of theirs had left (NAC's chain label)
+                self.raised_left[r] = min(self.raised_left.get(r, MAX_CHAIN), self.cand_left)
             self._adopt(new, key)
         if self.refresh and self.round - self.rooted_round >= self.refresh:
             # the chains just extended for our neighbours (pending) are kept: only our

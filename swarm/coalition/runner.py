@@ -210,12 +210,17 @@ def _result(algo: str, problem: CoalitionProblem, robots: list[KsCoalRobot], tea
             history: list[dict[str, float]]) -> SolveResult:
     assign = executed(robots)
     raised = np.zeros(problem.n_robots, dtype=np.int64)
+    left = np.full(problem.n_robots, -1, dtype=np.int64)
     for rb in robots:
         for r, n in rb.raised.items():
             raised[r] += n
+        for r, n in rb.raised_left.items():
+            left[r] = n if left[r] < 0 else min(left[r], n)
     extra = {"stale_chains": sum(rb.stale for rb in robots),
              # per robot, its switches that were part of an improvement of the best (J*)
              "raising_switches": raised.tolist(),
+             # per robot, the fewest switches left on an improvement it was part of (-1: none)
+             "raising_left": left.tolist(),
              "rejected": sum(rb.rejected for rb in robots),
              "dropped_packets": net.counters.dropped,
              "k": [rb.k for rb in robots] if len({rb.k for rb in robots}) > 1 else

@@ -1,16 +1,18 @@
 """NAC's training data (paper section III.C): the coalition problems of dynamic episodes,
-each solved by KS-COAL under random K, as labelled graphs.
+labelled per robot with the chain budget it needs and the task of a good assignment.
 
-`swarm nac data` runs episodes of a scenario with `random_k` (the episode is exactly
-`swarm sim --algo random_k`); at every coordination trigger it keeps the problem's graph
-(swarm/nac/graph.py) twice, built on the assignment the team executed before the trigger
-(what the agents see) and on the all-idle assignment (a team that starts from nothing, as
-the static bench does), with the same two labels per robot:
+`swarm nac data` runs episodes of a scenario driven by KS-COAL with k = 4 for every robot
+(the episode is exactly `swarm sim --algo ks4`); at every coordination trigger it keeps
+the problem's graph (swarm/nac/graph.py) twice, built on the assignment the team executed
+before the trigger (what the agents see, the trigger's real start) and on the all-idle
+assignment (a team that starts from nothing, as the static bench does). Each graph is
+labelled from a solve that starts where the graph is built (`swarm.coalition.klabel`,
+which `swarm bench accel`'s oracles read too):
 
-- k*: the number J* of the robot's switches that were part of an improvement of the best
-  during that solve, quantised to {1, 2, 3} (0 or 1 -> 1, 2 -> 2, 3 or more -> 3):
-  `swarm.coalition.klabel`, which `swarm bench accel`'s oracle reads too;
-- the task the solve gave it (nu*), or -1 for idle.
+- both K labels of `swarm.coalition.klabel.LABELS` per robot: `chain` (the longest
+  improving chain it took part in) and `counterfactual` (those capped where a shorter
+  budget loses no utility); training picks one (`--label`);
+- the task the k = 4 solve gave it (nu*), or -1 for idle.
 
 One `.npz` per episode (`episode_SEED.npz`) holds its samples; `data.json` says how they
 were made, with the fingerprint of the code that defines the features (`fingerprint`).
@@ -27,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm.coalition.klabel import K_LEVELS, LABEL_ALGO, k_label, quantise_k
+from swarm.coalition.klabel import CHAIN_K, DEFAULT_LABEL, K_LEVELS, LABELS, k_labels
 from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import Coordination, Episode, InProcess
 from swarm.errors import SwarmError
@@ -35,12 +37,12 @@ from swarm.fingerprint import behaviour_fingerprint
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.nac.graph import NacGraph, team_graph
-from swarm.schedule import trigger_seed
 
-ALGO = LABEL_ALGO  # the labelling solver (paper: "a random choice of K")
+ALGO = f"ks{CHAIN_K}"  # the episodes' driver: the labelling solve from the real start
+FORMAT = "nac-data/2"  # 2: both K labels, each start labelled from its own solve
 STARTS = ("previous", "idle")
 FIELDS = ("robots", "tasks", "robot_type", "task_kind", "edge_robot", "edge_task", "edge_attr",
-          "robot_init", "task_init")
+          "robot_init", "task_init", "robot_k")
 
 
 def _features(problem: CoalitionProblem, team: TeamUtility) -> list[np.ndarray]:
@@ -61,16 +63,21 @@ class Sample:
     """One trigger's labelled graph."""
 
     graph: NacGraph
-    k: np.ndarray  # (R,) k* in {1, 2, 3}
+    labels: dict[str, np.ndarray]  # K label name -> (R,) k* in {1, 2, 3}
     task: np.ndarray  # (R,) task vertex of nu*, -1 idle
-    ks: np.ndarray  # (R,) the random K the labelling solve ran with
     seed: int
     step: int
     start: str = "previous"  # the assignment the graph is built on: "previous" or "idle"
+    label: str = DEFAULT_LABEL  # the K label `k` is
+
+    @property
+    def k(self) -> np.ndarray:
+        """(R,) the K label training reads (`label`)."""
+        return self.labels[self.label]
 
 
 class Labelling(InProcess):
-    """`InProcess` with `random_k` that keeps each trigger's problem and solution."""
+    """`InProcess` with KS4 that labels each trigger's problem from both starts."""
 
     def __init__(self, cfg: ScenarioCfg, seed: int) -> None:
         super().__init__(cfg, ALGO, seed)
@@ -78,18 +85,19 @@ class Labelling(InProcess):
 
     def coordinate(self, step: int, trigger: int, problem: CoalitionProblem,
                    team: TeamUtility) -> Coordination:
-        graph = team_graph(problem, problem.initial, team)
-        idle = team_graph(problem, np.full(problem.n_robots, IDLE, dtype=np.int64), team)
-        k, out = k_label(problem, team, seed=trigger_seed(self.seed, step),
-                         rounds=self.cfg.coordination.rounds,
-                         budget=self.cfg.coordination.chains_per_round)
-        ks = out.extra["k"]
-        ks = np.full(problem.n_robots, ks) if isinstance(ks, int) else np.asarray(ks)
-        for g, start in ((graph, "previous"), (idle, "idle")):
-            self.samples.append(Sample(g, k, out.assignment.copy(), ks.astype(np.int64),
-                                       self.seed, step, start))
-        return Coordination(out.assignment, out.messages, out.packets, out.rounds,
-                            out.converged, out.wall_s)
+        c = self.cfg.coordination
+        idle = np.full(problem.n_robots, IDLE, dtype=np.int64)
+        solves = []
+        for start, assign in (("previous", problem.initial), ("idle", idle)):
+            lab = k_labels(problem, team, assign, rounds=c.rounds, budget=c.chains_per_round)
+            # the team graph's task vertices are the problem's tasks, in order
+            self.samples.append(Sample(team_graph(problem, assign, team),
+                                       {"chain": lab.chain, "counterfactual": lab.counterfactual},
+                                       lab.solve.assignment.copy(), self.seed, step, start))
+            solves.append(lab.solve)
+        real = solves[0]  # the episode goes on as `swarm sim --algo ks4` does
+        return Coordination(real.assignment, real.messages, real.packets, real.rounds,
+                            real.converged, real.wall_s)
 
 
 def episode_samples(cfg: ScenarioCfg, seed: int, steps: int | None = None) -> list[Sample]:
@@ -104,29 +112,39 @@ def save_samples(path: Path, samples: Sequence[Sample]) -> None:
     for j, s in enumerate(samples):
         for name in FIELDS:
             arrays[f"{j}.{name}"] = getattr(s.graph, name)
-        arrays[f"{j}.k"], arrays[f"{j}.task"], arrays[f"{j}.ks"] = s.k, s.task, s.ks
+        for name, k in s.labels.items():
+            arrays[f"{j}.k_{name}"] = k
+        arrays[f"{j}.task"] = s.task
         arrays[f"{j}.where"] = np.array([s.seed, s.step, STARTS.index(s.start)])
     np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
 
 
-def load_samples(path: Path) -> list[Sample]:
+def load_samples(path: Path, label: str = DEFAULT_LABEL) -> list[Sample]:
+    """The samples of one episode file, reading K label `label` as their `k`."""
+    if label not in LABELS:
+        raise SwarmError(f"unknown K label {label!r} (one of {', '.join(LABELS)})")
     with np.load(path) as z:
         out = []
         for j in range(int(z["count"])):
             g = NacGraph(*(z[f"{j}.{name}"] for name in FIELDS))
             seed, step, start = (int(x) for x in z[f"{j}.where"])
-            out.append(Sample(g, z[f"{j}.k"], z[f"{j}.task"], z[f"{j}.ks"], seed, step,
-                              STARTS[start]))
+            labels = {name: z[f"{j}.k_{name}"] for name in LABELS}
+            out.append(Sample(g, labels, z[f"{j}.task"], seed, step, STARTS[start], label))
     return out
 
 
-def load_dir(data_dir: Path) -> tuple[dict[str, Any], dict[int, list[Sample]]]:
-    """(data.json, {episode seed: samples}) of a folder `swarm nac data` wrote."""
+def load_dir(data_dir: Path, label: str = DEFAULT_LABEL,
+             ) -> tuple[dict[str, Any], dict[int, list[Sample]]]:
+    """(data.json, {episode seed: samples}) of a folder `swarm nac data` wrote, each
+    sample's `k` its K label `label`."""
     meta_path = data_dir / "data.json"
     if not meta_path.is_file():
         raise SwarmError(f"{data_dir} holds no NAC data (no data.json): run swarm nac data")
     meta = json.loads(meta_path.read_text())
-    by_seed = {int(s): load_samples(data_dir / f"episode_{int(s):03d}.npz")
+    if meta.get("format") != FORMAT:
+        raise SwarmError(f"{data_dir} holds NAC data of format {meta.get('format')!r}, not "
+                         f"{FORMAT}: run swarm nac data again")
+    by_seed = {int(s): load_samples(data_dir / f"episode_{int(s):03d}.npz", label)
                for s in meta["seeds"]}
     return meta, by_seed
 
@@ -157,7 +175,7 @@ def make_data(cfg: ScenarioCfg, seeds: Sequence[int], steps: int | None, out: Pa
                 counts[seed] = n
                 if bar is not None:
                     bar.update(1)
-    meta = {"format": "nac-data/1", "scenario": cfg.name, "seeds": list(seeds),
+    meta = {"format": FORMAT, "scenario": cfg.name, "seeds": list(seeds),
             "steps": steps or cfg.world.steps, "algo": ALGO, "samples": counts,
             "fingerprint": fingerprint(), "command": command}
     (out / "data.json").write_text(json.dumps(meta, indent=1) + "\n")
@@ -169,6 +187,6 @@ def scenario(name: str, quick: bool) -> ScenarioCfg:
     return cfg.scaled(24) if quick else cfg
 
 
-__all__ = ["ALGO", "FIELDS", "K_LEVELS", "STARTS", "Labelling", "Sample", "episode_samples",
-           "fingerprint", "load_dir", "load_samples", "make_data", "quantise_k",
+__all__ = ["ALGO", "FIELDS", "FORMAT", "K_LEVELS", "LABELS", "STARTS", "Labelling", "Sample",
+           "episode_samples", "fingerprint", "load_dir", "load_samples", "make_data",
            "save_samples", "scenario"]

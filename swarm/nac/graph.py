@@ -22,6 +22,10 @@ which part of the graph is built), so the graph one robot builds of its neighbou
 (`local_graph`) equals the team's (`team_graph`) wherever they overlap, and a network of L
 layers gives a robot the same outputs on its ball of L + 1 hops as on the team graph.
 Idle has no vertex: it is scored by the Init head from the robot's own embedding.
+
+HGAN-K's robot vertices also carry `ROBOT_K` (what says how long a chain a robot may
+need): its regret, the best current-coalition marginal among its options (idle's is 0)
+minus that of the task it is on, and its communication degree over `DEGREE_SCALE`.
 docs/nac.md says why these features and what the network does with them.
 """
 from __future__ import annotations
@@ -46,6 +50,8 @@ INIT_DIM = 2 * STACK + 1  # marginals, indicator-weighted marginals, degree
 _TOP = np.arange(1, SIZES + 1)[:, None]  # k of the base sets top_k
 # s of the marginal families that need a second utility call (0: the current coalition)
 _FAMILY = np.array([0, *range(2, SIZES + 1)])[:, None]
+ROBOT_K = ("regret", "degree")  # HGAN-K's robot features beside the type one-hot
+DEGREE_SCALE = 10.0  # a robot's radio neighbours enter as their count over this
 MARGINALS = ("current",) + tuple(f"best_{s}" for s in range(1, SIZES + 1)) + ("on_task",)
 
 
@@ -65,6 +71,7 @@ class NacGraph:
     edge_attr: np.ndarray  # (E, EDGE_DIM) float32: HGAN-K's marginal vectors
     robot_init: np.ndarray  # (R, INIT_DIM) float32: HGAN-Init's robot vertices
     task_init: np.ndarray  # (T, INIT_DIM) float32: HGAN-Init's task vertices
+    robot_k: np.ndarray  # (R, len(ROBOT_K)) float32: HGAN-K's robot features (`ROBOT_K`)
 
     @property
     def n_robots(self) -> int:
@@ -80,6 +87,12 @@ class NacGraph:
 
     def robot_onehot(self) -> np.ndarray:
         return np.eye(len(ROBOT_TYPES), dtype=np.float32)[self.robot_type]
+
+    def robot_k_input(self) -> np.ndarray:
+        """(R, len(ROBOT_TYPES) + len(ROBOT_K)) float32: HGAN-K's robot vertex input."""
+        return np.concatenate([self.robot_onehot(),
+                               np.asarray(self.robot_k, dtype=np.float32).reshape(
+                                   self.n_robots, len(ROBOT_K))], axis=1)
 
     def task_onehot(self) -> np.ndarray:
         return np.eye(len(TASK_KINDS), dtype=np.float32)[self.task_kind]
@@ -117,6 +130,7 @@ class Features:
         self.robot_init = _stacks(attr, self.pair_robot, problem.n_robots)
         self.task_init = _stacks(attr, self.pair_task, problem.n_tasks)
         self.robot_type = np.array([_robot_type(r.team) for r in problem.robots], dtype=np.int64)
+        self.robot_k = _robot_k(problem, attr, self.pair_robot)
         self.task_kind = np.array([_task_kind(t.kind) for t in problem.tasks], dtype=np.int64)
 
     @property
@@ -137,7 +151,7 @@ class Features:
         ids = ids[np.lexsort((et[ids], er[ids]))]
         return NacGraph(robots, tasks, self.robot_type[robots], self.task_kind[tasks],
                         er[ids], et[ids], self.edge_attr[ids].reshape(len(ids), EDGE_DIM),
-                        self.robot_init[robots], self.task_init[tasks])
+                        self.robot_init[robots], self.task_init[tasks], self.robot_k[robots])
 
 
 def team_graph(problem: CoalitionProblem, assign: np.ndarray | None = None,
@@ -243,6 +257,18 @@ def _stacks(attr: np.ndarray, vertex: np.ndarray, n: int) -> np.ndarray:
     return out.astype(np.float32)
 
 
+def _robot_k(problem: CoalitionProblem, attr: np.ndarray, pair_robot: np.ndarray) -> np.ndarray:
+    """(R, len(ROBOT_K)) float32: each robot's regret and scaled communication degree."""
+    n = problem.n_robots
+    best = np.zeros(n, dtype=np.float64)  # idle's marginal
+    np.maximum.at(best, pair_robot, attr[:, 0])
+    current = np.zeros(n, dtype=np.float64)
+    on = attr[:, EDGE_DIM - 1] > 0
+    current[pair_robot[on]] = attr[on, 0]
+    degree = np.array([len(ns) for ns in problem.neighbors], dtype=np.float64)
+    return np.stack([best - current, degree / DEGREE_SCALE], axis=1).astype(np.float32)
+
+
 def _robot_type(team: str | None) -> int:
     return ROBOT_TYPES.index(team) if team in ROBOT_TYPES else ROBOT_TYPES.index("other")
 
@@ -251,5 +277,5 @@ def _task_kind(kind: str) -> int:
     return TASK_KINDS.index(kind) if kind in TASK_KINDS else TASK_KINDS.index("other")
 
 
-__all__ = ["EDGE_DIM", "INIT_DIM", "MARGINALS", "ROBOT_TYPES", "TASK_KINDS", "Features",
+__all__ = ["DEGREE_SCALE", "EDGE_DIM", "INIT_DIM", "MARGINALS", "ROBOT_K", "ROBOT_TYPES", "TASK_KINDS", "Features",
            "NacGraph", "ball", "local_graph", "team_graph"]

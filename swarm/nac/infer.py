@@ -72,7 +72,10 @@ class NacModel:
         et = graph.edge_task.astype(np.intp, copy=False)
         attr = np.asarray(graph.edge_attr, dtype=np.float64)
         into = segments(graph) if into is None else into
-        k_robot, _ = self._middle(_linear(p, "k_robot", graph.robot_onehot()),
+        x_k = graph.robot_k_input()
+        # a model trained before HGAN-K's robot features (`ROBOT_K`) reads the one-hot alone
+        x_k = x_k[:, :p["k_robot.weight"].shape[1]]
+        k_robot, _ = self._middle(_linear(p, "k_robot", x_k),
                                   _linear(p, "k_task", graph.task_onehot()), er, et, attr, into)
         init_robot, init_task = self._middle(_linear(p, "init_robot", graph.robot_init),
                                              _linear(p, "init_task", graph.task_init),
@@ -80,6 +83,20 @@ class NacModel:
         pair = np.concatenate([init_robot[er], init_task[et], attr], axis=1)
         return (_mlp(p, "k_head", k_robot)[:, 0], _mlp(p, "edge_head", pair)[:, 0],
                 _linear(p, "idle", init_robot)[:, 0])
+
+    @property
+    def k_thresholds(self) -> tuple[float, float] | None:
+        """(t2, t3): k is 2 from t2 on and 3 from t3 on; chosen at training on the cost
+        of the solves they lead to (docs/nac.md). None (models without them): rounding."""
+        t = self.meta.get("k_thresholds") if isinstance(self.meta, dict) else None
+        return (float(t[0]), float(t[1])) if t is not None else None
+
+    def k_levels(self, k: np.ndarray) -> np.ndarray:
+        """The head's real k -> each robot's k in K_MIN..K_MAX."""
+        t = self.k_thresholds
+        if t is None:
+            return np.clip(np.rint(k), K_MIN, K_MAX).astype(np.int64)
+        return (K_MIN + (k >= t[0]) + (k >= t[1])).astype(np.int64)
 
     def predict(self, graph: NacGraph,
                 outputs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
@@ -90,7 +107,7 @@ class NacModel:
         if the caller has it already."""
         into = segments(graph)
         k, score, idle = self.forward(graph, into) if outputs is None else outputs
-        k_int = np.clip(np.rint(k), K_MIN, K_MAX).astype(np.int64)
+        k_int = self.k_levels(k)
         er = graph.edge_robot.astype(np.intp, copy=False)
         et = graph.edge_task.astype(np.int64, copy=False)
         by_robot = into[0]

@@ -2,9 +2,10 @@
 
 Two branches read the same `NacGraph` and share two heterogeneous GATv2 middle layers:
 
-- HGAN-K: vertices enter as their type one-hot, edges carry the marginal vectors; the
-  robots' embeddings give each robot's k (a real number, rounded and clipped to 1..3 by
-  the caller).
+- HGAN-K: vertices enter as their type one-hot (robots with their regret and degree,
+  `swarm.nac.graph.ROBOT_K`), edges carry the marginal vectors; the robots' embeddings
+  give each robot's k (a real number, cut into 1..3 at the model's thresholds by the
+  caller).
 - HGAN-Init: vertices enter as their stacked marginals, edges carry zeros; each edge's
   score comes from its two end embeddings and its marginal vector, each robot's idle score
   from its own embedding.
@@ -37,7 +38,7 @@ from torch import Tensor
 from torch_geometric.data import HeteroData
 from torch_geometric.nn import GATv2Conv, HeteroConv
 
-from swarm.nac.graph import EDGE_DIM, INIT_DIM, ROBOT_TYPES, TASK_KINDS, NacGraph
+from swarm.nac.graph import EDGE_DIM, INIT_DIM, ROBOT_K, ROBOT_TYPES, TASK_KINDS, NacGraph
 from swarm.nac.infer import FORMAT
 
 LAYERS = 2
@@ -51,7 +52,7 @@ def to_heterodata(graph: NacGraph) -> HeteroData:
     directions with the same ``edge_attr`` (in `graph`'s edge order)."""
     data = HeteroData()
     data["robot"].num_nodes = graph.n_robots
-    data["robot"].x_k = torch.from_numpy(graph.robot_onehot())
+    data["robot"].x_k = torch.from_numpy(graph.robot_k_input())
     data["robot"].x_init = torch.as_tensor(graph.robot_init, dtype=torch.float32)
     data["task"].num_nodes = graph.n_tasks
     data["task"].x_k = torch.from_numpy(graph.task_onehot())
@@ -78,7 +79,7 @@ class NacNet(torch.nn.Module):
         lin = torch.nn.Linear
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            self.k_robot = lin(len(ROBOT_TYPES), hidden)
+            self.k_robot = lin(len(ROBOT_TYPES) + len(ROBOT_K), hidden)
             self.k_task = lin(len(TASK_KINDS), hidden)
             self.init_robot = lin(INIT_DIM, hidden)
             self.init_task = lin(INIT_DIM, hidden)

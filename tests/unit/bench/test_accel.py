@@ -8,11 +8,11 @@ import pytest
 
 from swarm.bench import accel
 from swarm.bench.harness import bootstrap
-from swarm.coalition.klabel import K_LEVELS, k_label
+from swarm.coalition.klabel import K_LEVELS, k_labels
 from swarm.config import load_scenario
 from swarm.model.team import TeamUtility
 
-METHODS = ("ks1", "ks2", "ks1_nu0", "nac", "hgan", "greedy_ne", "oracle_k")
+METHODS = ("ks1", "ks2", "ks1_nu0", "nac", "hgan", "greedy_ne", "oracle_counterfactual")
 
 
 @pytest.fixture(scope="module")
@@ -57,13 +57,19 @@ def test_the_summary_judges_against_the_best_known(run):
     assert lo_hi[1] <= lo_hi[0] <= lo_hi[2]
 
 
-def test_the_oracle_takes_the_training_label():
+def test_the_oracles_run_from_nu0_with_the_training_labels():
     cfg = load_scenario("default").scaled(24)
     (_, problem), *_ = accel.triggers_of(cfg, 20, 12)
-    k, res = k_label(problem, TeamUtility(problem), seed=7, rounds=cfg.coordination.rounds,
-                     budget=cfg.coordination.chains_per_round)
-    assert k.shape == (problem.n_robots,) and set(k.tolist()) <= set(K_LEVELS)
-    assert res.algo == "random_k"
+    team = TeamUtility(problem)
+    c = cfg.coordination
+    lab = k_labels(problem, team, problem.initial, rounds=c.rounds, budget=c.chains_per_round)
+    for method, name in accel.ORACLES.items():
+        res, start = accel.run_method(method, problem, cfg, 7, 5)
+        assert res.extra["k"] == (lab.of(name).tolist() if len(set(lab.of(name))) > 1
+                                  else int(lab.of(name)[0]))
+        assert set(np.atleast_1d(res.extra["k"]).tolist()) <= set(K_LEVELS)
+        # the oracles start where KS1 from nu0 does: only the budgets differ
+        assert np.array_equal(start, accel.run_method("ks1_nu0", problem, cfg, 7, 1)[1])
 
 
 def test_the_bootstrap_interval_holds_the_statistic_and_excludes_zero_for_a_clear_shift():

@@ -11,8 +11,9 @@ from hypothesis import HealthCheck, given, settings
 
 from swarm.cli import main
 from swarm.coalition.algorithms import NAC_FAMILY, solve
+from swarm.coalition.klabel import quantise_k
 from swarm.coalition.kss import is_kss
-from swarm.learn.data import fingerprint, load_dir, quantise_k
+from swarm.learn.data import fingerprint, load_dir
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.nac.graph import team_graph
@@ -26,7 +27,7 @@ from swarm.learn.train import _init_loss
 from swarm.nac.model import NacNet, export_npz, to_heterodata
 
 
-def test_k_labels_quantise_j_star():
+def test_k_labels_quantise_chain_lengths():
     assert quantise_k(np.array([0, 1, 2, 3, 7])).tolist() == [1, 1, 2, 3, 3]
 
 

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from swarm.nac.graph import EDGE_DIM, INIT_DIM, ROBOT_TYPES, TASK_KINDS, NacGraph
+from swarm.nac.graph import EDGE_DIM, INIT_DIM, ROBOT_K, ROBOT_TYPES, TASK_KINDS, NacGraph
 from swarm.nac.infer import NacModel
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -34,7 +34,8 @@ def random_graph(seed: int, n_robots: int, n_tasks: int, p_edge: float,
         edge_robot=er.astype(np.int64), edge_task=et.astype(np.int64),
         edge_attr=rng.normal(size=(len(er), EDGE_DIM)).astype(f32),
         robot_init=rng.normal(size=(n_robots, INIT_DIM)).astype(f32),
-        task_init=rng.normal(size=(n_tasks, INIT_DIM)).astype(f32))
+        task_init=rng.normal(size=(n_tasks, INIT_DIM)).astype(f32),
+        robot_k=rng.normal(size=(n_robots, len(ROBOT_K))).astype(f32))
 
 
 GRAPHS = [
@@ -159,7 +160,8 @@ def test_predict_breaks_ties_to_the_lowest_task_and_idles_only_when_strictly_bes
         task_kind=np.zeros(3, np.int64), edge_robot=np.array([0, 0, 0, 1, 2]),
         edge_task=np.array([0, 1, 2, 0, 1]), edge_attr=np.zeros((5, EDGE_DIM), np.float32),
         robot_init=np.zeros((4, INIT_DIM), np.float32),
-        task_init=np.zeros((3, INIT_DIM), np.float32))
+        task_init=np.zeros((3, INIT_DIM), np.float32),
+        robot_k=np.zeros((4, len(ROBOT_K)), np.float32))
     k = np.array([0.2, 1.5, 2.6, 9.0], np.float32)
     score = np.array([0.1, 0.7, 0.7, 0.3, 0.4], np.float32)
     idle = np.array([0.5, 0.3, 0.5, -5.0], np.float32)
@@ -168,3 +170,11 @@ def test_predict_breaks_ties_to_the_lowest_task_and_idles_only_when_strictly_bes
     k_int, choice = model.predict(graph)
     assert k_int.tolist() == [1, 2, 3, 3]
     assert choice.tolist() == [1, 0, -1, -1]
+
+
+def test_k_thresholds_cut_the_heads_real_k_and_a_model_without_them_rounds():
+    k = np.array([0.2, 1.3, 1.49, 1.5, 2.2, 2.5, 9.0])
+    assert NacModel({}, {"heads": 1, "layers": 0}, {}).k_levels(k).tolist() == \
+        [1, 1, 1, 2, 2, 2, 3]
+    cut = NacModel({}, {"heads": 1, "layers": 0}, {"k_thresholds": [1.3, 2.2]})
+    assert cut.k_levels(k).tolist() == [1, 2, 2, 2, 3, 3, 3]
