@@ -3,7 +3,7 @@ under Xvfb opened on the address it prints, the screen grabbed once the run is w
 way. Needs `chromium`, `Xvfb` and ImageMagick's `import` (apt-get install chromium xvfb
 imagemagick); the README's picture is made with it:
 
-    python benchmarks/viewer_screenshot.py --robots 40 --steps 60 --at 40 -o docs/viewer.png
+    python benchmarks/viewer_screenshot.py --robots 40 --steps 60 --at 40 -o docs/img/viewer.png
 
 Every process it starts is stopped at the end, whatever happens.
 """
@@ -80,7 +80,8 @@ def main() -> int:
                 browser = subprocess.Popen(
                     ["chromium", "--no-sandbox", "--use-angle=swiftshader",
                      "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist",  # WebGL2, no GPU
-                     "--no-first-run", f"--window-size={w},{h}", "--window-position=0,0",
+                     "--no-first-run", "--test-type",  # no banner about --no-sandbox
+                     f"--window-size={w},{h}", "--window-position=0,0",
                      f"--user-data-dir={work / 'chromium'}", f"--app={url}"],
                     env={**os.environ, "DISPLAY": DISPLAY}, stdout=subprocess.DEVNULL,
                     stderr=subprocess.DEVNULL, start_new_session=True)

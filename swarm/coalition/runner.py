@@ -72,11 +72,17 @@ def nac_start(problem: CoalitionProblem, algo: str, k: int | None, seed: int,
     prev = problem.initial if initial is None else np.asarray(initial, dtype=np.int64)
     if algo == "nack":
         start = prev
-    elif algo == "nac" and team.rho(prev) >= team.rho(nu0):
-        start = prev  # the better of the two starts (ties: the previous, fewer moves)
+    elif algo == "nac":
+        start = better_start(team, prev, nu0)
     else:
         start = nu0
     return ks, start, k_net, nu0, think
+
+
+def better_start(team: TeamUtility, previous: np.ndarray, nu0: np.ndarray) -> np.ndarray:
+    """NAC's start: the better of the previous solution and the network's nu_0 (ties: the
+    previous, which moves no robot)."""
+    return previous if team.rho(previous) >= team.rho(nu0) else nu0
 
 
 def rl_plan(problem: CoalitionProblem, team: TeamUtility,

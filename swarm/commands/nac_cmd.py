@@ -10,7 +10,10 @@ from pathlib import Path
 from typing import Any
 
 from swarm.commands import add_parser
-from swarm.commands.common import positive
+from swarm.coalition.klabel import DEFAULT_LABEL, LABELS
+from swarm.argtypes import nonneg, positive
+from swarm.learn.tune import SEEDS as TUNE_SEEDS
+from swarm.learn.tune import TRIGGERS as TUNE_TRIGGERS
 from swarm.commands.sim_cmd import parse_seeds
 from swarm.errors import SwarmError
 
@@ -20,7 +23,7 @@ NAC_EXTRA = 'swarm nac train needs the nac extra: pip install -e ".[nac]"'
 def register(sub: Any) -> dict[str, Any]:
     n = add_parser(sub, "nac")
     kinds = n.add_subparsers(dest="nac", metavar="STEP", required=True)
-    d = kinds.add_parser("data", help="labelled snapshots of random-K episodes")
+    d = kinds.add_parser("data", help="labelled snapshots of KS4 episodes")
     d.add_argument("--scenario", default="default")
     d.add_argument("--episodes", type=positive, default=None,
                    help="episodes with seeds 0..E-1 (or give --seeds)")
@@ -43,6 +46,14 @@ def register(sub: Any) -> dict[str, Any]:
     t.add_argument("--val", type=float, default=0.2, help="share of episode seeds held out")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--threads", type=positive, default=None, help="torch threads")
+    t.add_argument("--label", choices=LABELS, default=DEFAULT_LABEL,
+                   help="the K label HGAN-K learns (docs/nac.md; default %(default)s)")
+    t.add_argument("--tune-seeds", type=parse_seeds, default=list(TUNE_SEEDS),
+                   help="held-out episodes whose triggers pick the K thresholds "
+                        f"(default {','.join(map(str, TUNE_SEEDS))})")
+    t.add_argument("--tune-triggers", type=nonneg, default=TUNE_TRIGGERS,
+                   help="triggers per tuning episode (0: no tuning, k rounded; "
+                        "default %(default)s)")
     e = kinds.add_parser("eval", help="K and Init metrics of a model on a data folder")
     e.add_argument("model")
     e.add_argument("data")
@@ -59,11 +70,15 @@ def cmd_nac(args: argparse.Namespace) -> int:
             from swarm.learn import train
         except ImportError as e:
             raise SwarmError(f"{NAC_EXTRA} ({e})") from None
+        from swarm.learn.data import data_scenario
+
         report = train.train_model(Path(args.data), Path(args.output), epochs=args.epochs,
                                    patience=args.patience, hidden=args.hidden,
                                    heads=args.heads, batch=args.batch, lr=args.lr,
                                    val_share=args.val, seed=args.seed, threads=args.threads,
-                                   command=command)
+                                   label=args.label, tune_cfg=data_scenario(Path(args.data)),
+                                   tune_seeds=args.tune_seeds,
+                                   tune_triggers=args.tune_triggers, command=command)
         print(f"wrote {args.output} and {report['curve_png']}: "
               + _metrics_line(report["metrics"]["validation"]))
         return 0
@@ -87,7 +102,7 @@ def _data(args: argparse.Namespace, command: str) -> int:
     bar = progress(len(seeds), "episodes")
     try:
         meta = make_data(cfg, seeds, args.steps, Path(args.out), args.jobs or os.cpu_count() or 1,
-                         command, bar)
+                         command, bar, args.quick)
     finally:
         if bar is not None:
             bar.close()

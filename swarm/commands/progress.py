@@ -32,6 +32,10 @@ def follow(router: Any, run: str, teams: dict[str, int], steps: int,
                                             or msg.step > state["msg"].step):
             state["msg"] = msg
             rate.mark(msg.step, time.monotonic())
+            if msg.step + 2 >= steps and state.get("final") is None:
+                # who is live as the last step begins: the robots leave as soon as they
+                # have acted on it (finished, not lost), before its state comes out
+                state["final"] = {team: len(ids) for team, ids in live.items()}
 
     session = router.session
     watch = watch_liveliness(session, keys.alive_all(run), alive)
@@ -40,13 +44,10 @@ def follow(router: Any, run: str, teams: dict[str, int], steps: int,
     try:
         announced = False
         reported = 0
-        final: dict[str, int] | None = None  # who was live at the last step
         while world.poll() is None:
             time.sleep(0.2)
             msg = state["msg"]
-            up = final or {team: len(ids) for team, ids in live.items()}
-            if msg is not None and msg.step + 1 >= steps and final is None:
-                final = up  # the robots leave once the episode is over: not lost
+            up = state.get("final") or {team: len(ids) for team, ids in live.items()}
             if not announced:
                 bar.show(f"agents live {sum(up.values())}/{agents}")
                 if sum(up.values()) >= agents or msg is not None:

@@ -158,7 +158,8 @@ def _job(args: tuple[ScenarioCfg, int, int | None, str]) -> tuple[int, int]:
 
 
 def make_data(cfg: ScenarioCfg, seeds: Sequence[int], steps: int | None, out: Path,
-              jobs: int = 1, command: str = "", bar: Any = None) -> dict[str, Any]:
+              jobs: int = 1, command: str = "", bar: Any = None,
+              quick: bool = False) -> dict[str, Any]:
     """Run the episodes (over `jobs` processes), write their samples and data.json."""
     out.mkdir(parents=True, exist_ok=True)
     work = [(cfg, s, steps, str(out)) for s in seeds]
@@ -175,7 +176,7 @@ def make_data(cfg: ScenarioCfg, seeds: Sequence[int], steps: int | None, out: Pa
                 counts[seed] = n
                 if bar is not None:
                     bar.update(1)
-    meta = {"format": FORMAT, "scenario": cfg.name, "seeds": list(seeds),
+    meta = {"format": FORMAT, "scenario": cfg.name, "quick": quick, "seeds": list(seeds),
             "steps": steps or cfg.world.steps, "algo": ALGO, "samples": counts,
             "fingerprint": fingerprint(), "command": command}
     (out / "data.json").write_text(json.dumps(meta, indent=1) + "\n")
@@ -187,6 +188,15 @@ def scenario(name: str, quick: bool) -> ScenarioCfg:
     return cfg.scaled(24) if quick else cfg
 
 
+def data_scenario(data_dir: Path) -> ScenarioCfg:
+    """The scenario a data folder's episodes ran (as `swarm nac data` was told)."""
+    meta_path = data_dir / "data.json"
+    if not meta_path.is_file():
+        raise SwarmError(f"{data_dir} holds no NAC data (no data.json): run swarm nac data")
+    meta = json.loads(meta_path.read_text())
+    return scenario(str(meta["scenario"]), bool(meta.get("quick", False)))
+
+
 __all__ = ["ALGO", "FIELDS", "FORMAT", "K_LEVELS", "LABELS", "STARTS", "Labelling", "Sample",
-           "episode_samples", "fingerprint", "load_dir", "load_samples", "make_data",
+           "data_scenario", "episode_samples", "fingerprint", "load_dir", "load_samples", "make_data",
            "save_samples", "scenario"]

@@ -3,10 +3,15 @@
 - Split by episode seed: the last `val_share` of the data folder's seeds (at least one) are
   held out, so no trigger of a validation episode is seen in training (consecutive triggers
   of one episode are nearly the same problem).
-- Losses: HGAN-K a weighted MSE between the predicted k and k*, each robot weighted by the
-  inverse frequency of its k* level in the training set (most robots are k* = 1); HGAN-Init
-  a cross entropy per robot over its task edges and idle, against nu*'s task. The total is
+- Labels: the K label `label` of `swarm.coalition.klabel.LABELS` (default
+  `counterfactual`), and nu*'s task.
+- Losses: HGAN-K an ordinal loss on its one real output k: the all-threshold logistic loss
+  with cut points between the levels (1.5 and 2.5), each robot weighted by the inverse
+  frequency of its k* level in the training set (most robots are k* = 1); HGAN-Init a
+  cross entropy per robot over its task edges and idle, against nu*'s task. The total is
   their sum; the curves show both.
+- Thresholds: after training, the cut of the head's output into k = 1, 2, 3 is picked on
+  the cost of the solves it leads to (`swarm.learn.tune`) and stored in the model.
 - Adam, mini-batches of graphs, early stopping on the validation total with `patience`; the
   best epoch's weights are exported (`swarm.nac.model.export_npz`) with the metadata the
   shipped model carries (data seeds, metrics, the feature fingerprint, the command).
@@ -17,6 +22,7 @@ from __future__ import annotations
 import copy
 import json
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -25,9 +31,14 @@ import torch
 from torch_geometric.data import Batch
 
 from swarm.bench.harness import machine, progress, pyplot
+from swarm.coalition.klabel import DEFAULT_LABEL
+from swarm.config import ScenarioCfg
 from swarm.errors import SwarmError
 from swarm.learn.data import K_LEVELS, Sample, fingerprint, load_dir
 from swarm.learn.evaluate import metrics
+from swarm.learn.tune import SEEDS as TUNE_SEEDS
+from swarm.learn.tune import TRIGGERS as TUNE_TRIGGERS
+from swarm.learn.tune import tune_thresholds
 from swarm.nac.infer import NacModel
 from swarm.nac.model import NacNet, export_npz, to_heterodata, to_numpy
 
@@ -72,9 +83,19 @@ def _init_loss(batch: Any, edge_score: torch.Tensor, idle_score: torch.Tensor) -
     return (log_z - picked).mean()
 
 
+CUTS = (1.5, 2.5)  # the ordinal loss's cut points between the K levels
+SHARPNESS = 4.0  # its logistic slope per unit of k
+
+
 def _k_loss(k: torch.Tensor, label: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """Class-weighted all-threshold ordinal loss: for each cut c, softplus of the margin by
+    which k sits on the wrong side of c (label above c: k should be too)."""
     w = weights[label.long() - K_LEVELS[0]]
-    return (w * (k - label) ** 2).sum() / w.sum()
+    loss = torch.zeros_like(k)
+    for c in CUTS:
+        side = torch.where(label > c, 1.0, -1.0)
+        loss = loss + torch.nn.functional.softplus(-side * (k - c) * SHARPNESS)
+    return (w * loss).sum() / w.sum()
 
 
 def _epoch(net: NacNet, data: list[Any], weights: torch.Tensor, batch_size: int,
@@ -103,14 +124,17 @@ def _epoch(net: NacNet, data: list[Any], weights: torch.Tensor, batch_size: int,
 def train_model(data_dir: Path, out: Path, *, epochs: int = 60, patience: int = 8,
                 hidden: int = 32, heads: int = 2, batch: int = 16, lr: float = 3e-3,
                 val_share: float = 0.2, seed: int = 0, threads: int | None = None,
+                label: str = DEFAULT_LABEL, tune_cfg: ScenarioCfg | None = None,
+                tune_seeds: Sequence[int] = TUNE_SEEDS, tune_triggers: int = TUNE_TRIGGERS,
                 command: str = "") -> dict[str, Any]:
-    """Train, export the best epoch to `out` (.npz), with its curves (.png) and its report
-    (.json: what the .npz's metadata holds) beside it."""
+    """Train, pick the K thresholds on `tune_cfg`'s held-out triggers (None, or
+    `tune_triggers` 0: rounding), export the best epoch to `out` (.npz), with its curves
+    (.png) and its report (.json: what the .npz's metadata holds) beside it."""
     if hidden % heads:
         raise SwarmError(f"--hidden ({hidden}) must be a multiple of --heads ({heads})")
     if threads:
         torch.set_num_threads(threads)
-    meta, by_seed = load_dir(data_dir)
+    meta, by_seed = load_dir(data_dir, label)
     if meta.get("fingerprint") != fingerprint():
         raise SwarmError(f"{data_dir} was made by other feature code (fingerprint "
                          f"{meta.get('fingerprint')}, now {fingerprint()}): run swarm nac data again")
@@ -156,7 +180,8 @@ def train_model(data_dir: Path, out: Path, *, epochs: int = 60, patience: int = 
     report: dict[str, Any] = {
         "data": {"dir": str(data_dir), "scenario": meta["scenario"], "train_seeds": train_seeds,
                  "val_seeds": val_seeds, "train_graphs": len(train_s),
-                 "val_graphs": len(val_s), "data_command": meta.get("command", "")},
+                 "val_graphs": len(val_s), "data_command": meta.get("command", ""),
+                 "k_label": label},
         "training": {"epochs_run": len(curve), "best_epoch": best_epoch, "seed": seed,
                      "hidden": hidden, "heads": heads, "batch": batch, "lr": lr,
                      "patience": patience, "k_weights": weights.tolist(), "wall_s": wall,
@@ -165,6 +190,10 @@ def train_model(data_dir: Path, out: Path, *, epochs: int = 60, patience: int = 
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     model = NacModel(*to_numpy(net), report)  # the numpy forward pass the agents run
+    if tune_cfg is not None and tune_triggers > 0:
+        tuned = tune_thresholds(model, tune_cfg, tune_seeds, tune_triggers)
+        report["tuning"] = tuned
+        report["k_thresholds"] = tuned["k_thresholds"]
     report["metrics"] = {"train": metrics(model, train_s), "validation": metrics(model, val_s)}
     export_npz(net, out, report)
     report["curve_png"] = str(_plot(curve, best_epoch, out.with_suffix(".png")))
@@ -177,7 +206,7 @@ def _plot(curve: list[dict[str, float]], best_epoch: int, path: Path) -> Path:
     plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
     ep = [c["epoch"] for c in curve]
-    for axis, head, title in ((ax[0], "k", "HGAN-K (weighted MSE)"),
+    for axis, head, title in ((ax[0], "k", "HGAN-K (weighted ordinal loss)"),
                               (ax[1], "init", "HGAN-Init (cross entropy)")):
         axis.plot(ep, [c[f"train_{head}"] for c in curve], label="training")
         axis.plot(ep, [c[f"val_{head}"] for c in curve], label="validation")

@@ -91,9 +91,11 @@ class NacModel:
         t = self.meta.get("k_thresholds") if isinstance(self.meta, dict) else None
         return (float(t[0]), float(t[1])) if t is not None else None
 
-    def k_levels(self, k: np.ndarray) -> np.ndarray:
-        """The head's real k -> each robot's k in K_MIN..K_MAX."""
-        t = self.k_thresholds
+    def k_levels(self, k: np.ndarray,
+                 thresholds: tuple[float, float] | None = None) -> np.ndarray:
+        """The head's real k -> each robot's k in K_MIN..K_MAX, at `thresholds` (default
+        the model's own)."""
+        t = self.k_thresholds if thresholds is None else thresholds
         if t is None:
             return np.clip(np.rint(k), K_MIN, K_MAX).astype(np.int64)
         return (K_MIN + (k >= t[0]) + (k >= t[1])).astype(np.int64)

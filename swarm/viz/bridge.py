@@ -79,13 +79,13 @@ def open_sinks(viewer: str, rrd: str | None, web_port: int,
         rr.spawn(connect=False, port=GRPC_PORT)
         sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{GRPC_PORT}/proxy"))
     elif viewer == "web":
-        exe = Path(sys.executable).parent / "rerun"
-        server = subprocess.Popen([str(exe if exe.exists() else "rerun"), "--serve-web",
+        server = subprocess.Popen([rerun_binary(), "--serve-web",
                                    "--bind", "127.0.0.1", "--port", str(GRPC_PORT),
                                    "--web-viewer-port", str(web_port),
                                    "--server-memory-limit", SERVER_MEMORY],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                  start_new_session=True)  # the wrapper forks the binary
+                                  start_new_session=True,  # a wrapper would fork the binary
+                                  preexec_fn=_die_with_parent)
         sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{GRPC_PORT}/proxy"))
         print(f"web viewer: {web_url(web_port)}", file=sys.stderr)
     if rrd:
@@ -94,6 +94,35 @@ def open_sinks(viewer: str, rrd: str | None, web_port: int,
         rr.set_sinks(*sinks)
     rr.send_blueprint(blueprint(size))
     return server
+
+
+def rerun_binary() -> str:
+    """The rerun viewer's own executable (the wheel's `rerun_cli/rerun`), so that the
+    server is one process that `_die_with_parent` reaches; else the `rerun` script."""
+    try:
+        import rerun_cli
+
+        exe = Path(rerun_cli.__file__).resolve().parent / "rerun"
+        if exe.is_file() and os.access(exe, os.X_OK):
+            return str(exe)
+    except ImportError:
+        pass
+    script = Path(sys.executable).parent / "rerun"
+    return str(script if script.exists() else "rerun")
+
+
+def _die_with_parent() -> None:
+    """In the web server's child, before exec: the kernel sends it SIGTERM when the bridge
+    ends, however it ends (a SIGKILL leaves no `finally` to stop it). Linux only."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
+
+
+PR_SET_PDEATHSIG = 1
 
 
 def north_up(xy: np.ndarray, size: float) -> np.ndarray:

@@ -57,3 +57,35 @@ def test_a_sigkilled_swarm_up_leaves_no_process_and_readable_recordings(tmp_path
     with mcap.open("rb") as f:
         messages = sum(1 for _ in make_reader(f).iter_messages())
     assert messages > 0
+
+
+def test_the_web_viewers_server_ends_with_its_bridge_even_when_the_bridge_is_sigkilled():
+    import sys
+
+    code = ("from swarm.viz.bridge import open_sinks; s = open_sinks('web', None, 9193); "
+            "print(s.pid, flush=True); import time; time.sleep(60)")
+    bridge = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                              stderr=subprocess.DEVNULL, text=True)
+    server = None
+    try:
+        assert bridge.stdout is not None
+        server = int(bridge.stdout.readline())
+        assert _running(server)
+        bridge.kill()  # no `finally` runs: the kernel must end the server
+        bridge.wait(timeout=10)
+        end = time.monotonic() + LEFT_WITHIN_S
+        while time.monotonic() < end and _running(server):
+            time.sleep(0.1)
+        assert not _running(server), "the web viewer's server outlived its bridge"
+    finally:
+        bridge.kill()
+        if server is not None and _running(server):
+            os.kill(server, signal.SIGKILL)
+
+
+def _running(pid: int) -> bool:
+    """`pid` exists and is not a zombie."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except (OSError, IndexError):
+        return False

@@ -83,9 +83,14 @@ def test_quick_pipeline_data_train_eval_solve(tmp_path, capsys):
         assert all(t == -1 or (r, int(t)) in pairs for r, t in enumerate(s.task))
     model = tmp_path / "m.npz"
     assert main(["nac", "train", str(data), "-o", str(model), "--epochs", "3", "--hidden", "8",
-                 "--threads", "1"]) == 0
+                 "--threads", "1", "--tune-triggers", "4"]) == 0
     assert model.is_file() and model.with_suffix(".png").is_file()
     loaded = NacModel.load(model)
+    # the thresholds were picked among the candidates, "k = 1 for all" the first of them
+    tuning = loaded.meta["tuning"]
+    assert tuning["triggers"] == 4 and tuning["candidates"][0]["shares"] == [0.0, 0.0]
+    assert list(loaded.k_thresholds or ()) == tuning["k_thresholds"] in [
+        c["thresholds"] for c in tuning["candidates"]]
     assert loaded.meta["fingerprint"] == fingerprint()
     assert loaded.meta["data"]["val_seeds"] == [2]
     assert len(loaded.meta["curve"]) == 3
@@ -111,7 +116,7 @@ def test_the_same_training_twice_gives_the_same_model(tmp_path):
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
     for out in (a, b):
         assert main(["nac", "train", str(data), "-o", str(out), "--epochs", "2", "--hidden",
-                     "8", "--threads", "1", "--seed", "5"]) == 0
+                     "8", "--threads", "1", "--seed", "5", "--tune-triggers", "0"]) == 0
     pa, pb = NacModel.load(a).params, NacModel.load(b).params
     assert pa.keys() == pb.keys() and all(np.array_equal(pa[k], pb[k]) for k in pa)
 
@@ -150,3 +155,15 @@ def test_the_shipped_model_matches_the_feature_code():
     assert meta["fingerprint"] == fingerprint(), (
         "the shipped NAC model is stale: retrain it (docs/nac.md, 'Retraining')")
     assert SHIPPED.stat().st_size <= 1_000_000
+
+
+def test_threshold_candidates_put_their_shares_of_robots_at_k2_and_k3():
+    from swarm.learn.tune import NEVER, SHARES, candidates
+
+    raw = np.linspace(0.0, 3.0, 1001)
+    model = NacModel({}, {"heads": 1, "layers": 0}, {})
+    for (two, three), t in zip(SHARES, candidates(raw), strict=True):
+        k = model.k_levels(raw, t)
+        assert np.mean(k >= 2) == pytest.approx(two, abs=2e-3)
+        assert np.mean(k == 3) == pytest.approx(three, abs=2e-3)
+        assert (t[0] == NEVER) == (two == 0.0)
