@@ -9,13 +9,13 @@ import shlex
 from pathlib import Path
 from typing import Any
 
-from swarm.commands import add_parser
-from swarm.coalition.klabel import DEFAULT_LABEL, LABELS
 from swarm.argtypes import nonneg, positive
-from swarm.learn.tune import SEEDS as TUNE_SEEDS
-from swarm.learn.tune import TRIGGERS as TUNE_TRIGGERS
+from swarm.coalition.klabel import DEFAULT_LABEL, LABELS
+from swarm.commands import add_parser
 from swarm.commands.sim_cmd import parse_seeds
 from swarm.errors import SwarmError
+from swarm.learn.tune import SEEDS as TUNE_SEEDS
+from swarm.learn.tune import TRIGGERS as TUNE_TRIGGERS
 
 NAC_EXTRA = 'swarm nac train needs the nac extra: pip install -e ".[nac]"'
 

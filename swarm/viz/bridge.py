@@ -79,13 +79,12 @@ def open_sinks(viewer: str, rrd: str | None, web_port: int,
         rr.spawn(connect=False, port=GRPC_PORT)
         sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{GRPC_PORT}/proxy"))
     elif viewer == "web":
-        server = subprocess.Popen([rerun_binary(), "--serve-web",
-                                   "--bind", "127.0.0.1", "--port", str(GRPC_PORT),
-                                   "--web-viewer-port", str(web_port),
+        server = subprocess.Popen([sys.executable, "-c", DIE_WITH_PARENT, rerun_binary(),
+                                   "--serve-web", "--bind", "127.0.0.1", "--port",
+                                   str(GRPC_PORT), "--web-viewer-port", str(web_port),
                                    "--server-memory-limit", SERVER_MEMORY],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                  start_new_session=True,  # a wrapper would fork the binary
-                                  preexec_fn=_die_with_parent)
+                                  start_new_session=True)
         sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{GRPC_PORT}/proxy"))
         print(f"web viewer: {web_url(web_port)}", file=sys.stderr)
     if rrd:
@@ -98,7 +97,7 @@ def open_sinks(viewer: str, rrd: str | None, web_port: int,
 
 def rerun_binary() -> str:
     """The rerun viewer's own executable (the wheel's `rerun_cli/rerun`), so that the
-    server is one process that `_die_with_parent` reaches; else the `rerun` script."""
+    server is one process that `DIE_WITH_PARENT` reaches; else the `rerun` script."""
     try:
         import rerun_cli
 
@@ -111,18 +110,18 @@ def rerun_binary() -> str:
     return str(script if script.exists() else "rerun")
 
 
-def _die_with_parent() -> None:
-    """In the web server's child, before exec: the kernel sends it SIGTERM when the bridge
-    ends, however it ends (a SIGKILL leaves no `finally` to stop it). Linux only."""
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    except (OSError, AttributeError):
-        pass
-
-
-PR_SET_PDEATHSIG = 1
+# Run a program (argv[1:]) that the kernel sends SIGTERM when the process that started it
+# ends, however it ends (a SIGKILLed bridge runs no `finally` to stop its web server): the
+# parent-death signal is set in the new process, then survives its exec. Linux only;
+# elsewhere the program just runs. (A `preexec_fn` would do it in the forked child of a
+# process with threads, which is unsafe.)
+DIE_WITH_PARENT = (
+    "import ctypes, os, signal, sys\n"
+    "try:\n"
+    "    ctypes.CDLL(None).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG\n"
+    "except (OSError, AttributeError):\n"
+    "    pass\n"
+    "os.execv(sys.argv[1], sys.argv[1:])\n")
 
 
 def north_up(xy: np.ndarray, size: float) -> np.ndarray:

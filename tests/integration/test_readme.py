@@ -15,7 +15,7 @@ CLOCK = re.compile(r"\d+(\.\d+)? (s|steps/s)\b|wall \S+|after \S+ s")
 
 
 def _blocks(lang: str) -> list[str]:
-    return re.findall(rf"```{lang}\n(.*?)```", README, flags=re.S)
+    return re.findall(rf"```{lang}\n(.*?)```", README, flags=re.DOTALL)
 
 
 def _console(command: str) -> list[str]:
@@ -39,7 +39,8 @@ def test_the_readme_is_short():
                                      "swarm sim --robots 40 --steps 50"])
 def test_the_quick_start_prints_what_the_readme_shows(command):
     argv = [sys.executable, "-m", "swarm.cli", *command.split()[1:]]
-    out = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    out = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300,
+                         check=False)
     assert out.returncode == 0, out.stderr
     got = (out.stdout + out.stderr).splitlines()
     assert _timeless(got) == _timeless(_console(command))
@@ -48,6 +49,6 @@ def test_the_quick_start_prints_what_the_readme_shows(command):
 def test_the_python_snippet_runs(capsys, monkeypatch):
     (snippet, *_) = [b for b in _blocks("python") if "import swarm" in b]
     monkeypatch.chdir(ROOT)
-    exec(compile(snippet, "README.md", "exec"), {})
+    exec(compile(snippet, "README.md", "exec"), {})  # noqa: S102 (the README's own code)
     printed = capsys.readouterr().out.splitlines()
     assert len(printed) == 2
