@@ -43,6 +43,8 @@ from typing import Any
 
 from bench_up import _free_port, _pct  # this directory's: the same port and percentile
 
+from swarm.bench.harness import machine
+
 ROUNDS_PER_STEP_FALLBACK = 758 / 50  # docs/results/bench_up.json: rounds / steps
 PACKET_WAIT = 2.0  # as agent.runtime: seconds a round waits for an announced packet
 
@@ -308,7 +310,8 @@ def main() -> int:
     lat = [x for s in stats for x in s["latency_s"]]
     rps = args.rounds / wall
     result = {
-        "machine": f"{platform.node()} {os.cpu_count()} cores, {platform.processor() or ''}",
+        "machine": machine(),
+        "command": "python benchmarks/bench_transport.py " + " ".join(sys.argv[1:]),
         "python": platform.python_version(), "agents": len(specs),
         "idle_sessions": args.targets, "radio_callbacks": args.notify, "k": args.k, "seed": args.seed, "step": args.step,
         "recorded_rounds": rec["rounds"], "rounds": args.rounds, "live_after_s": live_s,

@@ -33,6 +33,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from swarm.bench.harness import machine
+
 # Reading /proc/<pid>/smaps_rollup walks every page table of 175 processes: sampled once a
 # second, that walk was 6% of the machine's CPU during the run it measures (perf record -a)
 PSS_EVERY = 5.0
@@ -128,7 +130,7 @@ def main() -> int:
         for k, v in a["radio_drops"].items():
             drops[k] = drops.get(k, 0) + v
     result = {
-        "machine": f"{platform.node()} {os.cpu_count()} cores, {platform.processor() or ''}",
+        "machine": machine(), "command": "python benchmarks/bench_up.py " + " ".join(sys.argv[1:]),
         "python": platform.python_version(), "robots": args.robots, "steps": args.steps,
         "algo": args.algo, "agents": len(agents), "target_agents": len(targets),
         "robot_processes_live": int(live.group(1)) if live else None,
@@ -156,12 +158,15 @@ def main() -> int:
         "round_timeouts": sum(a.get("round_timeouts", 0) for a in agents),
         "views_overtaken": sum(a.get("views_overtaken", 0) for a in agents),
     }
-    if args.clock == "realtime":
-        from swarm.config import load_scenario
-        from swarm.episode import run_episode
+    from swarm.config import load_scenario
+    from swarm.episode import run_episode
 
-        cfg = load_scenario("default").scaled(args.robots)
-        want = run_episode(cfg, args.algo, args.seed, steps=args.steps)
+    cfg = load_scenario("default").scaled(args.robots)
+    want = run_episode(cfg, args.algo, args.seed, steps=args.steps)  # `swarm sim`'s episode
+    if args.clock == "lockstep":
+        result["equals_sim"] = all(ep[k] == getattr(want, k) for k in
+                                   ("captures", "taken", "score", "utility", "triggers"))
+    else:
         result["lockstep_utility"] = want.utility
         result["lockstep_captures"] = want.captures
         result["utility_vs_lockstep"] = ep["utility"] / want.utility if want.utility else None

@@ -15,7 +15,9 @@ TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "bench_nac": "NAC at a trigger: what one agent pays",
           "bench_ks_coal": "KS-COAL to convergence on the default snapshot",
           "bench_world": "Cost of a simulated step and of a utility evaluation",
-          "determinism": "One answer on every processor (docs/determinism.md)"}
+          "determinism": "One answer on every processor (docs/determinism.md)",
+          "bench_up": "swarm up at 170 robots",
+          "bench_transport": "The lockstep protocol alone"}
 
 
 # a run without a reference episode ran the processor-dependent numerics of its time
@@ -28,7 +30,9 @@ COMMANDS = {"bench_ks_coal": "python benchmarks/bench_ks_coal.py --ks 1,2,3,4 --
             "determinism": "python benchmarks/check_determinism.py"}
 
 
-def _machine(m: dict[str, Any]) -> str:
+def _machine(m: dict[str, Any] | str) -> str:
+    if isinstance(m, str):  # older files: a line of text
+        return m
     cpus = m.get("cpus", m.get("cpu_count", "?"))
     return (f"{m.get('cpu', m.get('platform', '?'))}, {cpus} CPUs, Python "
             f"{m.get('python', '?')}, numpy {m.get('numpy', '?')}"
@@ -132,6 +136,46 @@ def _determinism_table(data: dict[str, Any]) -> str:
                                   "settings with the same figures"], rows)
 
 
+def _runs(results: Path, name: str) -> list[tuple[str, dict[str, Any]]]:
+    """(file stem, data) of `name`.json and its variants `name`_*.json."""
+    files = [results / f"{name}.json", *sorted(results.glob(f"{name}_*.json"))]
+    return [(f.stem, json.loads(f.read_text())) for f in files if f.is_file()]
+
+
+def _up_table(results: Path) -> str:
+    """`benchmarks/bench_up.py`'s runs, one row each (lockstep, realtime, other seeds)."""
+    from swarm.bench.harness import markdown_table
+
+    rows = []
+    for stem, d in _runs(results, "bench_up"):
+        same = d.get("equals_sim")
+        share = d.get("utility_vs_lockstep")
+        rows.append([stem, d.get("clock"), d.get("seed"), d.get("robots"), d.get("steps"),
+                     f"{d['steps_per_s']:.2f}", d.get("live_after_s"),
+                     f"{d['peak_pss_bytes'] / 1024 ** 3:.2f}", f"{d['agent_cpu_s']:.0f}",
+                     f"{d['utility']:.2f}",
+                     "-" if same is None else ("yes" if same else "NO"),
+                     "-" if share is None else f"{share:.3f}",
+                     _machine(d.get("machine", "?"))])
+    return markdown_table(["file", "clock", "seed", "robots", "steps", "steps/s",
+                           "all live after s", "peak PSS GiB", "agent CPU s", "utility",
+                           "equals swarm sim", "utility / lockstep's", "machine"], rows)
+
+
+def _transport_table(results: Path) -> str:
+    """`benchmarks/bench_transport.py`'s runs: the lockstep rounds of one episode replayed
+    over Zenoh by processes that do no coalition work."""
+    from swarm.bench.harness import markdown_table
+
+    rows = [[stem, d.get("agents"), d.get("rounds"), f"{d['rounds_per_s']:.1f}",
+             f"{d['steps_per_s_allowed']:.2f}", f"{d['robot_processes_cpu_s']:.0f}",
+             d.get("packets_heard"), d.get("dropped_out_of_range")]
+            for stem, d in _runs(results, "bench_transport")]
+    return markdown_table(["file", "agents", "rounds", "rounds/s", "steps/s it allows",
+                           "robot processes' CPU s", "packets heard",
+                           "radio deliveries dropped out of range"], rows)
+
+
 def build_report(results: Path, out: Path) -> Path:
     """Write `out` (markdown) from results/<name>.json + .md (+ .png) for each bench run."""
     parts = ["# Results", "",
@@ -147,7 +191,8 @@ def build_report(results: Path, out: Path) -> Path:
         parts += ["", f"## {title}", "",
                   f"Command: `{command}`  ",
                   f"Machine: {_machine(data.get('machine', {}))}", ""]
-        if not isinstance(data.get("machine", {}).get("reference"), dict):
+        m = data.get("machine", {})
+        if not (isinstance(m, dict) and isinstance(m.get("reference"), dict)):
             parts += [STALE, ""]
         md = results / f"{name}.md"
         if md.exists():
@@ -164,6 +209,10 @@ def build_report(results: Path, out: Path) -> Path:
             parts.append(_nac_cost_table(data))
         elif name == "determinism":
             parts.append(_determinism_table(data))
+        elif name == "bench_up":
+            parts.append(_up_table(results))
+        elif name == "bench_transport":
+            parts.append(_transport_table(results))
         png = results / f"{name}.png"
         if png.exists():
             rel = png.relative_to(out.parent) if png.is_relative_to(out.parent) else png
