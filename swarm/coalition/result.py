@@ -23,11 +23,22 @@ class SolveResult:
     history: list[dict[str, float]] = field(default_factory=list)  # per round: anytime curve
     extra: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def best_held(self) -> float:
+        """The highest utility any robot holds as its best at the end (the anytime figure:
+        it never falls from round to round); `utility` is what the team executes, each robot
+        its own task from its own best, which can be lower while robots disagree. Equal
+        once they agree; `utility` for a method without rounds."""
+        if self.history and "best" in self.history[-1]:
+            return max(float(self.history[-1]["best"]), self.utility)
+        return self.utility
+
     def to_json(self, problem: CoalitionProblem, with_history: bool = False) -> dict[str, Any]:
         out: dict[str, Any] = {
             "algo": self.algo,
             "assignment": {str(k): v for k, v in problem.assignment_to_ids(self.assignment).items()},
-            "utility": self.utility, "messages": self.messages, "packets": self.packets,
+            "utility": self.utility, "best_held": self.best_held,
+            "messages": self.messages, "packets": self.packets,
             "rounds": self.rounds, "converged": self.converged, "consensus": self.consensus,
             "wall_s": round(self.wall_s, 6),
         }

@@ -49,8 +49,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
         print(json.dumps(out))
         return 0
     n_idle = int((res.assignment == IDLE).sum())
-    print(f"{args.algo}: utility {res.utility:.6g}  rounds {res.rounds}  "
-          f"converged {res.converged}  consensus {res.consensus}")
+    print(f"{args.algo}: utility {res.utility:.6g} executed, {res.best_held:.6g} best held  "
+          f"rounds {res.rounds}  converged {res.converged}  consensus {res.consensus}")
     print(f"  messages {res.messages}  packets {res.packets}  wall {res.wall_s:.3f} s")
     print(f"  {problem.n_robots} robots: {problem.n_robots - n_idle} assigned, {n_idle} idle")
     for line in assignment_lines(problem, res.assignment):

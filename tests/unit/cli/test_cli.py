@@ -10,7 +10,7 @@ import pytest
 from swarm.cli import main
 from tests.unit.model.test_problem_file import CASES, EXAMPLE, _broken
 
-FIELDS = {"assignment", "utility", "messages", "packets", "rounds", "converged", "consensus",
+FIELDS = {"assignment", "utility", "best_held", "messages", "packets", "rounds", "converged", "consensus",
           "wall_s"}
 
 
@@ -28,6 +28,20 @@ def test_solve_json_fields(example, capsys, algo):
     assert FIELDS <= set(out)
     assert set(out["assignment"]) == {"0", "1"}
     assert out["converged"] is True
+    assert out["best_held"] == pytest.approx(out["utility"])  # converged: they agree
+
+
+def test_a_solve_cut_short_reports_the_executed_and_the_held_utility():
+    from swarm import solve
+    from swarm.config import load_scenario
+    from swarm.episode import snapshot_problem
+
+    problem = snapshot_problem(load_scenario("default").scaled(40), 3, 20)
+    for rounds in range(1, 6):
+        res = solve(problem, "ks2", rounds=rounds)
+        best = [h["best"] for h in res.history]
+        assert best == sorted(best)  # the held best never falls from round to round
+        assert res.best_held >= res.utility - 1e-12
 
 
 def test_solve_ks_matches_exact_on_small_complete(example, capsys):
