@@ -16,7 +16,7 @@ def _parser(argv: list[str]) -> tuple[argparse.ArgumentParser, dict[str, Command
     (`swarm.commands.COMMANDS`), so `swarm --help` imports no command module."""
     import importlib
 
-    from swarm.commands import COMMANDS
+    from swarm.commands import COMMANDS, explain
 
     parser = argparse.ArgumentParser(
         prog="swarm", description="Distributed K-serial stable coalitions for robot teams.")
@@ -29,6 +29,7 @@ def _parser(argv: list[str]) -> tuple[argparse.ArgumentParser, dict[str, Command
     else:
         for name, (_, text) in COMMANDS.items():
             sub.add_parser(name, help=text)
+    explain(parser)
     return parser, handlers
 
 

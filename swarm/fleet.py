@@ -164,7 +164,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", default="default", help="its team sizes and workspace")
     p.add_argument("--robots", type=int, default=None, help="scale the scenario's teams")
     p.add_argument("--inventory", default=None, help="the robots' [ros2] topics (TOML)")
-    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep",
+                   help="the run's clock: poses answer each command (lockstep), or go out "
+                        "at --rate (realtime)")
     p.add_argument("--step", type=float, default=None,
                    help="lockstep: seconds a Twist moves its robot (default dt / physics_hz)")
     p.add_argument("--rate", type=float, default=50.0, help="realtime: poses per second")

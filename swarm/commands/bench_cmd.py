@@ -77,12 +77,14 @@ def register(sub: Any) -> dict[str, Any]:
     kinds = b.add_subparsers(dest="bench", metavar="KIND", required=True)
     for kind in ("static", "dynamic", "novel"):
         p = kinds.add_parser(kind, help=f"the {kind} experiment")
-        p.add_argument("--algos", type=_algos, default=list(NON_LEARNED))
+        p.add_argument("--algos", type=_algos, default=list(NON_LEARNED),
+                       help="comma-separated methods (default: the non-learned ones: "
+                            + ",".join(NON_LEARNED) + ")")
         p.add_argument("--quick", action="store_true", help="reduced size (the test suite's)")
         p.add_argument("--out", default="results", help="output folder")
         p.add_argument("--model", default=None, help=MODEL_HELP)
         if kind == "static":
-            p.add_argument("--rounds", type=positive, default=20)
+            p.add_argument("--rounds", type=positive, default=20, help="rounds per method")
             p.add_argument("--per-round", "--budget", dest="budget", metavar="B", type=nonneg,
                            default=0,
                            help="KS-COAL: received chains a robot extends per round, first "
@@ -95,7 +97,8 @@ def register(sub: Any) -> dict[str, Any]:
                            help="start from all idle, or from the snapshot's previous solution")
         else:
             p.add_argument("--seeds", type=parse_seeds, default=None, help="default 0-9")
-            p.add_argument("--steps", type=positive, default=None)
+            p.add_argument("--steps", type=positive, default=None,
+                           help="steps per episode (default: the scenario's, 200)")
             if kind == "novel":
                 p.add_argument("--cases", type=_cases, default=None,
                                help="some of case1,case2,case3,case4 (default: all four)")
@@ -107,11 +110,14 @@ def register(sub: Any) -> dict[str, Any]:
                                help=SCHEDULER_HELP)
     k = kinds.add_parser("kpays", help="where a longer chain budget k pays: KS1..KS3 "
                                        "against the exact optimum on small cut problems")
-    k.add_argument("--seeds", type=parse_seeds, default=list(range(5)))
+    k.add_argument("--seeds", type=parse_seeds, default=list(range(5)),
+                   help="episodes the snapshots come from (default 0-4)")
     k.add_argument("--steps", type=_ints, default=[30, 60, 90, 120, 150],
                    help="snapshot steps of each seed (comma-separated)")
-    k.add_argument("--per-snapshot", type=positive, default=9)
-    k.add_argument("--max-robots", type=positive, default=8)
+    k.add_argument("--per-snapshot", type=positive, default=9,
+                   help="small problems cut from each snapshot")
+    k.add_argument("--max-robots", type=positive, default=8,
+                   help="robots per cut problem (the exact solver's reach)")
     k.add_argument("--max-assignments", type=positive, default=20_000,
                    help="the exhaustive search's size bound per problem")
     k.add_argument("--rounds", type=positive, default=400, help="enough to converge")
@@ -123,11 +129,13 @@ def register(sub: Any) -> dict[str, Any]:
                         "nack, nacinit, hgan, greedy_ne, fast_max_sum, oracle_chain, "
                         "oracle_counterfactual)")
     a.add_argument("--seeds", type=parse_seeds, default=None,
-                   help="episodes the triggers come from (default 20-22: held out)")
+                   help="episodes the triggers come from (default 20-22: held out from training "
+                        "and the tables)")
     a.add_argument("--steps", type=positive, default=None, help="default: the scenario's")
     a.add_argument("--per-seed", type=positive, default=10_000,
                    help="at most this many triggers of each episode (its first)")
-    a.add_argument("--rounds", type=positive, default=40)
+    a.add_argument("--rounds", type=positive, default=40,
+                   help="rounds per method and trigger (the best known is taken over them)")
     a.add_argument("--jobs", type=positive, default=None,
                    help=f"worker processes, one episode each (default {os.cpu_count() or 1})")
     a.add_argument("--quick", action="store_true", help="reduced size (the test suite's)")
@@ -142,8 +150,8 @@ def register(sub: Any) -> dict[str, Any]:
                    help="a method (of a case) in several runs: take the last run's; the "
                         "merged file's `runs` says what each run lost")
     r = kinds.add_parser("report", help="write docs/results.md from the bench files")
-    r.add_argument("--dir", default="results")
-    r.add_argument("-o", "--output", default="docs/results.md")
+    r.add_argument("--dir", default="results", help="the folder of the bench JSON files")
+    r.add_argument("-o", "--output", default="docs/results.md", help="the page to write")
     return {"bench": cmd_bench}
 
 

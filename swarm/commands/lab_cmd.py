@@ -50,9 +50,9 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--policy", default=None, help=POLICY_HELP)
     p.add_argument("--id", default=None, type=_lab_id,
                    help="the lab's id in its namespace names (4 hex digits; default random)")
-    p.add_argument("--run-dir", default=None)
-    p.add_argument("--rrd", default=None)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--run-dir", default=None, help="logs, stats, summary (default: a temp dir)")
+    p.add_argument("--rrd", default=None, help="the recording (default: RUN_DIR/swarm.rrd)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--force", action="store_true", help="start past the capacity estimate")
     p.add_argument("--secure", action="store_true",
                    help="credentials and certificates made for this run (RUN_DIR/credentials), "

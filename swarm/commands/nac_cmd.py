@@ -24,11 +24,13 @@ def register(sub: Any) -> dict[str, Any]:
     n = add_parser(sub, "nac")
     kinds = n.add_subparsers(dest="nac", metavar="STEP", required=True)
     d = kinds.add_parser("data", help="labelled snapshots of KS4 episodes")
-    d.add_argument("--scenario", default="default")
+    d.add_argument("--scenario", default="default", help="a shipped scenario or a TOML file")
     d.add_argument("--episodes", type=positive, default=None,
                    help="episodes with seeds 0..E-1 (or give --seeds)")
-    d.add_argument("--seeds", type=parse_seeds, default=None)
-    d.add_argument("--steps", type=positive, default=None)
+    d.add_argument("--seeds", type=parse_seeds, default=None,
+                   help="episode seeds, e.g. 100-111 or 1,4,9")
+    d.add_argument("--steps", type=positive, default=None,
+                   help="steps per episode (default: the scenario's)")
     d.add_argument("--jobs", type=positive, default=None,
                    help=f"worker processes (default: one per CPU, {os.cpu_count() or 1} here)")
     d.add_argument("--quick", action="store_true", help="the scenario scaled down (tests)")
@@ -36,15 +38,16 @@ def register(sub: Any) -> dict[str, Any]:
     t = kinds.add_parser("train", help="train HGAN-K and HGAN-Init on a data folder")
     t.add_argument("data", help="a folder `swarm nac data` wrote")
     t.add_argument("-o", "--output", required=True, help="the model file (.npz)")
-    t.add_argument("--epochs", type=positive, default=60)
+    t.add_argument("--epochs", type=positive, default=60, help="at most this many")
     t.add_argument("--patience", type=positive, default=8,
                    help="epochs without a better validation loss before stopping")
-    t.add_argument("--hidden", type=positive, default=32)
-    t.add_argument("--heads", type=positive, default=2)
+    t.add_argument("--hidden", type=positive, default=32, help="the layers' width")
+    t.add_argument("--heads", type=positive, default=2, help="attention heads (divides --hidden)")
     t.add_argument("--batch", type=positive, default=16, help="graphs per batch")
-    t.add_argument("--lr", type=float, default=3e-3)
+    t.add_argument("--lr", type=float, default=3e-3, help="Adam's learning rate")
     t.add_argument("--val", type=float, default=0.2, help="share of episode seeds held out")
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seed", type=int, default=0,
+                   help="the initial weights and the batch order")
     t.add_argument("--threads", type=positive, default=None, help="torch threads")
     t.add_argument("--label", choices=LABELS, default=DEFAULT_LABEL,
                    help="the K label HGAN-K learns (docs/nac.md; default %(default)s)")
@@ -55,9 +58,9 @@ def register(sub: Any) -> dict[str, Any]:
                    help="triggers per tuning episode (0: no tuning, k rounded; "
                         "default %(default)s)")
     e = kinds.add_parser("eval", help="K and Init metrics of a model on a data folder")
-    e.add_argument("model")
-    e.add_argument("data")
-    e.add_argument("--json", action="store_true")
+    e.add_argument("model", help="a model file (.npz) `swarm nac train` wrote")
+    e.add_argument("data", help="a folder `swarm nac data` wrote")
+    e.add_argument("--json", action="store_true", help="every metric as one JSON object")
     return {"nac": cmd_nac}
 
 

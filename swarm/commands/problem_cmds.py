@@ -20,12 +20,13 @@ from swarm.tasks import load_problem
 
 def register(sub: Any) -> dict[str, Any]:
     p = add_parser(sub, "solve")
-    p.add_argument("file")
+    p.add_argument("file", help="a coalition-problem/1 JSON file (docs/architecture.md)")
     p.add_argument("--algo", choices=names(), default="ks", metavar="ALGO",
                    help=f"the coalition algorithm (default ks). {algorithm_help()}")
     p.add_argument("--k", type=positive, default=None, help="chain budget for every robot")
     p.add_argument("--rounds", type=positive, default=200, help="communication rounds at most")
-    p.add_argument("--seed", type=nonneg, default=0)
+    p.add_argument("--seed", type=nonneg, default=0,
+                   help="seeds what the algorithm draws (Random-K's k_i, tie-breaks)")
     p.add_argument("--per-round", "--budget", dest="budget", metavar="B", type=nonneg,
                    default=0,
                    help="KS-COAL: received chains a robot extends per round, first in first "
@@ -34,9 +35,9 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--model", default=None, help=MODEL_HELP)
     p.add_argument("--policy", default=None, help=POLICY_HELP)
     c = add_parser(sub, "check")
-    c.add_argument("file")
+    c.add_argument("file", help="a coalition-problem/1 JSON file")
     s = add_parser(sub, "scenarios")
-    s.add_argument("--json", action="store_true")
+    s.add_argument("--json", action="store_true", help="one JSON object instead of text")
     return {"solve": cmd_solve, "check": cmd_check, "scenarios": cmd_scenarios}
 
 

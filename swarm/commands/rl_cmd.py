@@ -20,7 +20,7 @@ def register(sub: Any) -> dict[str, Any]:
     steps = r.add_subparsers(dest="rl", metavar="STEP", required=True)
     t = steps.add_parser("train", help="PPO on the PettingZoo environment, one shared policy")
     t.add_argument("-o", "--output", required=True, help="the policy file (.npz)")
-    t.add_argument("--scenario", default="default")
+    t.add_argument("--scenario", default="default", help="a shipped scenario or a TOML file")
     t.add_argument("--episodes", type=positive, default=None,
                    help="training episodes (default 400; --quick: 4)")
     t.add_argument("--robots", type=positive, default=None,
@@ -28,7 +28,8 @@ def register(sub: Any) -> dict[str, Any]:
     t.add_argument("--steps", type=positive, default=None, help="world steps per episode")
     t.add_argument("--jobs", type=positive, default=2,
                    help="episodes per iteration, one rollout process each")
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seed", type=int, default=0,
+                   help="the initial weights and the episodes' seeds")
     t.add_argument("--quick", action="store_true",
                    help="a 12-robot team, 4 short episodes, a small network (tests)")
     return {"rl": cmd_rl}

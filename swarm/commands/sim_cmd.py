@@ -70,13 +70,15 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--model", default=None, help=MODEL_HELP)
     p.add_argument("--policy", default=None, help=POLICY_HELP)
     s = add_parser(sub, "snapshot")
-    s.add_argument("--scenario", default="default")
-    s.add_argument("--seed", type=nonneg, default=0)
-    s.add_argument("--step", type=nonneg, default=50)
+    s.add_argument("--scenario", default="default", help="a shipped scenario or a TOML file")
+    s.add_argument("--seed", type=nonneg, default=0, help="the episode's seed")
+    s.add_argument("--step", type=nonneg, default=50,
+                   help="the step whose problem is written")
     s.add_argument("--algo", choices=sim_algos, default="greedy_ne", metavar="ALGO",
                    help="how the defenders coordinate up to that step")
-    s.add_argument("--robots", type=positive, default=None)
-    s.add_argument("-o", "--output", required=True)
+    s.add_argument("--robots", type=positive, default=None,
+                   help="scale the scenario to this many robots")
+    s.add_argument("-o", "--output", required=True, help="the problem file to write")
     return {"sim": cmd_sim, "snapshot": cmd_snapshot}
 
 

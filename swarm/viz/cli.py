@@ -19,9 +19,12 @@ def _port(text: str) -> int:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the Zenoh router")
     p.add_argument("--run", default="swarm", help="run id: the keys are swarm/<run>/...")
-    p.add_argument("--viewer", choices=VIEWERS, default="spawn")
+    p.add_argument("--viewer", choices=VIEWERS, default="spawn",
+                   help="a native viewer, the web viewer served on 127.0.0.1, or none (the "
+                        "recording only)")
     p.add_argument("--rrd", default=None, help="also write the recording here")
-    p.add_argument("--web-port", type=_port, default=9090)
+    p.add_argument("--web-port", type=_port, default=9090,
+                   help="the web viewer's port with --viewer web")
 
 
 def run(args: argparse.Namespace) -> int:
