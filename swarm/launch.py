@@ -119,9 +119,8 @@ def settle_gc() -> None:
     parent), and it collects the young generation every 10,000 allocations instead of
     700. What a coalition round drops (chains, packets) is freed by reference counting;
     the collector only looks for cycles, and KS-COAL allocates a tuple or more per chain.
-    Measured (docs/runtime.md): on the 50-step lockstep bench, peak PSS 2.22-2.26 against
-    2.32-2.33 GiB, agent CPU not measurably changed; KS3 in one process 1.95 s against 2.55
-    s (medians of five runs)."""
+    On the 50-step lockstep bench it lowered the peak PSS by about 4% with no measurable
+    change in the agents' CPU, and a KS3 solve in one process by about a fifth."""
     gc.freeze()
     gc.set_threshold(*GC_THRESHOLDS)
 

@@ -1,7 +1,7 @@
 """Whether this machine can hold a `swarm up` before anything is started.
 
-The estimate comes from per-process costs measured on this project's 2-core machine with
-`benchmarks/bench_up.py` and `ps` (docs/runtime.md, "Refusing what does not fit"):
+The estimate comes from per-process costs measured with `benchmarks/bench_up.py` and
+`ps` (docs/runtime.md, "Refusing what does not fit"):
 
 - memory: `AGENT_PSS` per agent process (proportional set size: the pages an agent shares
   with the others through the fork server count once, divided among them) plus `BASE_PSS`

@@ -35,7 +35,8 @@ from swarm.viz.cli import VIEWERS
 from world_server.options import ServerOptions, add_arguments
 
 # with a live viewer the robot processes run this much nicer than the rest, so that the
-# viewer (a browser, on the same cores) keeps up with the run (docs/runtime.md, measured)
+# viewer (a browser, on the same cores) keeps up with the run (docs/runtime.md, "The live
+# viewer")
 VIEWER_NICENESS = 10
 
 DEFAULT_ROBOTS = 170

@@ -15,8 +15,8 @@ channel, and `receive()` (or `wait()`) takes them off: no Python runs on Zenoh's
 callback appends each sample with its arrival time to one bounded deque and calls
 `notify`; zenoh-python runs such a callback in a Python thread of its own per
 subscription, taking the GIL for every sample, which at 170 processes on 2 cores cost the
-lockstep run a sixth of its agents' CPU (docs/runtime.md, "What the protocol alone
-costs"). Either way `receive()` decodes and filters the samples (`PacketFilter`), records
+lockstep run a sixth of its agents' CPU (docs/results.md, "The lockstep protocol
+alone"). Either way `receive()` decodes and filters the samples (`PacketFilter`), records
 each accepted packet (an `Envelope` from the sender's world id) and its latency, and
 orders them by (sender, seq). The latency is the time the sample was taken in (its
 arrival with `notify`, when `receive` or `wait` took it off the channel without) minus the

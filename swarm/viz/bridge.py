@@ -1,6 +1,6 @@
 """The Rerun bridge: one process subscribes to a run and logs it to one recording.
 
-One process owns the logging (logging from 170 processes races; docs/runtime.md): it
+One process owns the logging (docs/runtime.md, "The live viewer"): it
 listens to `world/state` (true state, for the operator only) and `view/swat` (the team's
 estimate) and logs, on the timeline "step", one entity per team (batched: the viewer slows
 with hundreds of entities) coloured by team, headings, sensing ranges as thin outlines,
