@@ -242,12 +242,13 @@ def write_accel(data: dict[str, Any], out_dir: Path) -> dict[str, Any]:
              f"{data['rounds']} rounds (medians count a miss as {data['rounds'] + 1} rounds "
              f"and infinite messages)\n\n"
              + markdown_table(["method", *(f"r={r}" for r in at), "reached",
-                               "rounds to reach", "messages to reach"], rows)
-             + f"\n\n{REFERENCE} minus each, paired over the triggers, 95% bootstrap "
-               f"intervals (executed utility: mean; rounds and messages to reach: median)\n\n"
-             + markdown_table(["method", *(f"executed r={r}" for r in (2, 5, 10)
-                                           if r <= data["rounds"]),
-                               "rounds to reach", "messages to reach"], diffs))
+                               "rounds to reach", "messages to reach"], rows))
+    if diffs:  # with the reference method among them
+        table += (f"\n\n{REFERENCE} minus each, paired over the triggers, 95% bootstrap "
+                  f"intervals (executed utility: mean; rounds and messages to reach: median)"
+                  "\n\n" + markdown_table(["method", *(f"executed r={r}" for r in (2, 5, 10)
+                                                     if r <= data["rounds"]),
+                                             "rounds to reach", "messages to reach"], diffs))
     write_outputs("accel", data, table, out_dir, _plot(data))
     return data
 

@@ -7,6 +7,7 @@ from typing import Any
 
 TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "accel": "Acceleration on held-out triggers (paper Fig. 5, from the real start)",
+          "accel_labels": "Which K label: the labels as a perfect K head on held-out triggers",
           "dynamic": "Long-term performance over dynamic scenes (paper Fig. 6)",
           "novel": "Novel scenarios (paper Table I)",
           "kpays": "Where k pays: KS1, KS2, KS3 against the exact optimum",

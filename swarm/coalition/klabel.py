@@ -32,7 +32,7 @@ from swarm.model.team import TeamUtility
 
 K_LEVELS = (1, 2, 3)
 LABELS = ("chain", "counterfactual")
-DEFAULT_LABEL = "counterfactual"
+DEFAULT_LABEL = "chain"  # chosen by measurement (docs/nac.md, "Labels and data")
 CHAIN_K = 4  # the budget of the labelling solve: chains up to this long are found
 EPSILON = 0.005  # the counterfactual's tolerance, relative (swarm bench accel's target)
 

@@ -6,12 +6,13 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from swarm.coalition.klabel import DEFAULT_LABEL
 from swarm.learn.data import K_LEVELS, STARTS, Sample, load_dir
 from swarm.nac.infer import NacModel
 
 
 def metrics(model: NacModel, samples: Iterable[Sample]) -> dict[str, Any]:
-    """K accuracy (rounded prediction = k*), K MSE (raw output against k*), K accuracy per
+    """K accuracy (the prediction at the model's thresholds = k*), K MSE (raw output against k*), K accuracy per
     level, and Init top-1 accuracy (the highest-scored option = nu*'s task, idle included),
     over every robot of every sample."""
     k_hit = init_hit = robots = graphs = 0
@@ -38,8 +39,10 @@ def metrics(model: NacModel, samples: Iterable[Sample]) -> dict[str, Any]:
 
 
 def evaluate(model: NacModel, data_dir: Path) -> dict[str, Any]:
-    """`metrics` over every sample of a data folder, and apart for each start."""
-    _, by_seed = load_dir(data_dir)
+    """`metrics` over every sample of a data folder, and apart for each start, against the
+    K label the model learned."""
+    data = model.meta.get("data", {}) if isinstance(model.meta, dict) else {}
+    _, by_seed = load_dir(data_dir, data.get("k_label", DEFAULT_LABEL))
     samples = [s for seed in sorted(by_seed) for s in by_seed[seed]]
     out = metrics(model, samples)
     out["by_start"] = {start: metrics(model, [s for s in samples if s.start == start])

@@ -3,8 +3,8 @@
 - Split by episode seed: the last `val_share` of the data folder's seeds (at least one) are
   held out, so no trigger of a validation episode is seen in training (consecutive triggers
   of one episode are nearly the same problem).
-- Labels: the K label `label` of `swarm.coalition.klabel.LABELS` (default
-  `counterfactual`), and nu*'s task.
+- Labels: the K label `label` of `swarm.coalition.klabel.LABELS` (default `chain`,
+  `swarm.coalition.klabel.DEFAULT_LABEL`), and nu*'s task.
 - Losses: HGAN-K an ordinal loss on its one real output k: the all-threshold logistic loss
   with cut points between the levels (1.5 and 2.5), each robot weighted by the inverse
   frequency of its k* level in the training set (most robots are k* = 1); HGAN-Init a
