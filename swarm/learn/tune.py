@@ -29,7 +29,7 @@ SEEDS = (30,)  # held out: training 100-111, accel 20-23, dynamic tables 0-9
 TRIGGERS = 60  # per seed, spread evenly over its episode
 ROUNDS = 20
 TARGET = 0.995
-ROUND_SLACK = 0.1  # mean rounds within which candidates count as equally fast
+ROUND_SLACK = 0.25  # mean rounds within which candidates count as equally fast
 NEVER = 1e9  # a threshold no output reaches
 # (share of robots at k >= 2, share at k = 3)
 SHARES = ((0.0, 0.0), (0.05, 0.0), (0.1, 0.0), (0.2, 0.0), (0.3, 0.0), (0.5, 0.0),
