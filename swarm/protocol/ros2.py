@@ -1,6 +1,6 @@
 """ROS 2 on the wire, as rmw_zenoh speaks it, without a ROS install (docs/hardware.md).
 
-One module holds the whole mapping, on `rosbags` (the `ros` extra):
+One module holds the whole mapping, on `rosbags` and `xxhash` (the `ros` extra):
 
 - messages: CDR with its 4-byte encapsulation header (`rosbags` serialises and parses
   them) and RIHS01 type hashes (REP 2011; `type_hash`);
@@ -22,7 +22,6 @@ about z. Units and axes follow REP 103 (x forward, z up, angles counter-clockwis
 """
 from __future__ import annotations
 
-import hashlib
 import math
 import struct
 from dataclasses import dataclass
@@ -134,8 +133,13 @@ def endpoint_token(domain: int, zid: str, node_id: int, entity_id: int, kind: st
 
 
 def gid_of(token: str) -> bytes:
-    """A publisher's 16-byte GID: the first bytes of the sha256 of its liveliness token."""
-    return hashlib.sha256(token.encode()).digest()[:GID_SIZE]
+    """A publisher's 16-byte GID as rmw_zenoh makes it (`Entity::Entity` in its
+    liveliness_utils.cpp): XXH3-128 of its liveliness token, the low 64 bits then the high,
+    each little-endian (rmw_zenoh copies the two halves out of memory on little-endian
+    hosts)."""
+    import xxhash
+
+    return xxhash.xxh3_128_intdigest(token.encode()).to_bytes(GID_SIZE, "little")
 
 
 @dataclass(frozen=True)

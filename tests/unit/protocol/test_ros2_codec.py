@@ -131,6 +131,17 @@ def test_liveliness_tokens_in_rmw_zenohs_format():
     assert len(ros2.gid_of(tok)) == 16 and ros2.gid_of(tok) != ros2.gid_of(tok + "x")
 
 
+def test_a_gid_is_xxh3_128_of_the_token_laid_out_as_rmw_zenoh_does():
+    # rmw_zenoh's simplified_xxhash3.cpp is xxHash's XXH3-128 (seed 0), and Entity::Entity
+    # copies its low 64 bits, then its high 64, out of memory (little-endian hosts). The
+    # canonical XXH3-128 vectors of xxHash: "" -> 99aa06d3014798d8 6001c324468d497f,
+    # "abc" -> 06b05ab6733a6185 78af5f94892f3950 (high, low).
+    vectors = {"": (0x99AA06D3014798D8, 0x6001C324468D497F),
+               "abc": (0x06B05AB6733A6185, 0x78AF5F94892F3950)}
+    for token, (high, low) in vectors.items():
+        assert ros2.gid_of(token) == low.to_bytes(8, "little") + high.to_bytes(8, "little")
+
+
 def test_robot_topics_default_and_from_the_inventory():
     teams = ros2.teams_of(2, 1, 1)
     assert teams == {0: "swat", 1: "swat", 2: "scout", 3: "target"}
