@@ -2,7 +2,7 @@
 (the paper's Fig. 5: team utility against communication rounds).
 
 The triggers are replayed from dynamic episodes of the default scene driven by KS2, with
-seeds that no training data (100-111) and no dynamic table (0-9) uses; each trigger's
+seeds that no training data (100-109), tuning (30) or table (0-9) uses; each trigger's
 problem is taken as the episode met it, from its real start (the previous solution).
 Every method then solves every trigger for `rounds` rounds (no early stop past
 convergence matters: a converged run holds its figures), with the episode's chain budget
@@ -45,7 +45,7 @@ from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.schedule import trigger_seed
 
-SEEDS = (20, 21, 22)  # held out: training uses 100-111, the dynamic tables 0-9
+SEEDS = (20, 21, 22)  # held out: training uses 100-109, tuning 30, the tables 0-9
 DRIVER = "ks2"  # the algorithm the episodes that yield the triggers run
 ROUNDS = 40
 AT = (1, 2, 3, 5, 10, 20)  # round budgets of the table

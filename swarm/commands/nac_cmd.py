@@ -28,7 +28,7 @@ def register(sub: Any) -> dict[str, Any]:
     d.add_argument("--episodes", type=positive, default=None,
                    help="episodes with seeds 0..E-1 (or give --seeds)")
     d.add_argument("--seeds", type=parse_seeds, default=None,
-                   help="episode seeds, e.g. 100-111 or 1,4,9")
+                   help="episode seeds, e.g. 100-109 or 1,4,9")
     d.add_argument("--steps", type=positive, default=None,
                    help="steps per episode (default: the scenario's)")
     d.add_argument("--jobs", type=positive, default=None,

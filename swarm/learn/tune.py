@@ -25,7 +25,7 @@ from swarm.model.team import TeamUtility
 from swarm.nac.graph import team_graph
 from swarm.nac.infer import NacModel, plan
 
-SEEDS = (30,)  # held out: training 100-111, accel 20-23, dynamic tables 0-9
+SEEDS = (30,)  # held out: training 100-109, accel 20-23, the label choice 31, the tables 0-9
 TRIGGERS = 60  # per seed, spread evenly over its episode
 ROUNDS = 20
 TARGET = 0.995
