@@ -162,6 +162,36 @@ def run_accel(methods: Sequence[str] = METHODS, seeds: Sequence[int] = SEEDS,
     return data
 
 
+def merge_accel(runs: Sequence[dict[str, Any]], replace: bool = False) -> dict[str, Any]:
+    """One acceleration table from runs of different methods over the same triggers (the
+    same seeds, episodes' steps, rounds and target, so the same (seed, step) problems):
+    each method from one run, unless `replace` (the later run's). The best known is taken
+    again over every method of the merge."""
+    from swarm.bench.harness import merge_owners
+    from swarm.errors import SwarmError
+
+    if not runs:
+        raise SwarmError("nothing to merge")
+    same = ("seeds", "steps", "rounds", "target", "scenario", "driver")
+    first = runs[0]
+    for r in runs:
+        if r.get("kind") != "accel" or any(r.get(k) != first.get(k) for k in same):
+            raise SwarmError("accel runs to merge must have the same " + ", ".join(same))
+        if [(t["seed"], t["step"]) for t in r["triggers"]] != \
+                [(t["seed"], t["step"]) for t in first["triggers"]]:
+            raise SwarmError("accel runs to merge must hold the same triggers (--per-seed)")
+    owner, history = merge_owners(
+        runs, lambda r: [(m, m) for m in (r["triggers"][0]["runs"] if r["triggers"] else ())],
+        replace)
+    out = {k: v for k, v in first.items() if k not in ("notes", "summary")}
+    out["triggers"] = [dict(t, runs={m: runs[n]["triggers"][j]["runs"][m]
+                                     for m, n in owner.items()})
+                       for j, t in enumerate(first["triggers"])]
+    out["runs"] = history
+    out["command"] = "; ".join(h.get("command", "") for h in history)
+    return out
+
+
 def best_known(per: list[dict[str, Any]]) -> np.ndarray:
     """Per trigger, the highest utility any method reached (held or executed), > 0."""
     known = np.array([max(max(r["best"][-1], max(r["executed"])) for r in t["runs"].values())
@@ -253,6 +283,7 @@ def write_accel(data: dict[str, Any], out_dir: Path) -> dict[str, Any]:
     return data
 
 
+
 def _plot(data: dict[str, Any]) -> Any:
     per = data["triggers"]
     plt = pyplot()
@@ -278,5 +309,5 @@ def _plot(data: dict[str, Any]) -> Any:
     return fig
 
 
-__all__ = ["METHODS", "SEEDS", "curves", "run_accel", "run_method", "summarise",
-           "triggers_of", "write_accel"]
+__all__ = ["METHODS", "ORACLES", "SEEDS", "best_known", "curves", "merge_accel", "run_accel",
+           "run_method", "summarise", "triggers_of", "write_accel"]

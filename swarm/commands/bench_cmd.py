@@ -141,10 +141,11 @@ def register(sub: Any) -> dict[str, Any]:
     a.add_argument("--quick", action="store_true", help="reduced size (the test suite's)")
     a.add_argument("--model", default=None, help=MODEL_HELP)
     a.add_argument("--out", default="results", help="output folder")
-    m = kinds.add_parser("merge", help="one static, dynamic or novel table from runs that "
-                                       "hold different methods or cases")
+    m = kinds.add_parser("merge", help="one static, dynamic, novel or accel table from runs "
+                                       "that hold different methods or cases")
     m.add_argument("runs", nargs="+",
-                   help="the runs' JSON files (static.json, dynamic.json or novel.json)")
+                   help="the runs' JSON files (static.json, dynamic.json, novel.json or "
+                        "accel.json)")
     m.add_argument("--out", required=True, help="output folder")
     m.add_argument("--replace", action="store_true",
                    help="a method (of a case) in several runs: take the last run's; the "
@@ -175,6 +176,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         if runs and runs[0].get("kind") == "static":
             data = static.merge_static(runs, args.replace)
             static.write_static(data, out)
+        elif runs and runs[0].get("kind") == "accel":
+            from swarm.bench import accel
+
+            data = accel.write_accel(accel.merge_accel(runs, args.replace), out)
         else:
             data = dynamic.merge_runs(runs, args.replace)
             (dynamic.write_dynamic if data["kind"] == "dynamic" else dynamic.write_novel)(data, out)

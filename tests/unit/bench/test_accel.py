@@ -78,3 +78,25 @@ def test_the_bootstrap_interval_holds_the_statistic_and_excludes_zero_for_a_clea
     assert lo <= s <= hi and lo > 0
     s, lo, hi = bootstrap(np.linspace(-1, 1, 51))
     assert lo < 0 < hi
+
+
+def test_accel_runs_of_different_methods_merge_into_the_one_run(run, tmp_path):
+    from swarm.errors import SwarmError
+
+    data, _ = run
+    a = accel.run_accel(METHODS[:3], seeds=[20], steps=12, rounds=6, per_seed=4, quick=True,
+                        out_dir=tmp_path / "a")
+    b = accel.run_accel(METHODS[3:], seeds=[20], steps=12, rounds=6, per_seed=4, quick=True,
+                        out_dir=tmp_path / "b")
+    merged = accel.write_accel(accel.merge_accel([a, b]), tmp_path / "m")
+    for got, want in zip(merged["triggers"], data["triggers"], strict=True):
+        for m in METHODS:  # the same episodes and solves: equal but for the wall clock
+            assert {k: v for k, v in got["runs"][m].items() if k != "wall_s"} == \
+                {k: v for k, v in want["runs"][m].items() if k != "wall_s"}
+    assert merged["summary"] == data["summary"]
+    with pytest.raises(SwarmError, match="in two of the runs"):
+        accel.merge_accel([a, a])
+    fewer = accel.run_accel(METHODS[3:4], seeds=[20], steps=12, rounds=6, per_seed=2,
+                            quick=True, out_dir=tmp_path / "c")
+    with pytest.raises(SwarmError, match="same triggers"):
+        accel.merge_accel([a, fewer])
