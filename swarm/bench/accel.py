@@ -11,6 +11,8 @@ per round:
 - KS1..KS4 from the previous solution, KS1 and KS2 from NAC's nu0 (the network's start
   with a fixed k: what NAC gains from its K head is NAC against these);
 - NAC, NACK, NACInit, HGAN, GreedyNE, FastMaxSum;
+- `nac_shuffled`: NAC with its k_i dealt to the robots at random (the same number of each
+  budget, the same start): what the K head's choice of *which* robots adds;
 - `oracle_chain`, `oracle_counterfactual`: NAC's nu0 with a K *label*
   (`swarm.coalition.klabel`, taken from the real start as the training data takes it) in
   place of the K head's output: how much a perfect K head of that label could add.
@@ -51,8 +53,8 @@ ROUNDS = 40
 AT = (1, 2, 3, 5, 10, 20)  # round budgets of the table
 TARGET = 0.995  # reached: within 0.5% of the best known
 ORACLES = {f"oracle_{name}": name for name in LABELS}  # method -> the K label it runs with
-METHODS = ("ks1", "ks2", "ks3", "ks4", "ks1_nu0", "ks2_nu0", "nac", "nack", "nacinit", "hgan",
-           "greedy_ne", "fast_max_sum", *ORACLES)
+METHODS = ("ks1", "ks2", "ks3", "ks4", "ks1_nu0", "ks2_nu0", "nac", "nac_shuffled", "nack",
+           "nacinit", "hgan", "greedy_ne", "fast_max_sum", *ORACLES)
 REFERENCE = "nac"  # the paired differences are this method minus each
 
 
@@ -82,6 +84,13 @@ def run_method(method: str, problem: CoalitionProblem, cfg: ScenarioCfg, seed: i
     started from (what the team executes before its first round)."""
     team = TeamUtility(problem)
     budget = cfg.coordination.chains_per_round
+    if method == "nac_shuffled":  # NAC's k_i dealt to the robots at random: does the head's
+        # choice of robots matter, or only how many get each budget?
+        k_net, start, _, _, think = nac_start(problem, "nac", None, seed, team, model)
+        ks = np.random.default_rng(seed).permutation(k_net)
+        res = run_ks_coal(problem, ks, rounds, start, team=team, algo=method, budget=budget)
+        res.wall_s += think
+        return res, start
     if method in ("ks1_nu0", "ks2_nu0", *ORACLES):
         _, _, _, nu0, think = nac_start(problem, "nac", None, seed, team, model)
         if method in ORACLES:  # labelled as the training data is, from the real start
