@@ -79,7 +79,15 @@ def _nac_table(data: dict[str, Any]) -> str:
             f"{d['val_seeds']} (`{d.get('data_command', '')}`). Training: "
             f"{t['epochs_run']} epochs, best {t['best_epoch']}, {t['wall_s']:.0f} s on "
             f"{t['threads']} threads; hidden {t['hidden']}, {t['heads']} heads; feature "
-            f"fingerprint {data['fingerprint']}.\n\n")
+            f"fingerprint {data['fingerprint']}.")
+    tuned = data.get("tuning")
+    if tuned:
+        t2, t3 = tuned["k_thresholds"]
+        head += (f" K label: {d.get('k_label', '?')}; thresholds picked on {tuned['triggers']} "
+                 f"triggers of seeds {tuned['seeds']}: k = 2 from {t2:.3f}"
+                 + (f", k = 3 from {t3:.3f}" if t3 < 1e8 else ", never 3")
+                 + f" ({100 * tuned['shares'][0]:.0f}% of the robots at k >= 2 there).")
+    head += "\n\n"
     return head + markdown_table(["split", "graphs", "robots", "K accuracy", "K MSE",
                                   "K accuracy by k*", "Init top-1"], rows)
 
