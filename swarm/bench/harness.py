@@ -109,6 +109,7 @@ def write_outputs(name: str, data: dict[str, Any], table: str, out_dir: Path,
     if plot is not None:
         png = out_dir / f"{name}.png"
         plot.savefig(png, dpi=110, bbox_inches="tight")
+        pyplot().close(plot)  # pyplot keeps every figure it made until it is closed
         paths.append(png)
     return paths
 
