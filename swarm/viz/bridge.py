@@ -121,7 +121,7 @@ DIE_WITH_PARENT = (
     "    ctypes.CDLL(None).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG\n"
     "except (OSError, AttributeError):\n"
     "    pass\n"
-    "os.execv(sys.argv[1], sys.argv[1:])\n")
+    "os.execvp(sys.argv[1], sys.argv[1:])\n")
 
 
 def north_up(xy: np.ndarray, size: float) -> np.ndarray:
