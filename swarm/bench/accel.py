@@ -36,7 +36,14 @@ from typing import Any
 
 import numpy as np
 
-from swarm.bench.harness import bootstrap, machine, markdown_table, pyplot, write_outputs
+from swarm.bench.harness import (
+    bootstrap,
+    format_ci,
+    machine,
+    markdown_table,
+    pyplot,
+    write_outputs,
+)
 from swarm.coalition.algorithms import solve
 from swarm.coalition.klabel import LABELS, k_labels
 from swarm.coalition.result import SolveResult
@@ -201,6 +208,13 @@ def merge_accel(runs: Sequence[dict[str, Any]], replace: bool = False) -> dict[s
     return out
 
 
+def reach_round(executed: np.ndarray, known: np.ndarray, target: float) -> np.ndarray:
+    """Per curve (the last axis of `executed`: rounds 0..R), the first round whose utility is
+    within `target` of `known` (broadcast over the other axes); R + 1 where none is."""
+    hit = executed >= target * np.asarray(known)[..., None]
+    return np.where(hit.any(axis=-1), hit.argmax(axis=-1), executed.shape[-1])
+
+
 def best_known(per: list[dict[str, Any]]) -> np.ndarray:
     """Per trigger, the highest utility any method reached (held or executed), > 0."""
     known = np.array([max(max(r["best"][-1], max(r["executed"])) for r in t["runs"].values())
@@ -225,8 +239,7 @@ def summarise(data: dict[str, Any]) -> dict[str, Any]:
     for m in methods:
         e = np.array([t["runs"][m]["executed"] for t in per])  # (T, rounds + 1)
         mm = np.array([t["runs"][m]["messages"] for t in per])
-        hit = e >= data["target"] * known[:, None]
-        first = np.where(hit.any(axis=1), hit.argmax(axis=1), rounds + 1)
+        first = reach_round(e, known, data["target"])
         reach[m] = first.astype(float)
         msgs[m] = np.where(first <= rounds, mm[np.arange(len(per)), np.minimum(first, rounds)],
                            np.inf)
@@ -255,11 +268,6 @@ def summarise(data: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _ci(v: Any, fmt: str = ".4f") -> str:
-    s, lo, hi = v
-    return f"{s:+{fmt}} [{lo:+{fmt}}, {hi:+{fmt}}]"
-
-
 def write_accel(data: dict[str, Any], out_dir: Path) -> dict[str, Any]:
     summary = summarise(data)
     data["summary"] = summary
@@ -271,10 +279,10 @@ def write_accel(data: dict[str, Any], out_dir: Path) -> dict[str, Any]:
                      "never" if v["messages_to_reach_median"] is None
                      else f"{v['messages_to_reach_median']:.0f}"])
         if f"{REFERENCE}_minus_rounds_to_reach" in v:
-            diffs.append([m, *(_ci(v[f"{REFERENCE}_minus_executed@{r}"])
+            diffs.append([m, *(format_ci(v[f"{REFERENCE}_minus_executed@{r}"], ".4f")
                                for r in (2, 5, 10) if r <= data["rounds"]),
-                          _ci(v[f"{REFERENCE}_minus_rounds_to_reach"], ".1f"),
-                          _ci(v[f"{REFERENCE}_minus_messages_to_reach"], ".0f")])
+                          format_ci(v[f"{REFERENCE}_minus_rounds_to_reach"], ".1f"),
+                          format_ci(v[f"{REFERENCE}_minus_messages_to_reach"], ".0f")])
     n = len(data["triggers"])
     table = (f"{n} triggers; utility over the best known (best held / executed) after each "
              f"round budget; reached: within {data['target']} of the best known within "
@@ -290,7 +298,6 @@ def write_accel(data: dict[str, Any], out_dir: Path) -> dict[str, Any]:
                                              "rounds to reach", "messages to reach"], diffs))
     write_outputs("accel", data, table, out_dir, _plot(data))
     return data
-
 
 
 def _plot(data: dict[str, Any]) -> Any:
@@ -318,5 +325,5 @@ def _plot(data: dict[str, Any]) -> Any:
     return fig
 
 
-__all__ = ["METHODS", "ORACLES", "SEEDS", "best_known", "curves", "merge_accel", "run_accel",
-           "run_method", "summarise", "triggers_of", "write_accel"]
+__all__ = ["METHODS", "ORACLES", "SEEDS", "best_known", "curves", "merge_accel", "reach_round",
+           "run_accel", "run_method", "summarise", "triggers_of", "write_accel"]

@@ -16,6 +16,7 @@ import numpy as np
 from swarm.bench.harness import (
     bootstrap,
     cluster_facts,
+    format_ci,
     machine,
     markdown_table,
     mean_std,
@@ -237,7 +238,7 @@ def write_dynamic(data: dict[str, Any], out_dir: Path) -> None:
         table += (f"\n\n{REFERENCE} minus each, paired by seed: mean and 95% bootstrap interval "
                   f"(seeds: where {REFERENCE} is higher / equal / lower)\n\n" + markdown_table(
                       ["algo", *PAIRED, "seeds by utility", "seeds by captures"],
-                      [[a, *(_ci(p[m]) for m in PAIRED),
+                      [[a, *(format_ci(p[m]) for m in PAIRED),
                         *("/".join(map(str, p["wins"][m])) for m in ("utility", "captures"))]
                        for a, p in paired.items()]))
     write_outputs("dynamic", data, table, out_dir, _figure(data["episodes"], summary))
@@ -264,11 +265,6 @@ def paired_differences(episodes: dict[str, list[dict[str, Any]]],
     return out
 
 
-def _ci(v: list[float]) -> str:
-    s, lo, hi = v
-    return f"{s:+.1f} [{lo:+.1f}, {hi:+.1f}]"
-
-
 def _figure(episodes: dict[str, list[dict[str, Any]]], summary: dict[str, Any]) -> Any:
     """The bars (utility and score per method), and beside them the episode over time (the
     paper's Fig. 6), mean over the seeds, where the episodes carry their curve: the utility
@@ -280,12 +276,7 @@ def _figure(episodes: dict[str, list[dict[str, Any]]], summary: dict[str, Any]) 
         return _bars(summary, "dynamic scenes")
     plt = pyplot()
     fig, ax = plt.subplots(1, 4, figsize=(20, 4.5))
-    names = list(summary)
-    for axis, metric in zip(ax[:2], ("utility", "score")):
-        axis.bar(names, [summary[a][metric]["mean"] for a in names],
-                 yerr=[summary[a][metric]["std"] for a in names], capsize=4)
-        axis.set(title=f"{metric} (dynamic scenes)", ylabel=metric)
-        axis.tick_params(axis="x", rotation=45)
+    _bar_axes(ax[:2], summary, "dynamic scenes")
     base = curves.get("greedy_ne")
     for a, by_seed in curves.items():
         steps = next(iter(by_seed.values()))["step"]
@@ -371,14 +362,19 @@ def _pm(s: dict[str, float]) -> str:
 def _bars(summary: dict[str, Any], title: str) -> Any:
     plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    _bar_axes(ax, summary, title)
+    fig.tight_layout()
+    return fig
+
+
+def _bar_axes(axes: Any, summary: dict[str, Any], title: str) -> None:
+    """Utility and score per method, mean and std, on two axes."""
     names = list(summary)
-    for axis, metric in zip(ax, ("utility", "score")):
+    for axis, metric in zip(axes, ("utility", "score")):
         axis.bar(names, [summary[a][metric]["mean"] for a in names],
                  yerr=[summary[a][metric]["std"] for a in names], capsize=4)
         axis.set(title=f"{metric} ({title})", ylabel=metric)
         axis.tick_params(axis="x", rotation=45)
-    fig.tight_layout()
-    return fig
 
 
 def merge_runs(runs: Sequence[dict[str, Any]], replace: bool = False) -> dict[str, Any]:

@@ -147,6 +147,12 @@ def bootstrap(diff: np.ndarray, stat: Any = np.mean, reps: int = BOOTSTRAP,
     return [float(stat(diff)), float(lo), float(hi)]
 
 
+def format_ci(v: Sequence[float], fmt: str = ".1f") -> str:
+    """`bootstrap`'s [statistic, low, high] as "+s [+low, +high]"."""
+    s, lo, hi = v
+    return f"{s:+{fmt}} [{lo:+{fmt}}, {hi:+{fmt}}]"
+
+
 def mean_std(values: Sequence[float]) -> tuple[float, float]:
     arr = np.asarray(values, dtype=float)
     return (float(arr.mean()), float(arr.std())) if len(arr) else (float("nan"), float("nan"))

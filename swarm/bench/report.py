@@ -85,7 +85,7 @@ def _nac_table(data: dict[str, Any]) -> str:
         t2, t3 = tuned["k_thresholds"]
         head += (f" K label: {d.get('k_label', '?')}; thresholds picked on {tuned['triggers']} "
                  f"triggers of seeds {tuned['seeds']}: k = 2 from {t2:.3f}"
-                 + (f", k = 3 from {t3:.3f}" if t3 < 1e8 else ", never 3")
+                 + (f", k = 3 from {t3:.3f}" if tuned["shares"][1] > 0 else ", never 3")
                  + f" ({100 * tuned['shares'][0]:.0f}% of the robots at k >= 2 there).")
     head += "\n\n"
     return head + markdown_table(["split", "graphs", "robots", "K accuracy", "K MSE",

@@ -137,10 +137,7 @@ def load_dir(data_dir: Path, label: str = DEFAULT_LABEL,
              ) -> tuple[dict[str, Any], dict[int, list[Sample]]]:
     """(data.json, {episode seed: samples}) of a folder `swarm nac data` wrote, each
     sample's `k` its K label `label`."""
-    meta_path = data_dir / "data.json"
-    if not meta_path.is_file():
-        raise SwarmError(f"{data_dir} holds no NAC data (no data.json): run swarm nac data")
-    meta = json.loads(meta_path.read_text())
+    meta = _meta(data_dir)
     if meta.get("format") != FORMAT:
         raise SwarmError(f"{data_dir} holds NAC data of format {meta.get('format')!r}, not "
                          f"{FORMAT}: run swarm nac data again")
@@ -190,11 +187,17 @@ def scenario(name: str, quick: bool) -> ScenarioCfg:
 
 def data_scenario(data_dir: Path) -> ScenarioCfg:
     """The scenario a data folder's episodes ran (as `swarm nac data` was told)."""
+    meta = _meta(data_dir)
+    return scenario(str(meta["scenario"]), bool(meta.get("quick", False)))
+
+
+def _meta(data_dir: Path) -> dict[str, Any]:
+    """The data.json of a folder `swarm nac data` wrote."""
     meta_path = data_dir / "data.json"
     if not meta_path.is_file():
         raise SwarmError(f"{data_dir} holds no NAC data (no data.json): run swarm nac data")
-    meta = json.loads(meta_path.read_text())
-    return scenario(str(meta["scenario"]), bool(meta.get("quick", False)))
+    meta: dict[str, Any] = json.loads(meta_path.read_text())
+    return meta
 
 
 __all__ = ["ALGO", "FIELDS", "FORMAT", "K_LEVELS", "LABELS", "STARTS", "Labelling", "Sample",

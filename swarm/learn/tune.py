@@ -22,8 +22,7 @@ import numpy as np
 from swarm.coalition.runner import better_start, run_ks_coal
 from swarm.config import ScenarioCfg
 from swarm.model.team import TeamUtility
-from swarm.nac.graph import team_graph
-from swarm.nac.infer import NacModel, plan
+from swarm.nac.infer import NacModel, plan_with_outputs
 
 SEEDS = (30,)  # held out: training 100-109, accel 20-23, the label choice 31, the tables 0-9
 TRIGGERS = 60  # per seed, spread evenly over its episode
@@ -46,7 +45,7 @@ def candidates(raw: np.ndarray) -> list[tuple[float, float]]:
 def tune_thresholds(model: NacModel, cfg: ScenarioCfg, seeds: Sequence[int] = SEEDS,
                     triggers: int = TRIGGERS, rounds: int = ROUNDS) -> dict[str, Any]:
     """The chosen (t2, t3) and every candidate's figures (module docstring)."""
-    from swarm.bench.accel import triggers_of
+    from swarm.bench.accel import curves, reach_round, triggers_of
 
     problems = []
     for seed in seeds:
@@ -57,8 +56,9 @@ def tune_thresholds(model: NacModel, cfg: ScenarioCfg, seeds: Sequence[int] = SE
     starts = []
     for problem in problems:
         team = TeamUtility(problem)
-        raws.append(model.forward(team_graph(problem, problem.initial, team))[0])
-        starts.append(better_start(team, problem.initial, plan(problem, model, team)[1]))
+        _, nu0, raw = plan_with_outputs(problem, model, team)
+        raws.append(raw)
+        starts.append(better_start(team, problem.initial, nu0))
     cands = candidates(np.concatenate(raws) if raws else np.zeros(0))
     budget = cfg.coordination.chains_per_round
     executed = np.zeros((len(cands), len(problems), rounds + 1))
@@ -69,13 +69,10 @@ def tune_thresholds(model: NacModel, cfg: ScenarioCfg, seeds: Sequence[int] = SE
         for c, t in enumerate(cands):
             res = run_ks_coal(problem, model.k_levels(raws[j], t), rounds, starts[j], team=team,
                               algo="nac", budget=budget)
-            u = [first] + [h["utility"] for h in res.history]
-            m = [0.0] + [float(h["messages"]) for h in res.history]
-            executed[c, j] = u + [u[-1]] * (rounds + 1 - len(u))
-            messages[c, j] = m + [m[-1]] * (rounds + 1 - len(m))
+            curve = curves(res, first, rounds)
+            executed[c, j], messages[c, j] = curve["executed"], curve["messages"]
     best = np.maximum(executed.max(axis=(0, 2)), 1e-12)
-    hit = executed >= TARGET * best[None, :, None]
-    reach = np.where(hit.any(axis=2), hit.argmax(axis=2), rounds + 1)  # (C, T)
+    reach = reach_round(executed, best, TARGET)  # (C, T)
     sent = np.take_along_axis(messages, np.minimum(reach, rounds)[..., None], axis=2)[..., 0]
     mean_rounds = reach.mean(axis=1) if len(problems) else np.zeros(len(cands))
     mean_messages = sent.mean(axis=1) if len(problems) else np.zeros(len(cands))

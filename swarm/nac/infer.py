@@ -243,8 +243,18 @@ def plan(problem: CoalitionProblem, model: NacModel,
     """(k_i, nu_0) for every robot of `problem`: the network run on the team graph built on
     the problem's initial assignment (the team's previous executed tasks). Every robot that
     holds the problem computes the same plan, so they all start KS-COAL from one nu_0."""
+    k, nu0, _ = plan_with_outputs(problem, model, team)
+    return k, nu0
+
+
+def plan_with_outputs(problem: CoalitionProblem, model: NacModel,
+                      team: TeamUtility | None = None,
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`plan`, with the K head's real output per robot (what its thresholds cut)."""
     graph = team_graph(problem, problem.initial, team)
-    k, choice = model.predict(graph)
+    outputs = model.forward(graph)
+    k, choice = model.predict(graph, outputs)
     if graph.n_tasks == 0:
-        return k, np.full(problem.n_robots, IDLE, dtype=np.int64)
-    return k, np.where(choice >= 0, graph.tasks[np.maximum(choice, 0)], IDLE).astype(np.int64)
+        return k, np.full(problem.n_robots, IDLE, dtype=np.int64), outputs[0]
+    nu0 = np.where(choice >= 0, graph.tasks[np.maximum(choice, 0)], IDLE).astype(np.int64)
+    return k, nu0, outputs[0]
