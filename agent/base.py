@@ -281,6 +281,8 @@ class Agent:
             return
         self.stats.radio_drops = self.radio.drops.as_dict()
         self.stats.not_neighbour += self.radio.drops["not_neighbour"]
+        self.stats.subscriptions_max, self.stats.subscriptions_mean = self.radio.subscriptions
+        self.stats.echoes = self.radio.echoes
         t = os.times()
         self.stats.cpu_s = t.user + t.system
         self.stats.cpu_main_s = time.thread_time()

@@ -26,10 +26,14 @@ class AgentStats:
     # the wait's timeout rather than on every expected neighbour's packet
     views_overtaken: int = 0
     round_timeouts: int = 0
+    echoes: int = 0  # its own packets, heard back on its own cell
     not_neighbour: int = 0  # heard from a robot the problem's radio graph does not link
     control_drops: int = 0  # control messages that failed to decode
     bad_messages: int = 0  # decoded but not actionable (inconsistent with the run)
     radio_drops: dict[str, int] = field(default_factory=dict)
+    # the radio's coalition subscriptions: the most at once, and the mean over its moves
+    subscriptions_max: int = 0
+    subscriptions_mean: float = 0.0
     latency_s: list[float] = field(default_factory=list)
     step_wall_s: float = 0.0  # view to command, summed (waiting for neighbours included)
     cpu_s: float = 0.0  # process CPU time, user + system

@@ -145,6 +145,12 @@ def main() -> int:
         "messages": ep["messages"], "packets": ep["packets"],
         "radio_drops": drops, "missing_packets": sum(a["missing_packets"] for a in agents),
         "stale_packets": sum(a["stale_packets"] for a in agents),
+        # every coalition packet Zenoh delivered to an agent: read, stale, echoed or dropped
+        "deliveries": sum(a["packets_heard"] + a["stale_packets"] + a.get("echoes", 0)
+                          + sum(a["radio_drops"].values()) for a in agents),
+        "subscriptions_max": max((a.get("subscriptions_max", 0) for a in agents), default=0),
+        "subscriptions_mean": (sum(a.get("subscriptions_mean", 0.0) for a in agents)
+                               / max(len(agents), 1)),
         "late_answers": sum(srv["late"].values()), "lost_agents": srv["lost"],
         "agent_cpu_s": sum(a["cpu_s"] for a in agents),
         "target_decide_cpu_s": sum(t["decide_s"] for t in targets),

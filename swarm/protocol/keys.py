@@ -17,9 +17,11 @@ The team is a key chunk wherever a team owns the traffic, so that access control
 (`deploy/`) can give each team its own `swarm/*/<kind>/<team>/**`; the TARGET team has
 only `sense/target`, `cmd/target` and `alive/target` (and reads `world/info` and `end`), and
 no defender key names it. Cells are
-`floor(x / cell), floor(y / cell)` with the cell side equal to the radio range: a robot
-within range of a sender is in one of the 3 x 3 cells around the sender's, so nine
-subscriptions are enough to hear every sender in range (`coal_around`).
+`floor(x / cell), floor(y / cell)` with the cell side `CELL_PER_RANGE` (0.6) of the radio
+range (`cell_side`): a robot subscribes to every cell that holds a point within range of
+it (`coal_in_range`), 16 on average and 21 at most, and so hears every sender in range;
+about half of what those cells carry is in range, against a third on 3 x 3 cells of the
+range's side.
 """
 from __future__ import annotations
 
@@ -163,10 +165,34 @@ def cells_around(position: Point, cell: float, radius: float | None = None) -> l
     return [(cx, cy) for cx in xs for cy in ys]
 
 
-def coal_around(run: str, team: str, position: Point, cell: float,
-                radius: float | None = None) -> list[str]:
-    """The coalition keys to subscribe to so as to hear every sender within range."""
-    return coal_cells(run, team, cells_around(position, cell, radius))
+CELL_PER_RANGE = 0.6  # a cell's side, in radio ranges (docs/protocol.md)
+
+
+def cell_side(radio_range: float) -> float:
+    """The side of the coalition cells of a team whose radio range is `radio_range`."""
+    return radio_range * CELL_PER_RANGE
+
+
+def cells_in_range(position: Point, cell: float, radius: float) -> list[Cell]:
+    """Every cell holding a point within `radius` of `position`: those of `cells_around`
+    whose nearest point is within `radius`. The nearest-point test is in floats with a
+    margin far above their rounding, so it may keep a cell that only touches the disc,
+    never drop one that holds a point in it (the cover `cells_around` takes exactly)."""
+    x, y = position
+    slack = radius * (1 + 1e-9) + 1e-9 * (1.0 + abs(x) + abs(y))
+    out = []
+    for cx, cy in cells_around(position, cell, radius):
+        dx = max(cx * cell - x, 0.0, x - (cx + 1) * cell)
+        dy = max(cy * cell - y, 0.0, y - (cy + 1) * cell)
+        if dx * dx + dy * dy <= slack * slack:
+            out.append((cx, cy))
+    return out
+
+
+def coal_in_range(run: str, team: str, position: Point, radio_range: float) -> list[str]:
+    """The coalition keys a robot at `position` subscribes to so as to hear every sender
+    within `radio_range` (cells of side `cell_side(radio_range)`)."""
+    return coal_cells(run, team, cells_in_range(position, cell_side(radio_range), radio_range))
 
 
 def coal_cells(run: str, team: str, cells: Iterable[Cell]) -> list[str]:

@@ -90,11 +90,13 @@ class PacketFilter:
 
 class Header:
     """The sending half shared by every radio: stamps run, team, sender, seq, cell and
-    position on a packet and encodes it. `cell` None publishes on cell (0, 0)."""
+    position on a packet and encodes it. `radio_range` None or 0 (team-wide) publishes on
+    cell (0, 0); else on the sender's cell of side `keys.cell_side(radio_range)`."""
 
-    def __init__(self, run: str, team: str, robot: int, cell: float | None) -> None:
+    def __init__(self, run: str, team: str, robot: int, radio_range: float | None) -> None:
         self.run, self.team = keys.check_name(run, "run id"), keys.check_name(team, "team")
-        self.robot, self.cell_side = robot, cell or None  # 0: team-wide, one cell
+        self.robot, self.radio_range = robot, radio_range or None  # None: team-wide
+        self.cell_side = None if self.radio_range is None else keys.cell_side(self.radio_range)
         self.seq = 0
 
     def cell(self, position: Point) -> Cell:

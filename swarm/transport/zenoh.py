@@ -5,9 +5,10 @@
 - `Router`: a Python session in router mode, listening on given endpoints
   (docs/runtime.md: one router per host; agents are its clients -- 170 peers collapse, 170
   clients of a router do not). It answers `keys.ROUTER_SYNC`, the barrier `sync` uses.
-- `ZenohRadio`: one robot's `Radio` (`swarm.transport.base`) over a client session. It publishes on the key of its
-  current cell and subscribes to the cells around it (simulated radio), re-subscribing
-  when it moves; or, with `radio="real"`, to the whole team's key without a range check.
+- `ZenohRadio`: one robot's `Radio` (`swarm.transport.base`) over a client session. It
+  publishes on the key of its current cell and subscribes to the cells within its range
+  (simulated radio: `keys.coal_in_range`), re-subscribing when it moves; or, with
+  `radio="real"`, to the whole team's key without a range check.
 
 How samples come in depends on `notify`. Without it (a lockstep agent, which reads its
 radio when the clock calls a round), each subscription keeps its samples in a Zenoh ring
@@ -212,8 +213,8 @@ RING = 256
 class ZenohRadio:
     """One robot's Radio over Zenoh (see the module docstring).
 
-    `radio_range` (metres) is the simulated range and the cell side; None or 0 (as
-    `TeamCfg.comm_range`) means team-wide
+    `radio_range` (metres) is the simulated range, whence the cell side
+    (`keys.cell_side`); None or 0 (as `TeamCfg.comm_range`) means team-wide
     (publish on cell (0, 0), hear the whole team). `radio="real"` keeps the cell keys for
     publishing but hears the whole team with no range check: the physical network decides.
     The radio owns `session` only if it opened it (`ZenohRadio.connect`). `notify`, if
@@ -245,6 +246,7 @@ class ZenohRadio:
         self._pub_key = ""
         self._closed = False
         self._position = as_point(position)
+        self._subs_max, self._subs_sum, self._retunes = 0, 0, 0
         self._retune()
 
     @classmethod
@@ -272,6 +274,12 @@ class ZenohRadio:
     @property
     def echoes(self) -> int:
         return self._filter.echoes
+
+    @property
+    def subscriptions(self) -> tuple[int, float]:
+        """(the most coalition subscriptions held at once, their mean over the positions
+        the radio has taken)."""
+        return self._subs_max, self._subs_sum / max(self._retunes, 1)
 
     def listening(self) -> list[str]:
         """The key expressions subscribed to now."""
@@ -380,9 +388,9 @@ class ZenohRadio:
 
     def _wanted(self) -> list[str]:
         h = self._header
-        if self.radio == "real" or h.cell_side is None:
+        if self.radio == "real" or h.radio_range is None:
             return [keys.coal_team(h.run, h.team)]
-        return keys.coal_around(h.run, h.team, self._position, h.cell_side)
+        return keys.coal_in_range(h.run, h.team, self._position, h.radio_range)
 
     def _retune(self) -> None:
         """Publish on the current cell; subscribe to the new cells before dropping the old
@@ -405,6 +413,9 @@ class ZenohRadio:
             self._take()  # what the channels of the cells we leave hold stays queued
         for k in gone:
             self._subs.pop(k).undeclare()
+        self._subs_max = max(self._subs_max, len(self._subs))
+        self._subs_sum += len(self._subs)
+        self._retunes += 1
 
     def _take(self) -> None:
         """Without `notify`: move the samples the subscriptions' channels hold to the deque,

@@ -29,7 +29,7 @@ from swarm.transport.memory import MemoryNetwork
 from tests.integration.procs import free_port
 
 RUN = "conf"
-RANGE = 20.0  # metres; also the cell side
+RANGE = 20.0  # metres; cells of keys.cell_side(RANGE), 12 m
 DEADLINE = 5.0  # seconds a positive check may wait
 CHAINS = ((((0, 1), (3, 2)), 2, 0.5), ((), 1, 0.0))
 CAPACITY = 64
@@ -46,7 +46,7 @@ def send(radio: Radio, pkt: CoalitionPacket) -> None:
 
 def foreign(run: str, team: str, position: Point) -> bytes:
     pkt = CoalitionPacket(run=run, team=team, step=7, trigger=1, round=0, sender=99, seq=0,
-                          cell=keys.cell_of(position, RANGE), position=position, key=1,
+                          cell=keys.cell_of(position, keys.cell_side(RANGE)), position=position, key=1,
                           utility=0.1, best=None, chains=())
     return encode(pkt)
 
@@ -197,8 +197,8 @@ def test_a_packet_reaches_every_robot_in_range_and_only_those(fabric):
     sender = fabric.radio(0, (50.0, 50.0))
     near = [fabric.radio(1, (60.0, 50.0)), fabric.radio(2, (50.0, 69.9)),
             fabric.radio(3, (35.9, 64.0)), fabric.radio(4, (70.0, 50.0))]  # 4: exactly 20 m
-    beyond = fabric.radio(5, (70.0, 70.0))  # 28 m, in a neighbouring cell
-    far = fabric.radio(6, (95.0, 5.0))  # in no cell around the sender
+    beyond = fabric.radio(5, (70.0, 70.0))  # 28 m, in a cell it hears
+    far = fabric.radio(6, (95.0, 5.0))  # hears no cell the sender is in
     fabric.settle()
     send(sender, packet())
     fabric.deliver()
@@ -262,12 +262,12 @@ def test_the_order_of_one_senders_packets_is_preserved(fabric):
 
 
 def test_order_is_preserved_when_the_sender_changes_cells(fabric):
-    tx = fabric.radio(0, (19.0, 10.0))  # cell (0, 0)
-    rx = fabric.radio(1, (21.0, 12.0))  # cell (1, 0): in range before and after
+    tx = fabric.radio(0, (19.0, 10.0))  # cell (1, 0)
+    rx = fabric.radio(1, (21.0, 12.0))  # in range before and after
     fabric.settle()
     for rnd in range(10):
         if rnd == 5:
-            fabric.move(tx, (22.0, 10.0))  # cell (1, 0)
+            fabric.move(tx, (25.0, 10.0))  # cell (2, 0)
         send(tx, packet(rnd))
     fabric.deliver()
     assert [p.round for p in gather(fabric, rx, 10)] == list(range(10))
@@ -276,12 +276,12 @@ def test_order_is_preserved_when_the_sender_changes_cells(fabric):
 def test_after_a_move_across_a_cell_border_a_robot_hears_its_new_neighbours(fabric):
     mover = fabric.radio(0, (10.0, 10.0))  # cell (0, 0)
     old = fabric.radio(1, (5.0, 10.0))  # 5 m before the move, 25 m after
-    new = fabric.radio(2, (45.0, 10.0))  # cell (2, 0): not heard before the move
+    new = fabric.radio(2, (45.0, 10.0))  # cell (3, 0): not heard before the move
     fabric.settle()
     send(new, packet(0))
     fabric.deliver()
     assert mover.receive() == []
-    fabric.move(mover, (30.0, 10.0))  # cell (1, 0)
+    fabric.move(mover, (30.0, 10.0))  # cell (2, 0): hears cell (3, 0) now
     fabric.settle()
     send(new, packet(1))
     send(old, packet(2))
@@ -316,7 +316,7 @@ def test_the_radio_stamps_the_header(zenoh_fabric):
     got = gather(fabric, rx, 3)
     assert [(p.run, p.team, p.sender, p.seq) for p in got] == [(RUN, "swat", 0, s)
                                                               for s in range(3)]
-    assert {(p.cell, p.position) for p in got} == {((2, 2), (50.0, 50.0))}
+    assert {(p.cell, p.position) for p in got} == {((4, 4), (50.0, 50.0))}
 
 
 def test_malformed_bytes_on_a_coal_key_are_dropped_and_counted(zenoh_fabric):
@@ -381,11 +381,11 @@ def test_without_notify_no_python_thread_serves_the_subscriptions(zenoh_fabric):
     takes the GIL for every sample; a radio read from Zenoh's channels starts none."""
     fabric = zenoh_fabric
     before = threading.active_count()
-    rx = fabric.radio(0, (50.0, 50.0))  # 9 cells around it
+    rx = fabric.radio(0, (50.0, 50.0))  # 16 cells within range of it
     fabric.settle()
     threads = threading.active_count() - before
-    assert len(rx.listening()) == 9
-    assert threads == (0 if fabric.notify is None else 9)
+    assert len(rx.listening()) == 16
+    assert threads == (0 if fabric.notify is None else 16)
 
 
 def test_a_radio_read_late_keeps_the_newest_packets(zenoh_fabric):
@@ -407,12 +407,12 @@ def test_a_radio_read_late_keeps_the_newest_packets(zenoh_fabric):
 
 def test_what_the_cells_a_robot_leaves_delivered_is_still_read(zenoh_fabric):
     fabric = zenoh_fabric
-    tx = fabric.radio(0, (19.0, 10.0))  # cell (0, 0)
-    rx = fabric.radio(1, (21.0, 12.0))  # cell (1, 0): hears cells x 0..2
+    tx = fabric.radio(0, (19.0, 10.0))  # cell (1, 0)
+    rx = fabric.radio(1, (21.0, 12.0))  # hears cell (1, 0)
     fabric.settle()
     send(tx, packet(0))
     fabric.deliver()
-    fabric.move(rx, (41.0, 12.0))  # cell (2, 0): cell x 0 is left, tx is 22 m away now
+    fabric.move(rx, (50.0, 12.0))  # cell (1, 0) is left: no point of it within 20 m
     fabric.settle()
     assert rx.receive() == []
     assert rx.drops["out_of_range"] == 1  # read and dropped as out of range, not lost

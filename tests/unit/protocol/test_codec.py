@@ -398,11 +398,17 @@ def test_builders_produce_the_documented_keys():
     assert keys.ROUTER_SYNC == "swarm/@router/sync"
 
 
-def test_coal_around_lists_the_nine_cells_around_the_senders_cell():
-    got = keys.coal_around("r1", "swat", (45.0, 10.0), 20.0)
-    assert got == [f"swarm/r1/coal/swat/{cx}/{cy}" for cx in (1, 2, 3) for cy in (-1, 0, 1)]
-    assert keys.cell_of((45.0, 10.0), 20.0) == (2, 0)
+def test_cells_are_six_tenths_of_the_range_and_a_robot_hears_those_within_range():
+    assert keys.cell_side(20.0) == 12.0
+    assert keys.cell_of((45.0, 10.0), 12.0) == (3, 0)
     assert keys.cell_of((-0.1, 40.0), 20.0) == (-1, 2)
+    got = keys.coal_in_range("r1", "swat", (45.0, 10.0), 20.0)
+    cells = keys.cells_in_range((45.0, 10.0), 12.0, 20.0)
+    assert got == [f"swarm/r1/coal/swat/{cx}/{cy}" for cx, cy in cells]
+    # of the 4 x 4 cells that the square of +-20 m touches, the one whose nearest point,
+    # (60, 24), is 20.5 m away holds no point within range
+    square = keys.cells_around((45.0, 10.0), 12.0, 20.0)
+    assert len(square) == 16 and set(square) - set(cells) == {(5, 2)}
 
 
 @settings(max_examples=300, deadline=None)
@@ -415,8 +421,24 @@ def test_the_cells_around_a_position_hold_every_point_within_range(x, y, cell, a
     exact = (Fraction(q[0]) - Fraction(x)) ** 2 + (Fraction(q[1]) - Fraction(y)) ** 2
     around = keys.cells_around((x, y), cell)
     assert len(around) == 9
+    side = keys.cell_side(cell)
+    in_range = keys.cells_in_range((x, y), side, cell)
+    assert set(in_range) <= set(keys.cells_around((x, y), side, cell))
+    assert len(in_range) <= 21
     if exact <= Fraction(cell) ** 2:  # within range in exact arithmetic
         assert keys.cell_of(q, cell) in around
+        assert keys.cell_of(q, side) in in_range
+
+
+def test_cells_out_of_range_are_not_heard():
+    # every cell kept holds a point within range; each one dropped holds none
+    side, r = keys.cell_side(20.0), 20.0
+    for x, y in [(45.0, 10.0), (0.0, 0.0), (12.0, 12.0), (99.9, 50.1), (-3.5, 7.25)]:
+        for cx, cy in keys.cells_around((x, y), side, r):
+            nx = min(max(x, cx * side), (cx + 1) * side)
+            ny = min(max(y, cy * side), (cy + 1) * side)
+            near = math.hypot(nx - x, ny - y)
+            assert ((cx, cy) in keys.cells_in_range((x, y), side, r)) == (near <= r + 1e-6)
 
 
 def test_cover_at_float_edges():
