@@ -84,6 +84,8 @@ def _pct(xs: list[float], q: float) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, default=170)
+    ap.add_argument("--density", choices=("fixed", "constant"), default="fixed",
+                    help="constant: the territory grows with the robots (swarm up --density)")
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--algo", default="ks2")
     ap.add_argument("--seed", type=int, default=0)
@@ -94,7 +96,8 @@ def main() -> int:
         args.output = "docs/results/bench_up" + \
             ("_realtime" if args.clock == "realtime" else "") + ".json"
     run_dir = Path(tempfile.mkdtemp(prefix="bench-up-"))
-    argv = [sys.executable, "-m", "swarm.cli", "up", "--robots", str(args.robots), "--steps",
+    argv = [sys.executable, "-m", "swarm.cli", "up", "--robots", str(args.robots),
+            "--density", args.density, "--steps",
             str(args.steps), "--clock", args.clock, "--seed", str(args.seed), "--viewer",
             "none", "--algo", args.algo,
             "--port", str(_free_port()), "--run-dir", str(run_dir), "--json"]
@@ -131,7 +134,8 @@ def main() -> int:
             drops[k] = drops.get(k, 0) + v
     result = {
         "machine": machine(), "command": "python benchmarks/bench_up.py " + " ".join(sys.argv[1:]),
-        "python": platform.python_version(), "robots": args.robots, "steps": args.steps,
+        "python": platform.python_version(), "robots": args.robots, "density": args.density,
+        "steps": args.steps,
         "algo": args.algo, "agents": len(agents), "target_agents": len(targets),
         "robot_processes_live": int(live.group(1)) if live else None,
         "live_after_s": float(live.group(3)) if live else None,
@@ -167,7 +171,7 @@ def main() -> int:
     from swarm.config import load_scenario
     from swarm.episode import run_episode
 
-    cfg = load_scenario("default").scaled(args.robots)
+    cfg = load_scenario("default").scaled(args.robots, args.density)
     want = run_episode(cfg, args.algo, args.seed, steps=args.steps)  # `swarm sim`'s episode
     if args.clock == "lockstep":
         result["equals_sim"] = all(ep[k] == getattr(want, k) for k in

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -90,15 +91,39 @@ class ScenarioCfg:
             scout=dataclasses.replace(self.scout, count=scout),
             target=dataclasses.replace(self.target, count=target))
 
-    def scaled(self, robots: int) -> ScenarioCfg:
-        """The same team mix with `robots` SWAT + SCOUT + TARGET in total (each >= 1)."""
+    def scaled(self, robots: int, density: str = "fixed") -> ScenarioCfg:
+        """The same team mix with `robots` SWAT + SCOUT + TARGET in total (each >= 1).
+
+        `density` "fixed" keeps the territory; "constant" scales its area with the team
+        (side and cluster margin by sqrt(robots / total)), and with it what lives in it:
+        the resource clusters (count) and their arrival rate, and the exploration regions
+        (per side), so that robots, targets, tasks and resources per square metre stay
+        as they are."""
+        if density not in DENSITIES:
+            raise ConfigError(f"density must be one of {', '.join(DENSITIES)}, got {density!r}")
         total = self.swat.count + self.scout.count + self.target.count
         scout = max(1, round(robots * self.scout.count / total))
         target = max(1, round(robots * self.target.count / total))
         swat = robots - scout - target
         if swat < 1:
             raise ConfigError(f"--robots {robots}: too few robots for three teams (need >= 3)")
-        return self.with_counts(swat, scout, target)
+        cfg = self.with_counts(swat, scout, target)
+        if density == "fixed":
+            return cfg
+        ratio = robots / total
+        side = math.sqrt(ratio)
+        w, res = cfg.world, cfg.resources
+        return dataclasses.replace(
+            cfg, world=dataclasses.replace(w, size=w.size * side,
+                                           regions=max(1, round(w.regions * side))),
+            resources=dataclasses.replace(res, clusters=max(1, round(res.clusters * ratio)),
+                                          period=res.period / ratio,
+                                          margin=res.margin * side))
+
+
+DENSITIES = ("fixed", "constant")  # what `ScenarioCfg.scaled` keeps as the team grows
+DENSITY_HELP = ("with --robots: fixed keeps the territory; constant scales its area with the "
+                "team, and the resource clusters, their rate and the regions with it")
 
 
 def _coerce(value: Any, typ: Any, key: str) -> Any:

@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm.config import load_inventory, load_scenario
+from swarm.config import DENSITIES, DENSITY_HELP, load_inventory, load_scenario
 from swarm.errors import SwarmError
 from swarm.protocol import ros2
 from swarm.world.kinematics import unicycle_step
@@ -163,6 +163,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the Zenoh router")
     p.add_argument("--scenario", default="default", help="its team sizes and workspace")
     p.add_argument("--robots", type=int, default=None, help="scale the scenario's teams")
+    p.add_argument("--density", choices=DENSITIES, default="fixed", help=DENSITY_HELP)
     p.add_argument("--inventory", default=None, help="the robots' [ros2] topics (TOML)")
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep",
                    help="the run's clock: poses answer each command (lockstep), or go out "
@@ -207,7 +208,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         cfg = load_scenario(args.scenario)
         if args.robots is not None:
-            cfg = cfg.scaled(args.robots)
+            cfg = cfg.scaled(args.robots, args.density)
         teams = ros2.teams_of(cfg.swat.count, cfg.scout.count, cfg.target.count)
         robots = ros2.ros_robots(teams, load_inventory(args.inventory) if args.inventory
                                  else None)

@@ -15,6 +15,7 @@ from typing import Any
 
 from swarm.argtypes import nonneg, nonneg_float, positive
 from swarm.coalition.algorithms import names
+from swarm.config import DENSITIES, DENSITY_HELP
 from swarm.protocol import keys
 from swarm.protocol.messages import CLOCKS, PLANTS, RADIOS
 
@@ -43,6 +44,7 @@ class ServerOptions:
     run: str = "swarm"
     scenario: str = "default"
     robots: int | None = None
+    density: str = "fixed"
     seed: int = 0
     steps: int | None = None
     clock: str = "lockstep"
@@ -91,6 +93,7 @@ def flags() -> dict[str, dict[str, Any]]:
         "run": _flag("run id: the keys are swarm/<run>/...", type=run_id),
         "scenario": _flag("a shipped scenario name or a path"),
         "robots": _flag("robots in all, the scenario's team mix scaled", type=positive),
+        "density": _flag(DENSITY_HELP, choices=DENSITIES),
         "seed": _flag("the episode's seed", type=nonneg),
         "steps": _flag("world steps (default: the scenario's)", type=positive),
         "clock": _flag("lockstep: every round called, reproducible (equals `swarm sim`); "

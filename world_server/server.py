@@ -444,7 +444,7 @@ def start(opts: ServerOptions) -> WorldServer:
     """The server `opts` describe: its scenario and inventory loaded (SwarmError if not)."""
     cfg = load_scenario(opts.scenario)
     if opts.robots is not None:
-        cfg = cfg.scaled(opts.robots)
+        cfg = cfg.scaled(opts.robots, opts.density)
     inventory = load_inventory(opts.inventory) if opts.inventory else None
     return WorldServer(cfg, opts.seed, run=opts.run, connect=[opts.connect], steps=opts.steps,
                        clock=opts.clock, radio=opts.radio, algo=opts.algo, k=opts.k,

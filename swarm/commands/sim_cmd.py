@@ -18,7 +18,7 @@ from swarm.commands.common import (
     print_episode,
     use_policy,
 )
-from swarm.config import ScenarioCfg, load_scenario
+from swarm.config import DENSITIES, DENSITY_HELP, ScenarioCfg, load_scenario
 from swarm.episode import EpisodeResult, run_episode, snapshot_problem
 from swarm.errors import SwarmError
 from swarm.model.problem import save_problem
@@ -50,7 +50,7 @@ def parse_seeds(text: str) -> list[int]:
 def _scenario(args: argparse.Namespace) -> ScenarioCfg:
     cfg = load_scenario(args.scenario)
     if getattr(args, "robots", None) is not None:
-        cfg = cfg.scaled(args.robots)
+        cfg = cfg.scaled(args.robots, getattr(args, "density", "fixed"))
     return cfg
 
 
@@ -66,6 +66,7 @@ def register(sub: Any) -> dict[str, Any]:
     p.add_argument("--steps", type=positive, default=None, help="default: the scenario's")
     p.add_argument("--robots", type=positive, default=None,
                    help="scale the scenario's team mix to this many robots in all")
+    p.add_argument("--density", choices=DENSITIES, default="fixed", help=DENSITY_HELP)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--model", default=None, help=MODEL_HELP)
     p.add_argument("--policy", default=None, help=POLICY_HELP)

@@ -41,7 +41,7 @@ VIEWER_NICENESS = 10
 
 DEFAULT_ROBOTS = 170
 # the world server's options that `swarm up` offers (world_server.options); it sets the rest
-UP_OPTIONS = ("scenario", "robots", "steps", "seed", "clock", "radio", "algo", "k", "run",
+UP_OPTIONS = ("scenario", "robots", "density", "steps", "seed", "clock", "radio", "algo", "k", "run",
               "deadline", "pace", "plant", "inventory", "mcap")
 
 
@@ -95,7 +95,7 @@ def plan_run(args: argparse.Namespace, default_run: str) -> RunPlan:
     cfg = load_scenario(args.scenario or "default")
     robots = args.robots if args.robots is not None else (None if args.scenario else DEFAULT_ROBOTS)
     if robots is not None:
-        cfg = cfg.scaled(robots)
+        cfg = cfg.scaled(robots, args.density)
     defenders = list(range(cfg.swat.count + cfg.scout.count))
     targets = list(range(len(defenders), len(defenders) + cfg.target.count))
     capacity.check(len(defenders) + len(targets), args.force)  # before anything starts
@@ -117,9 +117,11 @@ def plan_run(args: argparse.Namespace, default_run: str) -> RunPlan:
 
 
 def scenario_argv(args: argparse.Namespace, plan: RunPlan) -> list[str]:
-    """--scenario and --robots as the world server and the fake fleet take them."""
+    """--scenario, --robots and --density as the world server and the fake fleet take them."""
     scen = ["--scenario", args.scenario or "default"]
-    return scen + (["--robots", str(plan.robots)] if plan.robots is not None else [])
+    if plan.robots is None:
+        return scen
+    return scen + ["--robots", str(plan.robots), "--density", args.density]
 
 
 def world_argv(args: argparse.Namespace, plan: RunPlan, endpoint: str) -> list[str]:

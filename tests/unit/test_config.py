@@ -60,3 +60,28 @@ def test_a_directory_named_like_a_scenario_does_not_hide_it(tmp_path, monkeypatc
     lab = load_scenario("lab11")
     assert (lab.swat.count, lab.scout.count, lab.target.count) == (6, 3, 2)  # the paper's
     assert (lab.world.size, lab.world.steps) == (10.0, 130)
+
+
+@pytest.mark.parametrize("robots", [40, 80, 120, 340])
+def test_constant_density_scales_the_territory_and_what_lives_in_it(robots):
+    base = load_scenario("default")
+    fixed, c = base.scaled(robots), base.scaled(robots, "constant")
+    assert (c.swat, c.scout, c.target) == (fixed.swat, fixed.scout, fixed.target)
+    assert fixed.world.size == base.world.size
+    area = (c.world.size / base.world.size) ** 2
+    assert area == pytest.approx(robots / 170)
+    # robots per square metre as in the paper's scene, resources arriving per square
+    # metre and second too; clusters and regions per area up to rounding to whole ones
+    assert robots / c.world.size ** 2 == pytest.approx(170 / base.world.size ** 2)
+    assert 1 / (c.resources.period * c.world.size ** 2) == pytest.approx(
+        1 / (base.resources.period * base.world.size ** 2))
+    assert c.resources.clusters == max(1, round(3 * robots / 170))
+    assert c.world.regions == max(1, round(3 * (robots / 170) ** 0.5))
+    assert 2 * c.resources.margin < c.world.size
+
+
+def test_constant_density_at_the_scenarios_own_count_is_the_scenario():
+    base = load_scenario("default")
+    assert base.scaled(170, "constant") == base.scaled(170) == base
+    with pytest.raises(ConfigError, match="density must be one of fixed, constant"):
+        base.scaled(40, "sparse")
