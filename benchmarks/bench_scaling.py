@@ -21,7 +21,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from swarm.bench.harness import machine  # noqa: E402
+from swarm.bench.harness import machine
 
 DENSITIES = ("fixed", "constant")
 
@@ -39,7 +39,7 @@ def run_one(robots: int, density: str, steps: int) -> dict:
         out = Path(tmp) / "up.json"
         proc = subprocess.run([sys.executable, str(HERE / "bench_up.py"), "--robots",
                                str(robots), "--density", density, "--steps", str(steps),
-                               "-o", str(out)], capture_output=True, text=True)
+                               "-o", str(out)], capture_output=True, text=True, check=False)
         if proc.returncode != 0 or not out.is_file():
             raise SystemExit(f"bench_up.py --robots {robots} --density {density} failed:\n"
                              f"{proc.stderr[-2000:]}")
