@@ -11,15 +11,19 @@ No view, no problem building, no utility evaluation and no coalition step: a low
 what one coordination round costs this machine at this many processes.
 
     python benchmarks/bench_transport.py [--rounds 758] [--k 2] [--targets 50] [--seed 0]
-        [--step 50] [--control-only | --notify] [-o FILE]
+        [--step 50] [--control-only | --notify | --sync neighbour] [-o FILE]
 
 `--targets N` adds N idle client sessions, the TARGET processes of a 170-robot run (their
 Zenoh threads run even when they have nothing to do); `--control-only` sends no radio
 packet, leaving the clock's calls and the answers; `--notify` makes radios that take each
 sample in a Python callback, as a realtime agent's does (a lockstep agent's reads Zenoh's
-channels: swarm.transport.zenoh). Prints and writes (default
-docs/results/bench_transport.json, bench_transport_control.json or
-bench_transport_notify.json): rounds per wall second and the steps per second they would
+channels: swarm.transport.zenoh). `--sync neighbour` replaces the clock's call and answer
+of every round by a neighbour synchronizer (Awerbuch's alpha): the clock calls a trigger's
+first round only, each robot starts round r + 1 once it holds round r's packet from every
+radio neighbour (a robot with nothing to send sends an empty one, a mark) and answers once,
+after the trigger's last round. Prints and writes (default
+docs/results/bench_transport.json, bench_transport_control.json,
+bench_transport_notify.json or bench_transport_neighbour.json): rounds per wall second and the steps per second they would
 allow at the rounds per step of the 50-step lockstep bench (docs/results/bench_up.json),
 the CPU of the robot processes (every thread) and of this one (router and clock) over the
 rounds, packet latency p50/p99, and the packets heard against those the recorded trigger
@@ -149,6 +153,14 @@ def floor_agent(spec: dict[str, Any], connect: str, run: str, out_dir: str) -> N
             break
         if not isinstance(msg, RoundGo):
             continue
+        if spec["neighbour_sync"]:
+            n, early = _neighbour_rounds(radio, msg, packets, neighbours, early)
+            heard += n
+            rounds += len(packets)
+            done.put(encode(RoundDone(step=msg.step, trigger=msg.trigger, round=len(packets),
+                                      robot=robot, key=0, idle=True, task=-1, sent=False,
+                                      packets=0, messages=0, heard=n)))
+            continue
         expect = {s for s in msg.senders if s in neighbours}
         got = early + [e.payload for e in radio.receive()]
         early = []
@@ -187,6 +199,40 @@ def floor_agent(spec: dict[str, Any], connect: str, run: str, out_dir: str) -> N
          "drops": radio.drops.as_dict(), "latency_s": lat}))
 
 
+def _neighbour_rounds(radio: Any, go: Any, packets: list[Any], neighbours: set[int],
+                      early: list[Any]) -> tuple[int, list[Any]]:
+    """One trigger's rounds under the neighbour synchronizer, from the clock's first call:
+    round r + 1 starts once every neighbour's round-r packet or mark is here (or
+    PACKET_WAIT passed). Returns (packets heard that were not marks, those of later rounds)."""
+    from swarm.protocol.messages import CoalitionPacket
+
+    mark = CoalitionPacket(step=go.step, trigger=go.trigger, round=0, key=0, utility=0.0,
+                           best=None, chains=())
+    heard = 0
+    for rnd in range(1, len(packets) + 1):
+        if rnd > 1:  # the packets (or marks) of round rnd - 1
+            expect = set(neighbours)
+            got, early = early, []
+            end = time.monotonic() + PACKET_WAIT
+            while True:
+                for pkt in got:
+                    if pkt.step != go.step or pkt.round < rnd - 1:
+                        continue  # stale
+                    if pkt.round >= rnd:
+                        early.append(pkt)
+                    else:
+                        heard += bool(pkt.chains or pkt.best is not None)
+                        expect.discard(pkt.sender)
+                if not expect or time.monotonic() > end:
+                    break
+                radio.wait(0.05)
+                got = [e.payload for e in radio.receive()]
+        replay = packets[rnd - 1]
+        pkt, n = replay if replay is not None else (mark, 0)
+        radio.broadcast(dataclasses.replace(pkt, step=go.step, round=rnd), n)
+    return heard, early
+
+
 def idle_session(connect: str, seconds: float) -> None:
     """A TARGET's share of a run: a client session that says nothing."""
     from swarm.transport.zenoh import client_session
@@ -207,12 +253,17 @@ def main() -> int:
                     help="the clock's calls and answers alone: no radio packet")
     ap.add_argument("--notify", action="store_true",
                     help="radios that take each sample in a callback, as a realtime agent's")
+    ap.add_argument("--sync", choices=("clock", "neighbour"), default="clock",
+                    help="clock: the clock calls every round; neighbour: a robot starts a "
+                         "round once it holds the round before from every radio neighbour")
     ap.add_argument("-o", "--output", default=None)
     args = ap.parse_args()
+    if args.sync == "neighbour" and args.control_only:
+        ap.error("--sync neighbour sends packets: it does not go with --control-only")
     if args.output is None:
-        args.output = "docs/results/bench_transport" + ("_control" if args.control_only
-                                                        else "_notify" if args.notify
-                                                        else "") + ".json"
+        args.output = "docs/results/bench_transport" + (
+            "_neighbour" if args.sync == "neighbour" else "") + (
+            "_control" if args.control_only else "_notify" if args.notify else "") + ".json"
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -222,8 +273,8 @@ def main() -> int:
     from swarm.transport.zenoh import Router, client_session, publisher, watch_liveliness
 
     rec = record_trigger(args.seed, args.step, args.k)
-    specs = [{**s, "radio": not args.control_only, "notify": args.notify}
-             for s in rec["robots"]]
+    specs = [{**s, "radio": not args.control_only, "notify": args.notify,
+              "neighbour_sync": args.sync == "neighbour"} for s in rec["robots"]]
     per_step = ROUNDS_PER_STEP_FALLBACK
     ref = Path(__file__).resolve().parents[1] / "docs/results/bench_up.json"
     if ref.exists():
@@ -266,7 +317,7 @@ def main() -> int:
         drops = DropCounter()
         got: list[int] = []  # who broadcast in the round before
         t0 = time.monotonic()
-        for n in range(args.rounds):
+        for n in range(args.rounds if args.sync == "clock" else 0):
             rnd, step = n % rec["rounds"] + 1, n // rec["rounds"]
             senders: dict[str, tuple[int, ...]] = {t: () for t in teams} if rnd == 1 else {
                 t: tuple(sorted(r for r in got if team_of[r] == t)) for t in teams}
@@ -286,6 +337,20 @@ def main() -> int:
                     got.append(msg.robot)
                     if rnd < rec["rounds"] and n + 1 < args.rounds:
                         expected += len(neighbours[msg.robot])
+        for trig in range(-(-args.rounds // rec["rounds"]) if args.sync == "neighbour" else 0):
+            for t in teams:  # one call a trigger; the robots run its rounds themselves
+                gos[t].put(encode(RoundGo(step=trig, trigger=0, round=1, stop=False, tasks=(),
+                                          senders=())))
+            for _ in specs:
+                try:
+                    msg = decode(answers.get(timeout=120), drops)
+                except queue.Empty:
+                    raise SystemExit(f"trigger {trig}: an agent did not end it within 120 s") \
+                        from None
+                if not isinstance(msg, RoundDone):
+                    raise SystemExit(f"trigger {trig}: the clock got {msg!r}")
+            expected += sum(len(neighbours[s["robot"]]) for s in specs
+                            for p in s["packets"][:-1] if p is not None)
         wall = time.monotonic() - t0
         c_self1, c_kids1 = resource.getrusage(resource.RUSAGE_SELF), _cpu(pids)
         end_pub.put(encode(EpisodeEnd(step=0, reason="finished")))
@@ -308,12 +373,14 @@ def main() -> int:
         router.close()
     stats = [json.loads(f.read_text()) for f in Path(out_dir).glob("*.json")]
     lat = [x for s in stats for x in s["latency_s"]]
+    if args.sync == "neighbour":  # whole triggers
+        args.rounds = -(-args.rounds // rec["rounds"]) * rec["rounds"]
     rps = args.rounds / wall
     result = {
         "machine": machine(),
         "command": "python benchmarks/bench_transport.py " + " ".join(sys.argv[1:]),
         "python": platform.python_version(), "agents": len(specs),
-        "idle_sessions": args.targets, "radio_callbacks": args.notify, "k": args.k, "seed": args.seed, "step": args.step,
+        "idle_sessions": args.targets, "radio_callbacks": args.notify, "sync": args.sync, "k": args.k, "seed": args.seed, "step": args.step,
         "recorded_rounds": rec["rounds"], "rounds": args.rounds, "live_after_s": live_s,
         "wall_s": wall, "rounds_per_s": rps, "rounds_per_step": per_step,
         "steps_per_s_allowed": rps / per_step,
