@@ -1,13 +1,14 @@
 """Faults on a lab of 3 hosts (network namespaces, needs root): a partition, a router killed
 and restarted, an agent frozen, the world server killed, a link capped to 256 kbit/s.
 
-Each test runs the same lockstep episode (12 robot processes, 4 per host; host h runs the
-robots r with r % 3 == h - 1; paced to 10 steps/s, so that it lasts 30 s whatever the
-machine) with one fault a second in, checks the outcome the
+Each test runs one lockstep episode of the same seed (12 robot processes, 4 per host; host
+h runs the robots r with r % 3 == h - 1; paced to 10 steps/s, and as many steps as its
+fault needs to be seen healed: `STEPS`) with one fault a second in, checks the outcome the
 runtime promises and reports its figures: time to detect and to recover, robots lost and
-rejoined, late answers, messages and score against the fault-free run of the same seed.
-The figures go to $SWARM_FAULT_FIGURES (a JSON file, one key per fault) when it is set,
-and are printed (pytest -s).
+rejoined, late answers, messages and score against the fault-free episode of the same seed
+and steps (`swarm sim`'s, which a fault-free lockstep lab equals: where nobody was lost,
+the faulted run must equal it too). The figures go to $SWARM_FAULT_FIGURES (a JSON file,
+one key per fault) when it is set, and are printed (pytest -s).
 """
 from __future__ import annotations
 
@@ -28,9 +29,12 @@ from swarm.commands import lab as labnet
 from tests.integration.procs import group_alive
 
 SWARM = [sys.executable, "-m", "swarm.cli"]
-HOSTS, ROBOTS, STEPS, SEED = 3, 12, 300, 2
-PACE = 10.0  # steps per second at most: 30 s of episode, long enough to see a host rejoin
+HOSTS, ROBOTS, SEED = 3, 12, 2
+PACE = 10.0  # steps per second at most
 FAULT_AFTER_S = 1.0  # after every agent is live
+# steps per fault: its second's wait, the fault, the detection and the rejoining (about 2 s
+# after a partition heals, 4 s after a router restarts: docs/deploy.md), with room to spare
+STEPS = {"partition": 200, "router": 150, "frozen": 100, "world": 100, "cap": 200}
 
 pytestmark = [pytest.mark.skipif(labnet.can_run() is not None, reason=labnet.can_run() or ""),
               pytest.mark.timeout(600)]
@@ -39,12 +43,13 @@ pytestmark = [pytest.mark.skipif(labnet.can_run() is not None, reason=labnet.can
 class LabRun:
     """One `swarm lab up` (its own process group) with the lab id `lab_id`."""
 
-    def __init__(self, tmp: Path, lab_id: str, *extra: str) -> None:
+    def __init__(self, tmp: Path, lab_id: str, steps: int, *extra: str) -> None:
         self.lab = labnet.Lab(HOSTS, lab_id)
+        self.steps = steps
         self.dir = tmp / f"lab-{lab_id}"
         self.proc = subprocess.Popen(
             [*SWARM, "lab", "up", "--hosts", str(HOSTS), "--id", lab_id, "--robots",
-             str(ROBOTS), "--steps", str(STEPS), "--seed", str(SEED), "--pace", str(PACE),
+             str(ROBOTS), "--steps", str(steps), "--seed", str(SEED), "--pace", str(PACE),
              "--json", "--run-dir",
              str(self.dir), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
             start_new_session=True)
@@ -92,16 +97,21 @@ def runs() -> Iterator[list[LabRun]]:
         r.kill()
 
 
-@pytest.fixture(scope="module")
-def baseline(tmp_path_factory) -> dict[str, Any]:
-    """The fault-free run of the same seed."""
-    run = LabRun(tmp_path_factory.mktemp("base"), "7c00")
-    try:
-        rc, data, err = run.finish()
-        assert rc == 0 and data is not None, err[-3000:]
-        return data
-    finally:
-        run.kill()
+_REFERENCE: dict[int, dict[str, Any]] = {}
+
+
+def reference(steps: int) -> dict[str, Any]:
+    """The fault-free episode of the seed over `steps`, as `swarm sim` runs it."""
+    if steps not in _REFERENCE:
+        from swarm.config import load_scenario
+        from swarm.episode import run_episode
+
+        cfg = load_scenario("default").scaled(ROBOTS)
+        _REFERENCE[steps] = run_episode(cfg, "ks2", SEED, steps=steps).as_dict()
+    return _REFERENCE[steps]
+
+
+EQUAL = ("captures", "taken", "score", "utility", "triggers", "messages", "rounds")
 
 
 def robots_of(host: int) -> set[int]:
@@ -118,9 +128,10 @@ def _kss_at_the_end(data: dict[str, Any]) -> bool:
     return is_kss(problem, np.array(last["assignment"]), np.full(problem.n_robots, 2))
 
 
-def figures(name: str, data: dict[str, Any], base: dict[str, Any], fault_at: float,
+def figures(name: str, data: dict[str, Any], fault_at: float,
             healed_at: float | None) -> dict[str, Any]:
     srv, ep = data["server"], data["episode"]
+    base = reference(ep["steps"])
     lost = [e for e in srv["events"] if e["event"] == "lost"]
     back = [e for e in srv["events"] if e["event"] == "rejoined"]
     out = {
@@ -129,11 +140,12 @@ def figures(name: str, data: dict[str, Any], base: dict[str, Any], fault_at: flo
                       if back and healed_at is not None else None),
         "lost": sorted(set(srv["lost"])), "rejoined": sorted(set(srv["rejoined"])),
         "late_answers": sum(srv["late"].values()),
-        "messages": ep["messages"], "messages_fault_free": base["episode"]["messages"],
-        "score": ep["score"], "score_fault_free": base["episode"]["score"],
+        "messages": ep["messages"], "messages_fault_free": base["messages"],
+        "score": ep["score"], "score_fault_free": base["score"],
         "utility": round(ep["utility"], 2),
-        "utility_fault_free": round(base["episode"]["utility"], 2),
-        "wall_s": round(ep["wall_s"], 1), "wall_s_fault_free": round(base["episode"]["wall_s"], 1),
+        "utility_fault_free": round(base["utility"], 2),
+        "wall_s": round(ep["wall_s"], 1),
+        "equals_fault_free": all(ep[k] == base[k] for k in EQUAL),
     }
     print(f"\n{name}: {json.dumps(out)}")
     path = os.environ.get("SWARM_FAULT_FIGURES")
@@ -147,13 +159,13 @@ def figures(name: str, data: dict[str, Any], base: dict[str, Any], fault_at: flo
 def _completed(run: LabRun) -> dict[str, Any]:
     rc, data, err = run.finish()
     assert rc == 0 and data is not None, f"the lab failed ({rc}):\n{err[-3000:]}"
-    assert data["episode"]["steps"] == STEPS and len(data["assignments"]) == STEPS
+    assert data["episode"]["steps"] == run.steps and len(data["assignments"]) == run.steps
     assert _kss_at_the_end(data), "the last converged assignment is not KSS"
     return data
 
 
-def test_a_host_partitioned_for_15_s_is_lost_then_rejoins(tmp_path, runs, baseline):
-    run = LabRun(tmp_path, "7c01")
+def test_a_host_partitioned_for_15_s_is_lost_then_rejoins(tmp_path, runs):
+    run = LabRun(tmp_path, "7c01", STEPS["partition"])
     runs.append(run)
     t = run.wait_live()
     run.lab.partition(1)
@@ -161,14 +173,14 @@ def test_a_host_partitioned_for_15_s_is_lost_then_rejoins(tmp_path, runs, baseli
     run.lab.heal(1)
     healed = time.time()
     data = _completed(run)
-    f = figures("partition 15 s", data, baseline, t, healed)
+    f = figures("partition 15 s", data, t, healed)
     assert set(f["lost"]) == robots_of(1)  # the cut-off host's robots, and no other
     assert set(f["rejoined"]) == robots_of(1)
     assert f["detect_s"] is not None and f["detect_s"] <= 15.0
 
 
-def test_a_host_router_killed_and_restarted(tmp_path, runs, baseline):
-    run = LabRun(tmp_path, "7c02")
+def test_a_host_router_killed_and_restarted(tmp_path, runs):
+    run = LabRun(tmp_path, "7c02", STEPS["router"])
     runs.append(run)
     t = run.wait_live()
     (router,) = run.pids(2, "swarm.transport.router")
@@ -181,13 +193,13 @@ def test_a_host_router_killed_and_restarted(tmp_path, runs, baseline):
                      start_new_session=True)  # removed with the namespace
     restarted = time.time()
     data = _completed(run)
-    f = figures("router killed, restarted after 3 s", data, baseline, t, restarted)
+    f = figures("router killed, restarted after 3 s", data, t, restarted)
     assert set(f["lost"]) == robots_of(2) and set(f["rejoined"]) == robots_of(2)
 
 
 def test_an_agent_frozen_for_5_s_is_waited_for_or_lost_and_the_episode_goes_on(
-        tmp_path, runs, baseline):
-    run = LabRun(tmp_path, "7c03")
+        tmp_path, runs):
+    run = LabRun(tmp_path, "7c03", STEPS["frozen"])
     runs.append(run)
     t = run.wait_live()
     pid = int((run.dir / "stats" / "agent-0.pid").read_text())
@@ -196,13 +208,15 @@ def test_an_agent_frozen_for_5_s_is_waited_for_or_lost_and_the_episode_goes_on(
     os.kill(pid, signal.SIGCONT)
     thawed = time.time()
     data = _completed(run)
-    f = figures("agent 0 frozen 5 s", data, baseline, t, thawed)
+    f = figures("agent 0 frozen 5 s", data, t, thawed)
     assert set(f["lost"]) <= {0}  # nobody else
     assert f["lost"] == f["rejoined"]
+    if not f["lost"]:  # waited for: the fault-free episode, only longer
+        assert f["equals_fault_free"], f
 
 
 def test_the_world_server_killed_ends_the_lab_with_one_error_and_nothing_left(tmp_path, runs):
-    run = LabRun(tmp_path, "7c04")
+    run = LabRun(tmp_path, "7c04", STEPS["world"])
     runs.append(run)
     run.wait_live()
     (world,) = [p for p in _hub_pids(run) if " -m world_server " in _cmdline(p)]
@@ -218,16 +232,18 @@ def test_the_world_server_killed_ends_the_lab_with_one_error_and_nothing_left(tm
     assert labnet.leftovers("7c04") == []
 
 
-def test_a_link_capped_to_256_kbit_s(tmp_path, runs, baseline):
-    run = LabRun(tmp_path, "7c05")
+def test_a_link_capped_to_256_kbit_s(tmp_path, runs):
+    run = LabRun(tmp_path, "7c05", STEPS["cap"])
     runs.append(run)
     t = run.wait_live()
     run.lab.cap(3)
     time.sleep(15)
     run.lab.uncap(3)
     data = _completed(run)
-    f = figures("link capped to 256 kbit/s for 15 s", data, baseline, t, time.time())
+    f = figures("link capped to 256 kbit/s for 15 s", data, t, time.time())
     assert set(f["lost"]) <= robots_of(3)
+    if not f["lost"]:
+        assert f["equals_fault_free"], f
 
 
 def _hub_pids(run: LabRun) -> list[int]:
