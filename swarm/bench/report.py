@@ -18,6 +18,7 @@ TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "bench_world": "Cost of a simulated step and of a utility evaluation",
           "determinism": "One answer on every processor (docs/determinism.md)",
           "bench_up": "swarm up at 170 robots",
+          "scaling": "The cost of a swarm up step against the team's size",
           "bench_transport": "The lockstep protocol alone"}
 
 
@@ -176,13 +177,31 @@ def _transport_table(results: Path) -> str:
     over Zenoh by processes that do no coalition work."""
     from swarm.bench.harness import markdown_table
 
-    rows = [[stem, d.get("agents"), d.get("rounds"), f"{d['rounds_per_s']:.1f}",
+    rows = [[stem, d.get("sync", "clock"), "yes" if d.get("radio_callbacks") else "no",
+             d.get("agents"), d.get("rounds"), f"{d['rounds_per_s']:.1f}",
              f"{d['steps_per_s_allowed']:.2f}", f"{d['robot_processes_cpu_s']:.0f}",
              d.get("packets_heard"), d.get("dropped_out_of_range")]
             for stem, d in _runs(results, "bench_transport")]
-    return markdown_table(["file", "agents", "rounds", "rounds/s", "steps/s it allows",
+    return markdown_table(["file", "rounds called by", "radio callbacks", "agents", "rounds",
+                           "rounds/s", "steps/s it allows",
                            "robot processes' CPU s", "packets heard",
                            "radio deliveries dropped out of range"], rows)
+
+
+def _scaling_table(data: dict[str, Any]) -> str:
+    """`benchmarks/bench_scaling.py`: one row per (density, robots), then the fitted
+    exponents."""
+    from swarm.bench.harness import markdown_table
+
+    rows = [[p["density"], p["robots"], f"{p['steps_per_s']:.2f}",
+             f"{p['wall_per_step_s']:.2f}", f"{p['agent_cpu_per_step_s']:.2f}",
+             f"{p['deliveries_per_step']:.0f}", f"{p['peak_pss_bytes'] / 1024 ** 3:.2f}",
+             "yes" if p["equals_sim"] else "NO"] for p in data["points"]]
+    fits = "; ".join(f"{d}: wall per step ~ N^{f['exponent']:.2f}, agent CPU per step ~ "
+                     f"N^{f['cpu_exponent']:.2f}" for d, f in data["fits"].items())
+    return markdown_table(["density", "robots", "steps/s", "wall s a step",
+                           "agent CPU s a step", "radio deliveries a step", "peak PSS GiB",
+                           "equals swarm sim"], rows) + f"\n\nLeast-squares fits: {fits}."
 
 
 def build_report(results: Path, out: Path) -> Path:
@@ -222,6 +241,8 @@ def build_report(results: Path, out: Path) -> Path:
             parts.append(_up_table(results))
         elif name == "bench_transport":
             parts.append(_transport_table(results))
+        elif name == "scaling":
+            parts.append(_scaling_table(data))
         png = results / f"{name}.png"
         if png.exists():
             rel = png.relative_to(out.parent) if png.is_relative_to(out.parent) else png

@@ -36,3 +36,27 @@ def test_a_run_without_a_reference_episode_is_marked_stale(tmp_path):
     static, kpays = text.split("## ")[1:]
     assert static.startswith("Convergence") and "Stale" not in static
     assert kpays.startswith("Where k pays") and "**Stale:**" in kpays
+
+
+def test_a_scaling_run_is_one_row_per_density_and_size_with_its_fits(tmp_path):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "benchmarks"))
+    from bench_scaling import fit
+
+    point = {"steps_per_s": 2.0, "wall_per_step_s": 0.5, "agent_cpu_per_step_s": 0.8,
+             "deliveries_per_step": 1234.4, "peak_pss_bytes": 2 * 1024 ** 3, "equals_sim": True}
+    points = [{**point, "density": d, "robots": n} for d in ("fixed", "constant")
+              for n in (40, 80)]
+    a, b = fit([40, 80, 160], [1.0, 4.0, 16.0])  # wall = N^2 / 1600
+    assert abs(b - 2.0) < 1e-12 and abs(a - 1 / 1600) < 1e-15
+    (tmp_path / "scaling.json").write_text(json.dumps({
+        "machine": {"cpu": "x", "reference": {"digest": "d"}}, "command": "bench_scaling",
+        "points": points, "fits": {"fixed": {"exponent": 2.0, "cpu_exponent": 1.9},
+                                   "constant": {"exponent": 1.25, "cpu_exponent": 1.1}}}))
+    text = build_report(tmp_path, tmp_path / "results.md").read_text()
+    assert "## The cost of a swarm up step against the team's size" in text
+    assert "| constant | 80 | 2.00 | 0.50 | 0.80 | 1234 | 2.00 | yes |" in text
+    assert "fixed: wall per step ~ N^2.00, agent CPU per step ~ N^1.90" in text
+    assert "constant: wall per step ~ N^1.25" in text
