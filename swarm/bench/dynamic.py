@@ -21,8 +21,10 @@ from swarm.bench.harness import (
     markdown_table,
     mean_std,
     merge_owners,
+    method_colour,
     progress,
     pyplot,
+    slanted_labels,
     source_digest,
     write_outputs,
 )
@@ -278,7 +280,7 @@ def _figure(episodes: dict[str, list[dict[str, Any]]], summary: dict[str, Any]) 
     fig, ax = plt.subplots(1, 4, figsize=(20, 4.5))
     _bar_axes(ax[:2], summary, "dynamic scenes")
     base = curves.get("greedy_ne")
-    for a, by_seed in curves.items():
+    for j, (a, by_seed) in enumerate(curves.items()):
         steps = next(iter(by_seed.values()))["step"]
         seeds = [s for s, c in by_seed.items() if c["step"] == steps and
                  (base is None or (s in base and base[s]["step"] == steps))]
@@ -287,10 +289,10 @@ def _figure(episodes: dict[str, list[dict[str, Any]]], summary: dict[str, Any]) 
         u = np.array([by_seed[s]["utility"] for s in seeds])
         if base is not None:
             u = u - np.array([base[s]["utility"] for s in seeds])
-        width = 2.2 if a == REFERENCE else 1.2
-        ax[2].plot(steps, u.mean(axis=0), label=a, lw=width)
-        ax[3].plot(steps, np.mean([by_seed[s]["captures"] for s in seeds], axis=0), label=a,
-                   lw=width)
+        style = {"label": a, "lw": 2.2 if a == REFERENCE else 1.2,
+                 "color": method_colour(j)}
+        ax[2].plot(steps, u.mean(axis=0), **style)
+        ax[3].plot(steps, np.mean([by_seed[s]["captures"] for s in seeds], axis=0), **style)
     ax[2].set(title="utility so far" + (", less GreedyNE's" if base is not None else ""),
               xlabel="step", ylabel="utility")
     ax[3].set(title="captures so far", xlabel="step", ylabel="captures")
@@ -374,7 +376,7 @@ def _bar_axes(axes: Any, summary: dict[str, Any], title: str) -> None:
         axis.bar(names, [summary[a][metric]["mean"] for a in names],
                  yerr=[summary[a][metric]["std"] for a in names], capsize=4)
         axis.set(title=f"{metric} ({title})", ylabel=metric)
-        axis.tick_params(axis="x", rotation=45)
+        slanted_labels(axis)
 
 
 def merge_runs(runs: Sequence[dict[str, Any]], replace: bool = False) -> dict[str, Any]:

@@ -134,6 +134,21 @@ def pyplot() -> Any:
     return plt
 
 
+def slanted_labels(axis: Any) -> None:
+    """Method names under a bar chart, slanted and ending at their bar, so long ones do not
+    run into their neighbours."""
+    axis.tick_params(axis="x", rotation=60)
+    for label in axis.get_xticklabels():
+        label.set_horizontalalignment("right")
+        label.set_rotation_mode("anchor")
+
+
+def method_colour(j: int) -> Any:
+    """The j-th method's colour in a bench figure: tab20's dark shades first, then its
+    light ones, so 20 methods get 20 colours and neighbours in a legend differ."""
+    return pyplot().get_cmap("tab20").colors[(2 * j) % 20 + (2 * j) // 20 % 2]
+
+
 def bootstrap(diff: np.ndarray, stat: Any = np.mean, reps: int = BOOTSTRAP,
                seed: int = 0) -> list[float]:
     """[statistic, 2.5% and 97.5% bootstrap quantiles] of `diff` over its rows (paired

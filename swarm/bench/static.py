@@ -20,7 +20,9 @@ from swarm.bench.harness import (
     markdown_table,
     mean_std,
     merge_owners,
+    method_colour,
     pyplot,
+    slanted_labels,
     write_outputs,
 )
 from swarm.coalition.algorithms import solve
@@ -183,9 +185,8 @@ def _plot(per: list[dict[str, Any]], algos: Sequence[str]) -> Any:
     plt = pyplot()
     fig, ax = plt.subplots(1, 3, figsize=(15, 4))
     rounds = max(len(p["runs"][a]["history"]) for p in per for a in algos)
-    colors = plt.get_cmap("tab20").colors
     for j, algo in enumerate(algos):
-        style = {"color": colors[(2 * j) % 20 + (2 * j) // 20 % 2], "label": algo}
+        style = {"color": method_colour(j), "label": algo}
         best = [max(max(r["utility"] for r in p["runs"].values()), 1e-12) for p in per]
         if not any(p["runs"][algo]["history"] for p in per):
             # no rounds (idle, hgan: decided at once): its final utility, as a level
@@ -209,7 +210,7 @@ def _plot(per: list[dict[str, Any]], algos: Sequence[str]) -> Any:
     msgs = [max(float(np.mean([p["runs"][a]["messages"] for p in per])), 1.0) for a in names]
     ax[2].bar(names, msgs)
     ax[2].set(yscale="log", ylabel="messages (mean)", title="messages per method")
-    ax[2].tick_params(axis="x", rotation=45)
+    slanted_labels(ax[2])
     ax[0].legend(fontsize=8)
     fig.tight_layout()
     return fig
