@@ -20,8 +20,8 @@ no defender key names it. Cells are
 `floor(x / cell), floor(y / cell)` with the cell side `CELL_PER_RANGE` (0.6) of the radio
 range (`cell_side`): a robot subscribes to every cell that holds a point within range of
 it (`coal_in_range`), 16 on average and 21 at most, and so hears every sender in range;
-about half of what those cells carry is in range, against a third on 3 x 3 cells of the
-range's side.
+three in five of the packets those cells carry in the default scene are in range, against
+two in five on 3 x 3 cells of the range's side.
 """
 from __future__ import annotations
 
