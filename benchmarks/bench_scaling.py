@@ -57,6 +57,7 @@ def plot(points: list[dict], fits: dict, path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for ax, key, title in ((axes[0], "wall_per_step_s", "wall seconds per step"),
@@ -68,6 +69,11 @@ def plot(points: list[dict], fits: dict, path: Path) -> None:
             if key == "wall_per_step_s":
                 label += f" (N^{fits[density]['exponent']:.2f})"
             ax.loglog(ns, [p[key] for p in pts], marker=marker, label=label)
+        sizes = sorted({p["robots"] for p in points})
+        ax.set_xticks(sizes, [str(n) for n in sizes])
+        ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+        for fmt in (ax.yaxis.set_major_formatter, ax.yaxis.set_minor_formatter):
+            fmt(matplotlib.ticker.FormatStrFormatter("%g"))
         ax.set_xlabel("robots N")
         ax.set_title(title)
         ax.grid(True, which="both", alpha=0.3)
