@@ -22,8 +22,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
 from swarm.bench.harness import machine
-
-DENSITIES = ("fixed", "constant")
+from swarm.config import DENSITIES
 
 
 def fit(ns: list[int], ys: list[float]) -> tuple[float, float]:

@@ -161,23 +161,9 @@ def floor_agent(spec: dict[str, Any], connect: str, run: str, out_dir: str) -> N
                                       robot=robot, key=0, idle=True, task=-1, sent=False,
                                       packets=0, messages=0, heard=n)))
             continue
-        expect = {s for s in msg.senders if s in neighbours}
-        got = early + [e.payload for e in radio.receive()]
-        early = []
-        end = time.monotonic() + PACKET_WAIT
-        while True:
-            for pkt in got:
-                if pkt.step != msg.step or pkt.round < msg.round - 1:
-                    continue  # stale
-                if pkt.round >= msg.round:
-                    early.append(pkt)
-                else:
-                    heard += 1
-                    expect.discard(pkt.sender)
-            if not expect or time.monotonic() > end:
-                break
-            radio.wait(0.05)
-            got = [e.payload for e in radio.receive()]
+        n, early = _await_round(radio, msg.step, msg.round,
+                                {s for s in msg.senders if s in neighbours}, early)
+        heard += n
         replay = packets[(msg.round - 1) % len(packets)]
         if replay is not None and spec["radio"]:
             pkt, n = replay
@@ -211,26 +197,36 @@ def _neighbour_rounds(radio: Any, go: Any, packets: list[Any], neighbours: set[i
     heard = 0
     for rnd in range(1, len(packets) + 1):
         if rnd > 1:  # the packets (or marks) of round rnd - 1
-            expect = set(neighbours)
-            got, early = early, []
-            end = time.monotonic() + PACKET_WAIT
-            while True:
-                for pkt in got:
-                    if pkt.step != go.step or pkt.round < rnd - 1:
-                        continue  # stale
-                    if pkt.round >= rnd:
-                        early.append(pkt)
-                    else:
-                        heard += bool(pkt.chains or pkt.best is not None)
-                        expect.discard(pkt.sender)
-                if not expect or time.monotonic() > end:
-                    break
-                radio.wait(0.05)
-                got = [e.payload for e in radio.receive()]
+            n, early = _await_round(radio, go.step, rnd, set(neighbours), early, marks=False)
+            heard += n
         replay = packets[rnd - 1]
         pkt, n = replay if replay is not None else (mark, 0)
         radio.broadcast(dataclasses.replace(pkt, step=go.step, round=rnd), n)
     return heard, early
+
+
+def _await_round(radio: Any, step: int, rnd: int, expect: set[int], early: list[Any],
+                 marks: bool = True) -> tuple[int, list[Any]]:
+    """Read the radio until every robot of `expect` was heard in round rnd - 1 (or
+    PACKET_WAIT passed), as a lockstep agent's inbox does: older packets are stale, later
+    ones wait. Returns (the packets of round rnd - 1 heard, not counting empty ones unless
+    `marks`; the packets of later rounds)."""
+    got, early = early + [e.payload for e in radio.receive()], []
+    heard = 0
+    end = time.monotonic() + PACKET_WAIT
+    while True:
+        for pkt in got:
+            if pkt.step != step or pkt.round < rnd - 1:
+                continue  # stale
+            if pkt.round >= rnd:
+                early.append(pkt)
+            else:
+                heard += marks or bool(pkt.chains or pkt.best is not None)
+                expect.discard(pkt.sender)
+        if not expect or time.monotonic() > end:
+            return heard, early
+        radio.wait(0.05)
+        got = [e.payload for e in radio.receive()]
 
 
 def idle_session(connect: str, seconds: float) -> None:

@@ -34,6 +34,7 @@ import time
 from pathlib import Path
 
 from swarm.bench.harness import machine
+from swarm.config import DENSITIES
 
 # Reading /proc/<pid>/smaps_rollup walks every page table of 175 processes: sampled once a
 # second, that walk was 6% of the machine's CPU during the run it measures (perf record -a)
@@ -84,7 +85,7 @@ def _pct(xs: list[float], q: float) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, default=170)
-    ap.add_argument("--density", choices=("fixed", "constant"), default="fixed",
+    ap.add_argument("--density", choices=DENSITIES, default="fixed",
                     help="constant: the territory grows with the robots (swarm up --density)")
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--algo", default="ks2")

@@ -41,6 +41,7 @@ from swarm.bench.harness import (
     format_ci,
     machine,
     markdown_table,
+    method_colour,
     pyplot,
     write_outputs,
 )
@@ -307,12 +308,11 @@ def _plot(data: dict[str, Any]) -> Any:
     if not per:
         return fig
     known = best_known(per)
-    colors = plt.get_cmap("tab20").colors
     for j, m in enumerate(per[0]["runs"]):
         e = np.mean([np.asarray(t["runs"][m]["executed"]) / k for t, k in zip(per, known)],
                     axis=0)
         mm = np.mean([t["runs"][m]["messages"] for t in per], axis=0)
-        style = {"color": colors[j % 20], "label": m,
+        style = {"color": method_colour(j), "label": m,
                  "linewidth": 2.2 if m == REFERENCE else 1.2}
         ax[0].plot(np.arange(len(e)), e, **style)
         ax[1].plot(np.maximum(mm, 1.0), e, **style)

@@ -12,6 +12,7 @@ one key per fault) when it is set, and are printed (pytest -s).
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -97,18 +98,14 @@ def runs() -> Iterator[list[LabRun]]:
         r.kill()
 
 
-_REFERENCE: dict[int, dict[str, Any]] = {}
-
-
+@functools.cache
 def reference(steps: int) -> dict[str, Any]:
     """The fault-free episode of the seed over `steps`, as `swarm sim` runs it."""
-    if steps not in _REFERENCE:
-        from swarm.config import load_scenario
-        from swarm.episode import run_episode
+    from swarm.config import load_scenario
+    from swarm.episode import run_episode
 
-        cfg = load_scenario("default").scaled(ROBOTS)
-        _REFERENCE[steps] = run_episode(cfg, "ks2", SEED, steps=steps).as_dict()
-    return _REFERENCE[steps]
+    return run_episode(load_scenario("default").scaled(ROBOTS), "ks2", SEED,
+                       steps=steps).as_dict()
 
 
 EQUAL = ("captures", "taken", "score", "utility", "triggers", "messages", "rounds")
