@@ -8,12 +8,11 @@ Every method then solves every trigger for `rounds` rounds (no early stop past
 convergence matters: a converged run holds its figures), with the episode's chain budget
 per round:
 
-- KS1..KS4 from the previous solution, KS1 and KS2 from NAC's nu0 (the network's start
-  with a fixed k: what NAC gains from its K head is NAC against these);
+- KS1..KS4 from the previous solution, KS1 and KS2 from the network's nu0;
 - NAC, NACK, NACInit, HGAN, GreedyNE, FastMaxSum;
-- `nac_shuffled`: NAC with its k_i dealt to the robots at random (the same number of each
-  budget, the same start): what the K head's choice of *which* robots adds;
-- `oracle_chain`, `oracle_counterfactual`: NAC's nu0 with a K *label*
+- `nac_head`: NAC's start with the K head's k_i in place of NAC's fixed k (NAC as it
+  was before the head was dropped from it): what the head would add;
+- `oracle_chain`, `oracle_counterfactual`: the network's nu0 with a K *label*
   (`swarm.coalition.klabel`, taken from the real start as the training data takes it) in
   place of the K head's output: how much a perfect K head of that label could add.
 
@@ -48,11 +47,12 @@ from swarm.bench.harness import (
 from swarm.coalition.algorithms import solve
 from swarm.coalition.klabel import LABELS, k_labels
 from swarm.coalition.result import SolveResult
-from swarm.coalition.runner import nac_start, run_ks_coal
+from swarm.coalition.runner import better_start, nac_start, run_ks_coal
 from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import Coordination, Episode, InProcess
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
+from swarm.nac.infer import load_model, plan_with_outputs
 from swarm.schedule import trigger_seed
 
 SEEDS = (20, 21, 22)  # held out: training uses 100-109, tuning 30, the tables 0-9
@@ -61,7 +61,7 @@ ROUNDS = 40
 AT = (1, 2, 3, 5, 10, 20)  # round budgets of the table
 TARGET = 0.995  # reached: within 0.5% of the best known
 ORACLES = {f"oracle_{name}": name for name in LABELS}  # method -> the K label it runs with
-METHODS = ("ks1", "ks2", "ks3", "ks4", "ks1_nu0", "ks2_nu0", "nac", "nac_shuffled", "nack",
+METHODS = ("ks1", "ks2", "ks3", "ks4", "ks1_nu0", "ks2_nu0", "nac", "nac_head", "nack",
            "nacinit", "hgan", "greedy_ne", "fast_max_sum", *ORACLES)
 REFERENCE = "nac"  # the paired differences are this method minus each
 
@@ -92,15 +92,16 @@ def run_method(method: str, problem: CoalitionProblem, cfg: ScenarioCfg, seed: i
     started from (what the team executes before its first round)."""
     team = TeamUtility(problem)
     budget = cfg.coordination.chains_per_round
-    if method == "nac_shuffled":  # NAC's k_i dealt to the robots at random: does the head's
-        # choice of robots matter, or only how many get each budget?
-        k_net, start, _, _, think = nac_start(problem, "nac", None, seed, team, model)
-        ks = np.random.default_rng(seed).permutation(k_net)
+    if method == "nac_head":  # NAC's start with the K head's k_i: NAC before the head was
+        # dropped from it; NAC minus this is what the head would add
+        t0 = time.perf_counter()
+        ks, nu0, _ = plan_with_outputs(problem, load_model(model), team)
+        start = better_start(team, problem.initial, nu0)
         res = run_ks_coal(problem, ks, rounds, start, team=team, algo=method, budget=budget)
-        res.wall_s += think
+        res.wall_s += time.perf_counter() - t0
         return res, start
     if method in ("ks1_nu0", "ks2_nu0", *ORACLES):
-        _, _, _, nu0, think = nac_start(problem, "nac", None, seed, team, model)
+        _, _, nu0, think = nac_start(problem, "nac", None, seed, team, model)
         if method in ORACLES:  # labelled as the training data is, from the real start
             ks = k_labels(problem, team, problem.initial, rounds=cfg.coordination.rounds,
                           budget=budget).of(ORACLES[method])

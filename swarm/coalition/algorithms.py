@@ -18,6 +18,7 @@ from swarm.coalition.registry import Algorithm, Options, entries, register
 from swarm.coalition.result import SolveResult
 from swarm.coalition.runner import (
     FMS_DAMPING,
+    NAC_K,
     chain_budgets,
     ks_family_robot,
     nac_robot,
@@ -43,20 +44,21 @@ def _ks_solve(algo: str):  # type: ignore[no-untyped-def]
 
 def _nac_solve(algo: str):  # type: ignore[no-untyped-def]
     def run(problem: CoalitionProblem, team: TeamUtility, o: Options) -> SolveResult:
-        """The network's plan (k_i, nu_0), then KS-COAL from it (HGAN: none). The JSON
-        adds `k` (robot id -> k_i used; HGAN: the network's) and `initial` (robot id ->
-        task of the start)."""
-        ks, start, k_net, nu0, think = nac_start(problem, algo, o.k, o.seed, team, o.model,
-                                                 o.initial)
+        """The network's start, then KS-COAL from it (HGAN: none). The JSON adds `k`
+        (robot id -> k_i used; none for HGAN, which runs no chain) and `initial` (robot id
+        -> task of the start)."""
+        ks, start, nu0, think = nac_start(problem, algo, o.k, o.seed, team, o.model,
+                                          o.initial)
         if algo == "hgan":
             res = SolveResult("hgan", nu0, team.rho(nu0), 0, 0, 0, True, True, think)
-            ks, start = k_net, nu0
+            start = nu0
         else:
             res = run_ks_coal(problem, ks, o.rounds, start, o.network, team, o.refresh,
                               algo=algo, budget=o.budget)
             res.wall_s += think
         ids = [r.id for r in problem.robots]
-        res.extra["k"] = {str(i): int(v) for i, v in zip(ids, ks)}
+        if algo != "hgan":
+            res.extra["k"] = {str(i): int(v) for i, v in zip(ids, ks)}
         res.extra["initial"] = {str(i): int(t)
                                 for i, t in problem.assignment_to_ids(start).items()}
         res.extra["inference_s"] = think
@@ -122,9 +124,10 @@ register(Algorithm(name="exact", help="the optimum by exhaustive search (small p
                    "in-process only)", solve=_exact_solve, family="floor"))
 register(Algorithm(name="idle", help="every robot idle, nothing said (the floor)",
                    solve=_idle_solve, family="floor"))
-_NAC_HELP = {"nac": "NAC: the network's k_i, KS-COAL from the better of its initial "
+_NAC_HELP = {"nac": f"NAC: KS-COAL (k = {NAC_K}) from the better of the network's initial "
                     "assignment and the previous solution",
-             "nack": "NACK: the network's k_i, KS-COAL from the previous solution",
+             "nack": "NACK: the network's K head's k_i, KS-COAL from the previous solution "
+                     "(ablation)",
              "nacinit": "NACInit: the network's initial assignment, random k_i, then KS-COAL",
              "hgan": "HGAN: the network's initial assignment as it is, no exchange"}
 for _name, _help in _NAC_HELP.items():

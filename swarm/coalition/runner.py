@@ -26,6 +26,9 @@ from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
 
 DEFAULT_K = 2
+# NAC's chain budget, the same for every robot: the K head's k_i did not beat k = 1 for
+# every robot from the network's start (docs/nac.md, "The K head"), so NAC does not use it
+NAC_K = 1
 # max-sum's message damping as `solve` runs it: its best of 0, 0.5, 0.9 (docs/baselines.md)
 FMS_DAMPING = 0.5
 KS_FIXED = {"ks1": 1, "ks2": 2, "ks3": 3, "ks4": 4}
@@ -49,26 +52,30 @@ def chain_budgets(problem: CoalitionProblem, algo: str, k: int | None, seed: int
 def nac_start(problem: CoalitionProblem, algo: str, k: int | None, seed: int,
               team: TeamUtility, model: str | Path | None = None,
               initial: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                           np.ndarray, float]:
-    """(k_i, start, the network's k_i, its nu_0, inference seconds) of a NAC-family run:
-    NAC takes the network's k_i and starts from the better of its nu_0 and the previous
-    solution (`initial`, default the problem's); NACK its k_i and the previous solution;
-    NACInit its nu_0 and Random-K's k_i; `k` (--k) overrides the network's k_i. The same on
-    every robot that holds the problem: the choice of start compares two utilities every
-    robot computes alike (docs/determinism.md), so it needs no message."""
-    from swarm.nac.infer import load_model, plan
+                                                           float]:
+    """(k_i, start, the network's nu_0, inference seconds) of a NAC-family run: NAC starts
+    from the better of nu_0 and the previous solution (`initial`, default the problem's)
+    with k = `NAC_K` for every robot; NACK takes the K head's k_i and the previous
+    solution; NACInit nu_0 and Random-K's k_i; HGAN nu_0 (its k_i are unused). `k` (--k)
+    overrides NAC's and NACK's k_i. The same on every robot that holds the problem: the
+    choice of start compares two utilities every robot computes alike
+    (docs/determinism.md), so it needs no message."""
+    from swarm.nac.infer import load_model, plan, plan_with_outputs
 
     t0 = time.perf_counter()
     try:
         net = load_model(model if model is not None else os.environ.get(MODEL_ENV) or None)
     except (OSError, ValueError, KeyError) as e:
         raise SwarmError(f"cannot load the NAC model: {e}") from None
-    k_net, nu0 = plan(problem, net, team)
-    think = time.perf_counter() - t0
-    if algo == "nacinit":
-        ks = chain_budgets(problem, "random_k", None, seed)
+    if algo == "nack":  # the only one that runs the K head
+        ks, nu0, _ = plan_with_outputs(problem, net, team)
     else:
-        ks = k_net if k is None else np.full(problem.n_robots, k, dtype=np.int64)
+        nu0 = plan(problem, net, team)
+        ks = chain_budgets(problem, "random_k", None, seed) if algo == "nacinit" else \
+            np.full(problem.n_robots, NAC_K, dtype=np.int64)
+    think = time.perf_counter() - t0
+    if k is not None and algo in ("nac", "nack"):
+        ks = np.full(problem.n_robots, k, dtype=np.int64)
     prev = problem.initial if initial is None else np.asarray(initial, dtype=np.int64)
     if algo == "nack":
         start = prev
@@ -76,7 +83,7 @@ def nac_start(problem: CoalitionProblem, algo: str, k: int | None, seed: int,
         start = better_start(team, prev, nu0)
     else:
         start = nu0
-    return ks, start, k_net, nu0, think
+    return ks, start, nu0, think
 
 
 def better_start(team: TeamUtility, previous: np.ndarray, nu0: np.ndarray) -> np.ndarray:
@@ -179,7 +186,7 @@ def nac_robot(algo: str) -> Callable[[CoalitionProblem, int, TeamUtility, Option
     the robot's own problem (every robot that holds the problem computes the same plan);
     NAC, NACK and NACInit then run KS-COAL from it, HGAN executes its nu_0 (`PlanRobot`)."""
     def build(problem: CoalitionProblem, index: int, team: TeamUtility, o: Options) -> Robot:
-        ks, start, _, nu0, _ = nac_start(problem, algo, o.k, o.seed, team, o.model)
+        ks, start, nu0, _ = nac_start(problem, algo, o.k, o.seed, team, o.model)
         if algo == "hgan":
             return PlanRobot(index, nu0)
         return KsCoalRobot(index, problem, team, int(ks[index]), start, 0, BaseCache(team),

@@ -126,7 +126,7 @@ def register(sub: Any) -> dict[str, Any]:
                                        "utility against rounds and messages (paper Fig. 5)")
     a.add_argument("--methods", type=_methods, default=None,
                    help="comma-separated (default: all: ks1..ks4, ks1_nu0, ks2_nu0, nac, "
-                        "nac_shuffled, nack, nacinit, hgan, greedy_ne, fast_max_sum, "
+                        "nac_head, nack, nacinit, hgan, greedy_ne, fast_max_sum, "
                         "oracle_chain, oracle_counterfactual)")
     a.add_argument("--seeds", type=parse_seeds, default=None,
                    help="episodes the triggers come from (default 20-22: held out from training "

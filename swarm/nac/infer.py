@@ -64,25 +64,32 @@ class NacModel:
 
     def forward(self, graph: NacGraph, into: tuple[Segments, Segments] | None = None,
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(k (R,), edge_score (E,), idle_score (R,)), float64 (the torch network's within float32 rounding).
-        `into`: the graph's edges grouped by robot, then by task (`segments`), if the
-        caller has them."""
-        p = self.params
-        er = graph.edge_robot.astype(np.intp, copy=False)
-        et = graph.edge_task.astype(np.intp, copy=False)
-        attr = np.asarray(graph.edge_attr, dtype=np.float64)
+        """(k (R,), edge_score (E,), idle_score (R,)), float64 (the torch network's within
+        float32 rounding): both branches. `into`: the graph's edges grouped by robot, then
+        by task (`segments`), if the caller has them."""
         into = segments(graph) if into is None else into
-        x_k = graph.robot_k_input()
+        return (self.k_output(graph, into), *self.init_outputs(graph, into))
+
+    def k_output(self, graph: NacGraph, into: tuple[Segments, Segments]) -> np.ndarray:
+        """HGAN-K alone: each robot's real k (R,), before the thresholds cut it."""
+        p = self.params
+        er, et, attr = _edges(graph)
         # a model trained before HGAN-K's robot features (`ROBOT_K`) reads the one-hot alone
-        x_k = x_k[:, :p["k_robot.weight"].shape[1]]
+        x_k = graph.robot_k_input()[:, :p["k_robot.weight"].shape[1]]
         k_robot, _ = self._middle(_linear(p, "k_robot", x_k),
                                   _linear(p, "k_task", graph.task_onehot()), er, et, attr, into)
+        return _mlp(p, "k_head", k_robot)[:, 0]
+
+    def init_outputs(self, graph: NacGraph, into: tuple[Segments, Segments],
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """HGAN-Init alone: (edge_score (E,), idle_score (R,)), what nu_0 is chosen from."""
+        p = self.params
+        er, et, attr = _edges(graph)
         init_robot, init_task = self._middle(_linear(p, "init_robot", graph.robot_init),
                                              _linear(p, "init_task", graph.task_init),
                                              er, et, None, into)
         pair = np.concatenate([init_robot[er], init_task[et], attr], axis=1)
-        return (_mlp(p, "k_head", k_robot)[:, 0], _mlp(p, "edge_head", pair)[:, 0],
-                _linear(p, "idle", init_robot)[:, 0])
+        return _mlp(p, "edge_head", pair)[:, 0], _linear(p, "idle", init_robot)[:, 0]
 
     @property
     def k_thresholds(self) -> tuple[float, float] | None:
@@ -103,21 +110,11 @@ class NacModel:
     def predict(self, graph: NacGraph,
                 outputs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
                 ) -> tuple[np.ndarray, np.ndarray]:
-        """(k (R,) in {1, 2, 3}, choice (R,)): each robot's k and the task vertex of its
-        best-scored edge (ties to the lowest task vertex), or -1 where its idle score is
-        strictly higher than every edge's (or it has no edge). `outputs`: `forward(graph)`
-        if the caller has it already."""
+        """(k (R,) in {1, 2, 3}, choice (R,)): each robot's k and `choose`'s task vertex.
+        `outputs`: `forward(graph)` if the caller has it already."""
         into = segments(graph)
         k, score, idle = self.forward(graph, into) if outputs is None else outputs
-        k_int = self.k_levels(k)
-        er = graph.edge_robot.astype(np.intp, copy=False)
-        et = graph.edge_task.astype(np.int64, copy=False)
-        by_robot = into[0]
-        best = by_robot.reduce(np.maximum, score, -np.inf)
-        first = by_robot.reduce(np.minimum, np.where(score == best[er], et, graph.n_tasks),
-                                graph.n_tasks)
-        choice = np.where((first < graph.n_tasks) & (best >= idle), first, -1)
-        return k_int, choice
+        return self.k_levels(k), choose(graph, score, idle, into)
 
     def _middle(self, h_robot: np.ndarray, h_task: np.ndarray, er: np.ndarray,
                 et: np.ndarray, attr: np.ndarray | None, into: tuple[Segments, Segments],
@@ -160,6 +157,27 @@ def segments(graph: NacGraph) -> tuple[Segments, Segments]:
     """The graph's edges grouped by robot vertex, then by task vertex."""
     return (Segments(graph.edge_robot.astype(np.intp, copy=False), graph.n_robots),
             Segments(graph.edge_task.astype(np.intp, copy=False), graph.n_tasks))
+
+
+def choose(graph: NacGraph, score: np.ndarray, idle: np.ndarray,
+           into: tuple[Segments, Segments]) -> np.ndarray:
+    """(R,) the task vertex of each robot's best-scored edge (ties to the lowest task
+    vertex), or -1 where its idle score is strictly higher than every edge's (or it has no
+    edge)."""
+    er = graph.edge_robot.astype(np.intp, copy=False)
+    et = graph.edge_task.astype(np.int64, copy=False)
+    by_robot = into[0]
+    best = by_robot.reduce(np.maximum, score, -np.inf)
+    first = by_robot.reduce(np.minimum, np.where(score == best[er], et, graph.n_tasks),
+                            graph.n_tasks)
+    return np.where((first < graph.n_tasks) & (best >= idle), first, -1)
+
+
+def _edges(graph: NacGraph) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(robot vertex, task vertex, attributes (E, EDGE_DIM) float64) of every edge."""
+    return (graph.edge_robot.astype(np.intp, copy=False),
+            graph.edge_task.astype(np.intp, copy=False),
+            np.asarray(graph.edge_attr, dtype=np.float64))
 
 
 def _gatv2(p: dict[str, np.ndarray], name: str, heads: int, x_src: np.ndarray,
@@ -214,7 +232,7 @@ def _elu(x: np.ndarray) -> np.ndarray:
     return np.where(x > 0, x, nm.expm1(np.minimum(x, 0.0)))
 
 
-__all__ = ["FORMAT", "NacModel", "Segments", "segments"]
+__all__ = ["FORMAT", "NacModel", "Segments", "choose", "segments"]
 
 
 # ------------------------------------------------------------------ what a solve asks of NAC
@@ -239,22 +257,28 @@ def load_model(path: str | Path | None = None) -> NacModel:
 
 
 def plan(problem: CoalitionProblem, model: NacModel,
-         team: TeamUtility | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(k_i, nu_0) for every robot of `problem`: the network run on the team graph built on
-    the problem's initial assignment (the team's previous executed tasks). Every robot that
-    holds the problem computes the same plan, so they all start KS-COAL from one nu_0."""
-    k, nu0, _ = plan_with_outputs(problem, model, team)
-    return k, nu0
+         team: TeamUtility | None = None) -> np.ndarray:
+    """nu_0 for every robot of `problem`: HGAN-Init run on the team graph built on the
+    problem's initial assignment (the team's previous executed tasks). Every robot that
+    holds the problem computes the same nu_0, so they all start KS-COAL from it. The K
+    head is not run: NAC does not use it (docs/nac.md)."""
+    graph = team_graph(problem, problem.initial, team)
+    into = segments(graph)
+    return _nu0(problem, graph, choose(graph, *model.init_outputs(graph, into), into))
 
 
 def plan_with_outputs(problem: CoalitionProblem, model: NacModel,
                       team: TeamUtility | None = None,
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`plan`, with the K head's real output per robot (what its thresholds cut)."""
+    """(k_i from the K head at the model's thresholds, nu_0, the head's real output per
+    robot): both branches, for NACK and the thresholds' tuning."""
     graph = team_graph(problem, problem.initial, team)
     outputs = model.forward(graph)
     k, choice = model.predict(graph, outputs)
+    return k, _nu0(problem, graph, choice), outputs[0]
+
+
+def _nu0(problem: CoalitionProblem, graph: NacGraph, choice: np.ndarray) -> np.ndarray:
     if graph.n_tasks == 0:
-        return k, np.full(problem.n_robots, IDLE, dtype=np.int64), outputs[0]
-    nu0 = np.where(choice >= 0, graph.tasks[np.maximum(choice, 0)], IDLE).astype(np.int64)
-    return k, nu0, outputs[0]
+        return np.full(problem.n_robots, IDLE, dtype=np.int64)
+    return np.where(choice >= 0, graph.tasks[np.maximum(choice, 0)], IDLE).astype(np.int64)

@@ -12,7 +12,7 @@ from swarm.coalition.klabel import K_LEVELS, k_labels
 from swarm.config import load_scenario
 from swarm.model.team import TeamUtility
 
-METHODS = ("ks1", "ks2", "ks1_nu0", "nac", "nac_shuffled", "hgan", "greedy_ne",
+METHODS = ("ks1", "ks2", "ks1_nu0", "nac", "nac_head", "hgan", "greedy_ne",
            "oracle_counterfactual")
 
 
@@ -40,7 +40,7 @@ def test_every_trigger_is_solved_by_every_method_from_its_real_start(run):
         nu0 = t["runs"]["ks1_nu0"]["executed"][0]
         assert t["runs"]["hgan"]["executed"][0] == nu0
         assert t["runs"]["nac"]["executed"][0] == max(nu0, t["start"])
-        assert t["runs"]["nac_shuffled"]["executed"][0] == t["runs"]["nac"]["executed"][0]
+        assert t["runs"]["nac_head"]["executed"][0] == t["runs"]["nac"]["executed"][0]
     written = json.loads((out / "accel.json").read_text())
     assert written["summary"] == data["summary"]
     assert (out / "accel.png").stat().st_size > 0 and (out / "accel.md").read_text()

@@ -13,11 +13,12 @@ from swarm.cli import main
 from swarm.coalition.algorithms import NAC_FAMILY, solve
 from swarm.coalition.klabel import quantise_k
 from swarm.coalition.kss import is_kss
+from swarm.coalition.runner import NAC_K
 from swarm.learn.data import fingerprint, load_dir
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.nac.graph import team_graph
-from swarm.nac.infer import SHIPPED, NacModel, plan
+from swarm.nac.infer import SHIPPED, NacModel, plan, plan_with_outputs
 from tests.unit.coalition.problems import problems
 
 torch = pytest.importorskip("torch")
@@ -106,7 +107,10 @@ def test_quick_pipeline_data_train_eval_solve(tmp_path, capsys):
         assert main(["solve", str(problem_file), "--algo", algo, "--model", str(model),
                      "--json"]) == 0
         out = json.loads(capsys.readouterr().out)
-        assert set(out["k"]) == set(out["assignment"]) == set(out["initial"])
+        assert set(out["assignment"]) == set(out["initial"])
+        # every robot's chain budget; HGAN runs no chain and has none
+        assert set(out.get("k", out["assignment"] if algo == "hgan" else ())) == \
+            set(out["assignment"]) and ("k" in out) == (algo != "hgan")
 
 
 def test_the_same_training_twice_gives_the_same_model(tmp_path):
@@ -126,25 +130,30 @@ SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[Healt
 
 @SETTINGS
 @given(problems(max_robots=6, max_tasks=3))
-def test_nac_ends_kss_for_its_predicted_k_and_not_below_its_start(random_model, problem):
+def test_nac_and_nack_end_kss_for_their_k_and_not_below_their_start(random_model, problem):
     _guarantee(problem, random_model)
 
 
 def _guarantee(problem: CoalitionProblem, model_path: Path) -> None:
     team = TeamUtility(problem)
-    k, nu0 = plan(problem, NacModel.load(model_path), team)
-    assert problem.is_valid(nu0) and set(np.unique(k)) <= {1, 2, 3}
-    res = solve(problem, "nac", rounds=2000, model=model_path, team=team)
-    assert res.converged and res.consensus
-    ks = np.array([res.extra["k"][str(r.id)] for r in problem.robots])
-    assert np.array_equal(ks, k)
-    assert is_kss(problem, res.assignment, ks, team)
-    # it starts from the better of nu_0 and the previous solution, and ends no lower
+    model = NacModel.load(model_path)
+    nu0 = plan(problem, model, team)
+    head_k, head_nu0, _ = plan_with_outputs(problem, model, team)
+    assert problem.is_valid(nu0) and np.array_equal(nu0, head_nu0)  # one nu_0, run or not
+    assert set(np.unique(head_k)) <= {1, 2, 3}
     prev = problem.initial
-    better = prev if team.rho(prev) >= team.rho(nu0) else nu0
-    start = np.array([res.extra["initial"][str(r.id)] for r in problem.robots])
-    assert np.array_equal(start, better)
-    assert res.utility >= max(team.rho(nu0), team.rho(prev)) - 1e-12
+    for algo, want_k, want_start in (
+            ("nac", np.full(problem.n_robots, NAC_K), prev if team.rho(prev) >= team.rho(nu0)
+             else nu0),  # the better of nu_0 and the previous solution, with NAC's fixed k
+            ("nack", head_k, prev)):  # the K head's k_i from the previous solution
+        res = solve(problem, algo, rounds=2000, model=model_path, team=team)
+        assert res.converged and res.consensus
+        ks = np.array([res.extra["k"][str(r.id)] for r in problem.robots])
+        assert np.array_equal(ks, want_k), algo
+        assert is_kss(problem, res.assignment, ks, team), algo
+        start = np.array([res.extra["initial"][str(r.id)] for r in problem.robots])
+        assert np.array_equal(start, want_start), algo
+        assert res.utility >= team.rho(want_start) - 1e-12, algo  # it ends no lower
 
 
 def test_the_shipped_model_matches_the_feature_code():
