@@ -4,9 +4,10 @@
 
 Per snapshot (seed, step) of the default scene (`swarm.episode.snapshot_problem`):
 - `graph`: the team graph with its features (`swarm.nac.graph.team_graph`);
-- `forward`: the numpy forward pass (`NacModel.forward`);
-- `plan`: graph and `predict` together, as `swarm.nac.infer.plan` runs them: what one agent
-  pays at a trigger.
+- `init`: HGAN-Init's forward pass alone (`NacModel.init_outputs`), what NAC runs;
+- `forward`: both branches (`NacModel.forward`), what NACK runs;
+- `plan`: graph, HGAN-Init and the choice of nu_0 together, as `swarm.nac.infer.plan` runs
+  them: what one NAC agent pays at a trigger.
 `graph` and `plan` run each repeat on a fresh copy of the problem (copied outside the
 timing), so the utilities' own caches (the capture kinds' per-robot exit distances) are
 cold, as in an agent, which builds its problem anew at every trigger; its KS-COAL solve
@@ -38,7 +39,7 @@ from swarm.config import load_scenario
 from swarm.episode import snapshot_problem
 from swarm.model.team import TeamUtility
 from swarm.nac.graph import team_graph
-from swarm.nac.infer import load_model, plan
+from swarm.nac.infer import load_model, plan, segments
 
 SNAPSHOTS = ((1, 30), (3, 90), (5, 150))
 RESULTS = Path(__file__).resolve().parents[1] / "results"
@@ -75,17 +76,18 @@ def main(argv: list[str] | None = None) -> int:
             "seed": seed, "step": step, "robots": g.n_robots, "tasks": g.n_tasks,
             "edges": g.n_edges,
             "graph": timed(team_graph, args.repeats, lambda q=pristine: copy.deepcopy(q)),
+            "init": timed(lambda _, g=g: model.init_outputs(g, segments(g)), args.repeats),
             "forward": timed(lambda _, g=g: model.forward(g), args.repeats),
             "plan": timed(lambda p: plan(p, model, TeamUtility(p)), args.repeats,
                           lambda q=pristine: copy.deepcopy(q)),
         })
     print(f"{'snapshot':>10} {'robots':>6} {'tasks':>5} {'edges':>5} "
-          f"{'graph ms':>9} {'forward ms':>10} {'plan ms':>8}  (median, p90)")
+          f"{'graph ms':>11} {'init ms':>11} {'forward ms':>11} {'plan ms':>11}  (median/p90)")
     for r in rows:
         def ms(k: str, r: dict[str, Any] = r) -> str:
             return f"{1e3 * r[k]['median_s']:.2f}/{1e3 * r[k]['p90_s']:.2f}"
         print(f"{r['seed']:>4}:{r['step']:<5} {r['robots']:>6} {r['tasks']:>5} {r['edges']:>5} "
-              f"{ms('graph'):>9} {ms('forward'):>10} {ms('plan'):>8}")
+              f"{ms('graph'):>11} {ms('init'):>11} {ms('forward'):>11} {ms('plan'):>11}")
     out = {"machine": machine(),
            "model": str(args.model or "shipped"), "architecture": model.architecture,
            "repeats": args.repeats, "snapshots": rows}

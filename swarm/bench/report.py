@@ -119,10 +119,14 @@ def _nac_cost_table(data: dict[str, Any]) -> str:
     def ms(r: dict[str, Any], k: str) -> str:
         return f"{1e3 * r[k]['median_s']:.2f} / {1e3 * r[k]['p90_s']:.2f}"
 
+    # `init` (HGAN-Init alone, what NAC runs) is absent from runs made before NAC dropped
+    # its K head, whose `plan` ran both branches
     rows = [[f"{r['seed']}:{r['step']}", r["robots"], r["tasks"], r["edges"], ms(r, "graph"),
-             ms(r, "forward"), ms(r, "plan")] for r in data["snapshots"]]
+             ms(r, "init") if "init" in r else "-", ms(r, "forward"), ms(r, "plan")]
+            for r in data["snapshots"]]
     return markdown_table(["snapshot (seed:step)", "robots", "tasks", "edges",
-                           "features ms (median / p90)", "forward ms", "plan ms"], rows)
+                           "features ms (median / p90)", "HGAN-Init ms", "both branches ms",
+                           "plan ms"], rows)
 
 
 def _determinism_table(data: dict[str, Any]) -> str:
