@@ -114,6 +114,21 @@ def run_episodes(cfgs: Sequence[ScenarioCfg], algos: Sequence[str], seeds: Seque
     return out
 
 
+def check_scheduler(address: str) -> None:
+    """A malformed scheduler address is one line before any work (the run's reference
+    episode, `machine`, takes seconds); whether it answers is for the connection to say."""
+    try:
+        from distributed.comm import parse_address, parse_host_port
+    except ImportError:
+        raise SwarmError(CLUSTER_EXTRA) from None
+    try:
+        scheme, where = parse_address(address)
+        if scheme in ("tcp", "tls"):
+            parse_host_port(where)
+    except ValueError as e:
+        raise SwarmError(f"bad Dask scheduler address {address!r}: {e}") from None
+
+
 def _ticked(results: Iterable[dict[str, Any]], bar: Any) -> Iterable[dict[str, Any]]:
     for ep in results:
         if bar is not None:
@@ -204,6 +219,8 @@ def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
 def run_dynamic(algos: Sequence[str], seeds: Sequence[int], steps: int | None, jobs: int,
                 quick: bool = False, out_dir: Path = Path("results"),
                 scheduler: str | None = None, model: str | None = None) -> dict[str, Any]:
+    if scheduler:
+        check_scheduler(scheduler)
     cfg = load_scenario("default")
     if quick:
         cfg = cfg.scaled(24)
@@ -306,6 +323,8 @@ def run_novel(algos: Sequence[str], seeds: Sequence[int], steps: int | None, job
               names: Sequence[str] = NOVEL_CASES) -> dict[str, Any]:
     """The novel cases `names` (default all four); a part of them makes a partial table,
     which `merge_novel` completes with the other cases' runs."""
+    if scheduler:
+        check_scheduler(scheduler)
     cases = [load_scenario(name) for name in names]
     if quick:
         cases = [c.with_counts(max(4, c.swat.count // 10), 2, max(2, c.target.count // 10))

@@ -99,25 +99,32 @@ def test_scheduler_and_jobs_exclude_each_other(capsys: pytest.CaptureFixture[str
 
 
 
-def _swarm(*argv: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "swarm.cli", *argv], cwd=cwd, check=False,
-                          capture_output=True, text=True, timeout=120)
-
-
 @pytest.mark.parametrize("address,says", [
-    (f"tcp://127.0.0.1:{free_port()}", "cannot reach the Dask scheduler at tcp://127.0.0.1:"),
+    ("tcp://127.0.0.1:{free}", "cannot reach the Dask scheduler at tcp://127.0.0.1:"),
     ("tcp://127.0.0.1:notaport", "bad Dask scheduler address"),
 ])
 def test_bad_scheduler_is_one_line(tmp_path: Path, address: str, says: str) -> None:
-    t0 = time.monotonic()
-    done = _swarm("bench", "dynamic", "--quick", "--scheduler", address, "--out",
-                  str(tmp_path), cwd=tmp_path)
-    took = time.monotonic() - t0
-    assert done.returncode == 2, done.stderr
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("swarm bench: error: " + says), done.stderr
-    # the connect timeout, plus starting Python and importing distributed; no wait at exit
-    assert took < dynamic.CONNECT_TIMEOUT_S + 15, took
+    # the free port is picked when the test runs, not when it is collected (pytest-xdist's
+    # workers each collect, and must collect the same tests)
+    address = address.format(free=free_port())
+    proc = subprocess.Popen([sys.executable, "-m", "swarm.cli", "bench", "dynamic", "--quick",
+                             "--scheduler", address, "--out", str(tmp_path)], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stderr is not None
+        first = proc.stderr.readline()  # after the connect timeout at most
+        said = time.monotonic()
+        rest = proc.stderr.read()  # to the end: the process has exited
+        proc.wait(timeout=60)
+        exiting = time.monotonic() - said
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+    assert proc.returncode == 2, first + rest
+    lines = (first + rest).strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("swarm bench: error: " + says), lines
+    # no wait at exit: a half-made Client collected then would wait 2 x the connect timeout
+    assert exiting < dynamic.CONNECT_TIMEOUT_S, exiting
     assert not (tmp_path / "dynamic.json").exists()
 
 

@@ -14,12 +14,14 @@ from pathlib import Path
 import pytest
 
 from swarm.commands import lab as labnet
-from tests.integration.procs import free_port, group_alive
+from tests.integration.procs import group_alive
+from tests.integration.test_swarm_up import assert_same_episode
 
 SWARM = [sys.executable, "-m", "swarm.cli"]
 
-pytestmark = pytest.mark.skipif(labnet.can_run() is not None,
-                                reason=labnet.can_run() or "")
+# one lab at a time (`swarm lab down` removes every lab): test_lab_faults.py's group
+pytestmark = [pytest.mark.skipif(labnet.can_run() is not None, reason=labnet.can_run() or ""),
+              pytest.mark.xdist_group("lab")]
 
 
 def _ours(lab_id: str) -> list[str]:
@@ -48,9 +50,9 @@ def _run(argv: list[str], timeout: float = 300) -> dict:
 
 
 @pytest.mark.timeout(600)
-def test_a_lab_run_over_three_hosts_plain_and_secure_equals_swarm_up(tmp_path, lab_ids):
+def test_a_lab_run_over_three_hosts_plain_and_secure_equals_swarm_sim(tmp_path, lab_ids):
     """12 robot processes over 3 namespaces (4 each), the world server on the hub: the
-    lockstep episode is `swarm up`'s with the same seed, step by step, plain and with
+    lockstep episode is `swarm sim`'s with the same seed, step by step, plain and with
     `--secure` (mutual TLS between every process and its router and between the routers,
     access control on every router), and the lab leaves no namespace and no process."""
     lab_ids += ["7a01", "7a04"]
@@ -59,16 +61,13 @@ def test_a_lab_run_over_three_hosts_plain_and_secure_equals_swarm_up(tmp_path, l
                 str(tmp_path / "lab"), *common])
     secure = _run([*SWARM, "lab", "up", "--hosts", "3", "--id", "7a04", "--secure",
                    "--run-dir", str(tmp_path / "secure"), *common])
-    up = _run([*SWARM, "up", "--viewer", "none", "--port", str(free_port()), "--run-dir",
-               str(tmp_path / "up"), *common])
     assert _ours("7a01") == [] and _ours("7a04") == []
     assert lab["lab"]["hosts"] == 3 and not lab["lab"]["secure"] and secure["lab"]["secure"]
     assert sorted(set(lab["lab"]["placement"].values())) == [1, 2, 3]
     for run in (lab, secure):
-        for key in ("captures", "taken", "score", "utility", "triggers", "messages", "packets",
-                    "rounds", "converged", "score_trace"):
-            assert run["episode"][key] == up["episode"][key], key
-        assert run["assignments"] == up["assignments"]
+        assert_same_episode(run, "ks2", 2, 15, (
+            "captures", "taken", "score", "utility", "triggers", "messages", "packets", "rounds",
+            "converged", "score_trace"))
         assert run["server"]["lost"] == []
     assert lab["episode"]["messages"] > 0
     # the placement as an inventory, in deploy/inventory.toml's format

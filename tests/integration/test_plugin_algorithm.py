@@ -14,7 +14,7 @@ from swarm.coalition.algorithms import algorithm, names, solve
 from swarm.coalition.registry import PLUGINS_ENV, load_plugins
 from swarm.errors import SwarmError
 from swarm.tasks import load_problem
-from tests.integration.test_swarm_up import Up, _assert_nothing_left, _assert_same_episode
+from tests.integration.test_swarm_up import Up, _assert_nothing_left, assert_same_episode
 
 ROOT = Path(__file__).resolve().parents[2]
 PLUGIN = str(ROOT / "examples" / "priority_greedy.py")
@@ -57,7 +57,7 @@ def test_swarm_up_runs_the_plugin_one_process_per_robot_as_swarm_sim(plugin, up,
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
-    _, tasks = _assert_same_episode(got, "priority_greedy", 1, 12,
+    _, tasks = assert_same_episode(got, "priority_greedy", 1, 12,
                                     ("captures", "utility", "triggers", "messages", "rounds",
                                      "converged"))
     assert any(t != -1 for step in tasks for t in step)

@@ -64,7 +64,7 @@ class Up:
             self.proc.wait(timeout=10)
 
 
-def _assert_same_episode(got: dict, algo: str, seed: int, steps: int, fields: tuple[str, ...],
+def assert_same_episode(got: dict, algo: str, seed: int, steps: int, fields: tuple[str, ...],
                          **kwargs: Any) -> tuple[Any, list[list[int]]]:
     """The run's `fields` and every defender's task at each step equal `swarm sim`'s
     episode of the same algorithm, seed and steps; that episode and those tasks."""
@@ -94,7 +94,7 @@ def test_lockstep_run_equals_swarm_sim_with_one_process_per_robot(up, tmp_path):
     got = run.finish()
     _assert_nothing_left(run)
 
-    _, sim_tasks = _assert_same_episode(
+    _, sim_tasks = assert_same_episode(
         got, "ks2", 3, 20,
         ("captures", "taken", "preserved", "score", "utility", "triggers", "messages",
          "packets", "rounds", "converged", "score_trace"))
@@ -140,7 +140,7 @@ def test_nac_agents_in_lockstep_equal_swarm_sim(up, tmp_path):
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
-    _assert_same_episode(
+    assert_same_episode(
         got, "nac", 2, 12,
         ("captures", "utility", "triggers", "messages", "packets", "rounds", "converged"),
         model=str(model))
@@ -160,7 +160,7 @@ def test_plan_agents_execute_the_shipped_networks_choice_as_swarm_sim_does(up, t
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
-    want, sim_tasks = _assert_same_episode(
+    want, sim_tasks = assert_same_episode(
         got, algo, 4, 12,
         ("captures", "score", "utility", "triggers", "messages", "packets", "score_trace"))
     ep = got["episode"]
@@ -182,7 +182,7 @@ def test_baseline_agents_in_lockstep_equal_swarm_sim(up, tmp_path, algo):
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
-    _, sim_tasks = _assert_same_episode(
+    _, sim_tasks = assert_same_episode(
         got, algo, 5, 15,
         ("captures", "score", "utility", "triggers", "messages", "packets", "rounds",
          "converged", "score_trace"))
@@ -200,7 +200,7 @@ def test_a_secure_run_equals_the_plain_one(up, tmp_path):
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
-    _assert_same_episode(
+    assert_same_episode(
         got, "ks2", 3, 20,
         ("captures", "score", "utility", "triggers", "messages", "packets", "rounds",
          "score_trace"))
