@@ -21,7 +21,22 @@ from swarm.episode import run_episode
 
 ROOT = Path(__file__).resolve().parents[2]
 SWARM = [sys.executable, "-m", "swarm.cli"]
-SETTINGS = ("native", "sse4+sandybridge", "avx2", "prescott")
+
+
+def _changes_something(setting: str) -> bool:
+    """False for a setting that only disables numpy features this processor lacks (on a
+    processor without AVX-512, "avx2" is the native dispatch): running it would repeat the
+    native run, so it is left out here and runs where it emulates something."""
+    from numpy._core._multiarray_umath import __cpu_features__ as have
+
+    env = EMULATED[setting]
+    if set(env) != {"NPY_DISABLE_CPU_FEATURES"}:
+        return bool(env)
+    return any(have.get(f, False) for f in env["NPY_DISABLE_CPU_FEATURES"].split())
+
+
+SETTINGS = ("native", *(s for s in ("sse4+sandybridge", "avx2", "prescott")
+                        if _changes_something(s)))
 
 
 def _swarm(setting: str, *args: str, timeout: float = 240.0) -> str:
@@ -59,7 +74,7 @@ def test_swarm_sim_gives_one_episode_on_every_processor(algo):
 @pytest.mark.timeout(600)
 def test_swarm_snapshot_and_solve_give_one_answer_on_every_processor(tmp_path):
     files = {}
-    for s in SETTINGS[:2]:
+    for s in ("native", "sse4+sandybridge"):
         files[s] = tmp_path / f"{s}.json"
         _swarm(s, "snapshot", "--seed", "2", "--step", "20", "-o", str(files[s]))
     assert files["native"].read_bytes() == files["sse4+sandybridge"].read_bytes()
