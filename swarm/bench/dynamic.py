@@ -346,7 +346,7 @@ def run_novel(algos: Sequence[str], seeds: Sequence[int], steps: int | None, job
 def write_novel(data: dict[str, Any], out_dir: Path) -> None:
     """novel.json and .md from a novel run's data (also after runs of different cases were
     put together): the utility per case beside the paper's Table I, then score, captures,
-    taken and coordination time per case."""
+    taken and coordination time per case, then `REFERENCE` minus each method per case."""
     summary, cases = data["summary"], data["cases"]
     names = [c for c in NOVEL_CASES if c in cases]
     algos = list(dict.fromkeys(a for c in names for a in summary[c]))
@@ -368,6 +368,14 @@ def write_novel(data: dict[str, Any], out_dir: Path) -> None:
     table = (markdown_table(header, rows) + "\n\n" +
              markdown_table(["algo", "case", "score", "captures", "taken", "coordination s"],
                             detail))
+    paired = {c: paired_differences(data["episodes"][c]) for c in names}
+    data["paired"] = {c: p for c, p in paired.items() if p}
+    if data["paired"]:
+        table += (f"\n\n{REFERENCE} minus each, paired by seed within each case: mean and 95% "
+                  "bootstrap interval\n\n" + markdown_table(
+                      ["algo", "case", *PAIRED],
+                      [[a, c, *(format_ci(p[m]) for m in PAIRED)]
+                       for c, by_algo in data["paired"].items() for a, p in by_algo.items()]))
     write_outputs("novel", data, table, out_dir)
 
 

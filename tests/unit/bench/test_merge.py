@@ -136,3 +136,18 @@ def test_merged_static_runs_equal_one_run_and_the_ratio_is_to_the_best_of_all(tm
     (tmp_path / "h.json").write_text(json.dumps(old))
     assert main(["bench", "merge", str(tmp_path / "a" / "static.json"), str(tmp_path / "h.json"),
                  "--out", str(tmp_path / "u")]) == 2
+
+
+def test_a_novel_table_pairs_nac_with_each_method_by_seed_within_each_case(tmp_path):
+    import numpy as np
+
+    run = _run(tmp_path, "n", "novel", "--algos", "nac,idle", "--cases", "case1,case2")
+    for case in ("case1", "case2"):
+        eps = run["episodes"][case]
+        want = np.mean([a["utility"] - b["utility"] for a, b in zip(eps["nac"], eps["idle"],
+                                                                     strict=True)])
+        mean, lo, hi = run["paired"][case]["idle"]["utility"]
+        assert mean == pytest.approx(want) and lo <= mean <= hi
+        assert "nac" not in run["paired"][case]  # not against itself
+    table = (tmp_path / "n" / "novel.md").read_text()
+    assert "nac minus each, paired by seed within each case" in table
