@@ -12,7 +12,6 @@ one key per fault) when it is set, and are printed (pytest -s).
 """
 from __future__ import annotations
 
-import functools
 import json
 import os
 import signal
@@ -28,6 +27,7 @@ import pytest
 
 from swarm.commands import lab as labnet
 from tests.integration.procs import group_alive
+from tests.integration.test_swarm_up import sim_episode
 
 SWARM = [sys.executable, "-m", "swarm.cli"]
 HOSTS, ROBOTS, SEED = 3, 12, 2
@@ -100,16 +100,6 @@ def runs() -> Iterator[list[LabRun]]:
         r.kill()
 
 
-@functools.cache
-def reference(steps: int) -> dict[str, Any]:
-    """The fault-free episode of the seed over `steps`, as `swarm sim` runs it."""
-    from swarm.config import load_scenario
-    from swarm.episode import run_episode
-
-    return run_episode(load_scenario("default").scaled(ROBOTS), "ks2", SEED,
-                       steps=steps).as_dict()
-
-
 EQUAL = ("captures", "taken", "score", "utility", "triggers", "messages", "rounds")
 
 
@@ -130,7 +120,7 @@ def _kss_at_the_end(data: dict[str, Any]) -> bool:
 def figures(name: str, data: dict[str, Any], fault_at: float,
             healed_at: float | None) -> dict[str, Any]:
     srv, ep = data["server"], data["episode"]
-    base = reference(ep["steps"])
+    base = sim_episode(SEED, ep["steps"])  # the fault-free episode
     lost = [e for e in srv["events"] if e["event"] == "lost"]
     back = [e for e in srv["events"] if e["event"] == "rejoined"]
     out = {

@@ -58,7 +58,7 @@ def test_swarm_up_runs_the_plugin_one_process_per_robot_as_swarm_sim(plugin, up,
     got = run.finish()
     _assert_nothing_left(run)
     _, tasks = assert_same_episode(got, "priority_greedy", 1, 12,
-                                    ("captures", "utility", "triggers", "messages", "rounds",
-                                     "converged"))
+                                   ("captures", "utility", "triggers", "messages", "rounds",
+                                    "converged"))
     assert any(t != -1 for step in tasks for t in step)
     assert got["episode"]["messages"] > 0  # the agents spoke, over Zenoh

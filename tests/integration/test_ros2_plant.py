@@ -4,7 +4,6 @@ router on a free loopback port, real ROS 2 CDR, attachments and liveliness token
 """
 from __future__ import annotations
 
-import functools
 import math
 import os
 import signal
@@ -13,28 +12,17 @@ import threading
 import time
 from collections import Counter
 from pathlib import Path
-from typing import Any
 
 import pytest
 
-from swarm.config import load_scenario
-from swarm.episode import run_episode
 from swarm.protocol import ros2
 from tests.integration.procs import free_port, group_alive
-from tests.integration.test_swarm_up import ROBOTS, SWARM, Up
+from tests.integration.test_swarm_up import ROBOTS, SWARM, Up, sim_episode
 
 pytest.importorskip("rosbags")
 pytest.importorskip("mcap_ros2")
 
 SEED, STEPS = 6, 100  # 12 robots, seed 6: 3 captures in 100 steps under KS2
-
-
-@functools.cache
-def simulated(steps: int) -> dict[str, Any]:
-    """The episode of the seed over `steps` on the simulated plant, as `swarm sim` runs it
-    (a lockstep `swarm up` on the simulated plant is that episode: test_swarm_up.py)."""
-    return run_episode(load_scenario("default").scaled(ROBOTS), "ks2", SEED,
-                       steps=steps).as_dict()
 
 
 def _mcap_counts(path: Path) -> tuple[Counter[str], dict[str, str]]:
@@ -51,7 +39,7 @@ def _mcap_counts(path: Path) -> tuple[Counter[str], dict[str, str]]:
 @pytest.mark.timeout(300)
 def test_the_fake_fleet_gives_the_captures_of_the_simulated_plant(up, tmp_path):
     common = ("--steps", str(STEPS), "--seed", str(SEED))
-    want = simulated(STEPS)
+    want = sim_episode(SEED, STEPS)
     mcap = tmp_path / "live.mcap"
     ros = Up(tmp_path / "ros", *common, "--plant", "ros2", "--fleet", "fake", "--mcap", str(mcap))
     up.append(ros)
@@ -156,7 +144,7 @@ def test_bad_ros_input_is_dropped_and_counted_and_the_episode_goes_on(up, tmp_pa
     assert ("MS", "swarm_world_server", "%ugv0%odom") in kinds
     assert ("MP", "swarm_fake_fleet", "%target_11%pose") in kinds
     assert ("MS", "swarm_fake_fleet", "%swat_1%reset_pose") in kinds
-    want = simulated(60)
+    want = sim_episode(SEED, 60)
     for key in ("captures", "taken", "score"):
         assert got["episode"][key] == want[key], key
     assert not group_alive(fleet.pid)
@@ -169,7 +157,7 @@ def test_twist_stamped_commands_drive_the_fleet_as_twists_do(up, tmp_path):
     the simulated plant's."""
     steps = 30
     common = ("--steps", str(steps), "--seed", str(SEED))
-    want = simulated(steps)
+    want = sim_episode(SEED, steps)
     inv = tmp_path / "inventory.toml"
     inv.write_text('[ros2]\ncmd_vel_type = "twist_stamped"\n')
     ros = Up(tmp_path / "ros", *common, "--plant", "ros2", "--fleet", "fake", "--inventory",

@@ -6,6 +6,7 @@ happens, and the test checks that nothing of it is left running.
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -64,8 +65,16 @@ class Up:
             self.proc.wait(timeout=10)
 
 
+@functools.cache
+def sim_episode(seed: int, steps: int) -> dict[str, Any]:
+    """`swarm sim`'s KS2 episode of the default scene scaled to ROBOTS (what a lockstep run
+    of the same seed gives, on any plant and over any lab), as a dict; once per process."""
+    return run_episode(load_scenario("default").scaled(ROBOTS), "ks2", seed,
+                       steps=steps).as_dict()
+
+
 def assert_same_episode(got: dict, algo: str, seed: int, steps: int, fields: tuple[str, ...],
-                         **kwargs: Any) -> tuple[Any, list[list[int]]]:
+                        **kwargs: Any) -> tuple[Any, list[list[int]]]:
     """The run's `fields` and every defender's task at each step equal `swarm sim`'s
     episode of the same algorithm, seed and steps; that episode and those tasks."""
     cfg = load_scenario("default").scaled(ROBOTS)
