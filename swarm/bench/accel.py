@@ -52,7 +52,6 @@ from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import Coordination, Episode, InProcess
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
-from swarm.nac.infer import load_model, plan_with_outputs
 from swarm.schedule import trigger_seed
 
 SEEDS = (20, 21, 22)  # held out: training uses 100-109, tuning 30, the tables 0-9
@@ -94,11 +93,10 @@ def run_method(method: str, problem: CoalitionProblem, cfg: ScenarioCfg, seed: i
     budget = cfg.coordination.chains_per_round
     if method == "nac_head":  # NAC's start with the K head's k_i: NAC before the head was
         # dropped from it; NAC minus this is what the head would add
-        t0 = time.perf_counter()
-        ks, nu0, _ = plan_with_outputs(problem, load_model(model), team)
+        ks, _, nu0, think = nac_start(problem, "nack", None, seed, team, model)
         start = better_start(team, problem.initial, nu0)
         res = run_ks_coal(problem, ks, rounds, start, team=team, algo=method, budget=budget)
-        res.wall_s += time.perf_counter() - t0
+        res.wall_s += think
         return res, start
     if method in ("ks1_nu0", "ks2_nu0", *ORACLES):
         _, _, nu0, think = nac_start(problem, "nac", None, seed, team, model)

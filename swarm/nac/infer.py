@@ -273,9 +273,9 @@ def plan_with_outputs(problem: CoalitionProblem, model: NacModel,
     """(k_i from the K head at the model's thresholds, nu_0, the head's real output per
     robot): both branches, for NACK and the thresholds' tuning."""
     graph = team_graph(problem, problem.initial, team)
-    outputs = model.forward(graph)
-    k, choice = model.predict(graph, outputs)
-    return k, _nu0(problem, graph, choice), outputs[0]
+    into = segments(graph)
+    k, score, idle = model.forward(graph, into)
+    return model.k_levels(k), _nu0(problem, graph, choose(graph, score, idle, into)), k
 
 
 def _nu0(problem: CoalitionProblem, graph: NacGraph, choice: np.ndarray) -> np.ndarray:
