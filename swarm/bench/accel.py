@@ -10,8 +10,10 @@ per round:
 
 - KS1..KS4 from the previous solution, KS1 and KS2 from the network's nu0;
 - NAC, NACK, NACInit, HGAN, GreedyNE, FastMaxSum;
-- `nac_head`: NAC's start with the K head's k_i in place of NAC's fixed k (NAC as it
-  was before the head was dropped from it): what the head would add;
+- `nac_head`: NAC's start with the K head's k_i in place of NAC's growing budget (NAC as
+  it was before the head was dropped from it): what the head would add;
+- `nac_k1`: NAC's start with k = 1 for every robot, no growing (NAC before the budget
+  grew): what the growing adds;
 - `oracle_chain`, `oracle_counterfactual`: the network's nu0 with a K *label*
   (`swarm.coalition.klabel`, taken from the real start as the training data takes it) in
   place of the K head's output: how much a perfect K head of that label could add.
@@ -60,8 +62,8 @@ ROUNDS = 40
 AT = (1, 2, 3, 5, 10, 20)  # round budgets of the table
 TARGET = 0.995  # reached: within 0.5% of the best known
 ORACLES = {f"oracle_{name}": name for name in LABELS}  # method -> the K label it runs with
-METHODS = ("ks1", "ks2", "ks3", "ks4", "ks1_nu0", "ks2_nu0", "nac", "nac_head", "nack",
-           "nacinit", "hgan", "greedy_ne", "fast_max_sum", *ORACLES)
+METHODS = ("ks1", "ks2", "ks3", "ks4", "ks1_nu0", "ks2_nu0", "nac", "nac_head", "nac_k1",
+           "nack", "nacinit", "hgan", "greedy_ne", "fast_max_sum", *ORACLES)
 REFERENCE = "nac"  # the paired differences are this method minus each
 
 
@@ -91,9 +93,11 @@ def run_method(method: str, problem: CoalitionProblem, cfg: ScenarioCfg, seed: i
     started from (what the team executes before its first round)."""
     team = TeamUtility(problem)
     budget = cfg.coordination.chains_per_round
-    if method == "nac_head":  # NAC's start with the K head's k_i: NAC before the head was
-        # dropped from it; NAC minus this is what the head would add
-        ks, _, nu0, think = nac_start(problem, "nack", None, seed, team, model)
+    if method in ("nac_head", "nac_k1"):  # NAC's start with the K head's k_i (NAC before
+        # the head was dropped from it) or with k = 1 (before the budget grew): NAC minus
+        # each is what the head would add, and what the growing adds
+        ks, _, nu0, think = nac_start(problem, "nack" if method == "nac_head" else "nac",
+                                      1 if method == "nac_k1" else None, seed, team, model)
         start = better_start(team, problem.initial, nu0)
         res = run_ks_coal(problem, ks, rounds, start, team=team, algo=method, budget=budget)
         res.wall_s += think

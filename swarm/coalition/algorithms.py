@@ -19,7 +19,9 @@ from swarm.coalition.result import SolveResult
 from swarm.coalition.runner import (
     FMS_DAMPING,
     NAC_K,
+    NAC_K_START,
     chain_budgets,
+    k_start_of,
     ks_family_robot,
     nac_robot,
     nac_start,
@@ -54,7 +56,7 @@ def _nac_solve(algo: str):  # type: ignore[no-untyped-def]
             start = nu0
         else:
             res = run_ks_coal(problem, ks, o.rounds, start, o.network, team, o.refresh,
-                              algo=algo, budget=o.budget)
+                              algo=algo, budget=o.budget, k_start=k_start_of(algo, ks))
             res.wall_s += think
         ids = [r.id for r in problem.robots]
         if algo != "hgan":
@@ -124,8 +126,9 @@ register(Algorithm(name="exact", help="the optimum by exhaustive search (small p
                    "in-process only)", solve=_exact_solve, family="floor"))
 register(Algorithm(name="idle", help="every robot idle, nothing said (the floor)",
                    solve=_idle_solve, family="floor"))
-_NAC_HELP = {"nac": f"NAC: KS-COAL (k = {NAC_K}) from the better of the network's initial "
-                    "assignment and the previous solution",
+_NAC_HELP = {"nac": f"NAC: KS-COAL from the better of the network's initial assignment and "
+                    f"the previous solution, chains growing from {NAC_K_START} to k = {NAC_K} "
+                    "switches on a quiet best",
              "nack": "NACK: the network's K head's k_i, KS-COAL from the previous solution "
                      "(ablation)",
              "nacinit": "NACInit: the network's initial assignment, random k_i, then KS-COAL",

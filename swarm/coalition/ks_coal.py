@@ -54,19 +54,28 @@ class KsCoalRobot:
     spending the budget: extending it again would add nothing. (A gain-ordered queue gave
     the same utility after 20 rounds on the default snapshot and cost 25-45% more time, so
     FIFO it is.)
+
+    `k_start` < k makes the chain budget grow (NAC's schedule, docs/nac.md): the robot roots
+    chains of `k_start` switches on each new best, and one switch longer each round it ends
+    quiet (its best unchanged that round, nothing left to send or queued), up to k. A robot
+    is idle only at k, so a converged run is k-serial stable as with a fixed k.
     """
 
     def __init__(self, index: int, problem: CoalitionProblem, team: TeamUtility, k: int,
                  initial: np.ndarray, refresh: int = 0, bases: BaseCache | None = None,
-                 budget: int = 0) -> None:
+                 budget: int = 0, k_start: int | None = None) -> None:
         if k < 1:
             raise ValueError(f"k must be >= 1, got {k}")
+        if k_start is not None and not 1 <= k_start <= k:
+            raise ValueError(f"k_start must be in 1..k ({k}), got {k_start}")
         if refresh and budget:
             # periodic re-flooding can outrun a bounded budget for ever, and then no
             # round ever has every queue empty: the search would never be certified
             raise ValueError("refresh and budget cannot be combined (use one or the other)")
         self.i = index
-        self.k = int(k)
+        self.k_max = int(k)
+        self.k_start = self.k_max if k_start is None else int(k_start)
+        self.k = self.k_start  # the budget of the chains rooted now
         self.options = problem.options(index)
         self.option_set = frozenset(self.options)
         self.problem = problem
@@ -107,6 +116,7 @@ class KsCoalRobot:
         self.pending: list[tuple[Delta, int, float]] = []
         self.queue = deque()
         self.extended = set()
+        self.k = self.k_start
         self._reroot()
 
     def _reroot(self) -> None:
@@ -234,8 +244,10 @@ class KsCoalRobot:
 
     @property
     def idle(self) -> bool:
-        """Nothing to send: every chain through this robot has been extended and passed on."""
-        return not self.pending and not self.announce and not self.queue
+        """Nothing to send: every chain through this robot has been extended and passed on
+        (and its own chains have their full budget k)."""
+        return (not self.pending and not self.announce and not self.queue
+                and self.k == self.k_max)
 
     # ------------------------------------------------------------ one round
     def step(self, inbox: list[Envelope]) -> KsPacket | None:
@@ -276,6 +288,10 @@ class KsCoalRobot:
             # own chains are rooted again, and our best re-announced
             self._reroot()
             self.announce = True
+        if (self.k < self.k_max and self.changed_round < self.round and not self.pending
+                and not self.queue):
+            self.k += 1  # quiet on this best: root longer chains on it
+            self._reroot()
         return self._emit()
 
     def _enqueue(self, chains: Any) -> None:

@@ -26,9 +26,12 @@ from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
 
 DEFAULT_K = 2
-# NAC's chain budget, the same for every robot: the K head's k_i did not beat k = 1 for
-# every robot from the network's start (docs/nac.md, "The K head"), so NAC does not use it
-NAC_K = 1
+# NAC's chain budget, the same for every robot (the K head's k_i did not beat a fixed k
+# from the network's start, docs/nac.md, "The K head", so NAC does not use it): chains start
+# at NAC_K_START switches on each new best and grow by one each round the robot ends quiet,
+# up to NAC_K, the k that the converged result is serial stable for (KsCoalRobot's k_start)
+NAC_K = 2
+NAC_K_START = 1
 # max-sum's message damping as `solve` runs it: its best of 0, 0.5, 0.9 (docs/baselines.md)
 FMS_DAMPING = 0.5
 KS_FIXED = {"ks1": 1, "ks2": 2, "ks3": 3, "ks4": 4}
@@ -57,7 +60,8 @@ def nac_start(problem: CoalitionProblem, algo: str, k: int | None, seed: int,
     from the better of nu_0 and the previous solution (`initial`, default the problem's)
     with k = `NAC_K` for every robot; NACK takes the K head's k_i and the previous
     solution; NACInit nu_0 and Random-K's k_i; HGAN nu_0 (its k_i are unused). `k` (--k)
-    overrides NAC's and NACK's k_i. The same on every robot that holds the problem: the
+    overrides NAC's and NACK's k_i (NAC's chains still start at `k_start_of`). The same
+    on every robot that holds the problem: the
     choice of start compares two utilities every robot computes alike
     (docs/determinism.md), so it needs no message."""
     from swarm.nac.infer import load_model, plan, plan_with_outputs
@@ -86,6 +90,12 @@ def nac_start(problem: CoalitionProblem, algo: str, k: int | None, seed: int,
     return ks, start, nu0, think
 
 
+def k_start_of(algo: str, ks: np.ndarray) -> int | None:
+    """The budget NAC's chains start at on each new best (None: the full k_i at once, as
+    every other algorithm roots them)."""
+    return min(NAC_K_START, int(ks.min(initial=NAC_K_START))) if algo == "nac" else None
+
+
 def better_start(team: TeamUtility, previous: np.ndarray, nu0: np.ndarray) -> np.ndarray:
     """NAC's start: the better of the previous solution and the network's nu_0 (ties: the
     previous, which moves no robot)."""
@@ -109,7 +119,7 @@ def rl_plan(problem: CoalitionProblem, team: TeamUtility,
 def run_ks_coal(problem: CoalitionProblem, ks: np.ndarray, rounds: int = 200,
                 initial: np.ndarray | None = None, network: MemoryNetwork | None = None,
                 team: TeamUtility | None = None, refresh: int = 0, patience: int | None = None,
-                algo: str = "ks", budget: int = 0) -> SolveResult:
+                algo: str = "ks", budget: int = 0, k_start: int | None = None) -> SolveResult:
     """Run KS-COAL for at most `rounds` rounds; stop early once converged.
 
     Converged (no faults): every robot holds the same best and nothing is left to send,
@@ -123,7 +133,8 @@ def run_ks_coal(problem: CoalitionProblem, ks: np.ndarray, rounds: int = 200,
     if not problem.is_valid(init):
         raise SwarmError("initial assignment puts a robot on a task outside its capable set")
     bases = BaseCache(team)
-    robots = [KsCoalRobot(i, problem, team, int(ks[i]), init, refresh, bases, budget)
+    robots = [KsCoalRobot(i, problem, team, int(ks[i]), init, refresh, bases, budget,
+                          None if k_start is None else min(k_start, int(ks[i])))
               for i in range(problem.n_robots)]
     if patience is None:
         patience = refresh + int(max(ks, default=1)) + 1
@@ -190,7 +201,7 @@ def nac_robot(algo: str) -> Callable[[CoalitionProblem, int, TeamUtility, Option
         if algo == "hgan":
             return PlanRobot(index, nu0)
         return KsCoalRobot(index, problem, team, int(ks[index]), start, 0, BaseCache(team),
-                           o.budget)
+                           o.budget, k_start_of(algo, ks))
     return build
 
 

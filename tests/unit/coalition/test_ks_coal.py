@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 
 from swarm.coalition.algorithms import solve
@@ -48,6 +49,44 @@ def test_trap_escaped_by_k2_not_by_k1():
     assert not is_kss(problem, k1.assignment, np.full(2, 2))
     assert k2.utility == 5.0
     assert problem.assignment_to_ids(k2.assignment) == {0: 1, 1: 1}
+
+
+@SETTINGS
+@given(problems(max_k=3))
+def test_growing_chain_budget_converges_to_the_full_budgets_kss(problem):
+    """Chains that start at one switch and grow on a quiet best (NAC's schedule) certify
+    the same guarantee as the fixed budget: no improving chain of up to k_i switches."""
+    ks = problem.ks(3)
+    res = run_ks_coal(problem, ks, rounds=2000, k_start=1)
+    assert res.converged and res.consensus
+    assert improving_chain(problem, res.assignment, ks) is None
+
+
+@SETTINGS
+@given(problems(max_robots=5))
+def test_growing_chain_budget_under_a_work_budget_converges_to_kss(problem):
+    ks = np.full(problem.n_robots, 2)
+    res = run_ks_coal(problem, ks, rounds=4000, k_start=1, budget=2)
+    assert res.converged and res.consensus
+    assert is_kss(problem, res.assignment, ks)
+
+
+def test_growing_chain_budget_escapes_the_trap_k1_stops_in():
+    """On the trap a k = 1 search stops at once; the grown budget goes on to the 2-chain."""
+    problem = trap_problem()
+    res = run_ks_coal(problem, np.full(2, 2), rounds=50, k_start=1)
+    assert res.converged and res.utility == 5.0
+
+
+def test_growing_chain_budget_roots_one_switch_chains_until_quiet():
+    problem = trap_problem()
+    team = TeamUtility(problem)
+    robot = KsCoalRobot(0, problem, team, 2, problem.initial, k_start=1)
+    assert robot.k == 1 and robot.pending == [] and not robot.idle  # not yet at its k
+    pkt = robot.step([])  # quiet round: its best did not change
+    assert robot.k == 2 and pkt is not None and pkt.chains  # now it roots 2-switch chains
+    with pytest.raises(ValueError, match="k_start"):
+        KsCoalRobot(0, problem, team, 2, problem.initial, k_start=3)
 
 
 def test_same_seed_same_result():
