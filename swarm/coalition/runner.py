@@ -58,12 +58,11 @@ def nac_start(problem: CoalitionProblem, algo: str, k: int | None, seed: int,
                                                            float]:
     """(k_i, start, the network's nu_0, inference seconds) of a NAC-family run: NAC starts
     from the better of nu_0 and the previous solution (`initial`, default the problem's)
-    with k = `NAC_K` for every robot; NACK takes the K head's k_i and the previous
-    solution; NACInit nu_0 and Random-K's k_i; HGAN nu_0 (its k_i are unused). `k` (--k)
-    overrides NAC's and NACK's k_i (NAC's chains still start at `k_start_of`). The same
-    on every robot that holds the problem: the
-    choice of start compares two utilities every robot computes alike
-    (docs/determinism.md), so it needs no message."""
+    with k = `NAC_K` for every robot, its chains growing to it from `k_start_of`; NACK
+    takes the K head's k_i and the previous solution; NACInit nu_0 and Random-K's k_i;
+    HGAN nu_0 (its k_i are unused). `k` (--k) overrides NAC's and NACK's k_i. The same on
+    every robot that holds the problem: the choice of start compares two utilities every
+    robot computes alike (docs/determinism.md), so it needs no message."""
     from swarm.nac.infer import load_model, plan, plan_with_outputs
 
     t0 = time.perf_counter()
@@ -247,8 +246,9 @@ def _result(algo: str, problem: CoalitionProblem, robots: list[KsCoalRobot], tea
              "raising_left": left.tolist(),
              "rejected": sum(rb.rejected for rb in robots),
              "dropped_packets": net.counters.dropped,
-             "k": [rb.k for rb in robots] if len({rb.k for rb in robots}) > 1 else
-             (robots[0].k if robots else None)}
+             # the chain budgets (a growing budget's full k)
+             "k": [rb.k_max for rb in robots] if len({rb.k_max for rb in robots}) > 1 else
+             (robots[0].k_max if robots else None)}
     return SolveResult(algo, assign, team.rho(assign), net.counters.messages,
                        net.counters.packets, rounds, converged,
                        _agree(problem, robots), wall, history, extra)

@@ -62,7 +62,7 @@ EXAMPLES: dict[str, tuple[str, ...]] = {
     "rl train": ("swarm rl train --episodes 400 -o results/rl/policy.npz",),
     "lab": ("sudo swarm lab up --hosts 3 --robots 40 --steps 50",),
     "lab up": ("sudo swarm lab up --hosts 3 --robots 40 --steps 50 --secure",),
-    "lab down": ("sudo swarm lab down",),
+    "lab down": ("sudo swarm lab down", "sudo swarm lab down --id 7a05"),
     "credentials": ("swarm credentials --out deploy/creds --listen tcp/10.0.0.1:7447 --tls",),
     "fleet": ("swarm fleet --fake --connect tcp/127.0.0.1:7447 --robots 12",),
     "export": ("swarm export /tmp/swarm-up-1234 -o run.mcap",),

@@ -58,7 +58,10 @@ def register(sub: Any) -> dict[str, Any]:
                    help="credentials and certificates made for this run (RUN_DIR/credentials), "
                         "routers with mutual TLS (between them too) and access control, every "
                         "process its team's user")
-    steps.add_parser("down", help="remove every lab namespace left on this machine")
+    down = steps.add_parser("down", help="remove the lab namespaces left on this machine and "
+                            "stop the processes in them")
+    down.add_argument("--id", default=None, type=_lab_id,
+                      help="only lab ID's namespaces (default: every lab's)")
     return {"lab": cmd_lab}
 
 
@@ -73,7 +76,7 @@ def cmd_lab(args: argparse.Namespace) -> int:
     if reason:
         raise SwarmError(reason)
     if args.lab == "down":
-        left = labnet.leftovers()
+        left = labnet.leftovers(args.id or "")
         labnet.remove(left)
         print(f"swarm lab down: removed {len(left)} namespace(s)"
               + (f": {', '.join(left)}" if left else ""))

@@ -114,18 +114,24 @@ def test_ctrl_c_stops_every_process_and_removes_the_hosts(tmp_path, lab_ids, ter
 
 
 def test_lab_down_removes_what_a_crashed_lab_left(lab_ids):
-    lab_ids.append("7a02")
-    lab = labnet.Lab(2, "7a02")
+    """`swarm lab down --id` removes that lab's namespaces and stops what runs in them, and
+    leaves another lab alone; without --id it takes every lab's (`leftovers()`: the same
+    removal, over every lab's namespaces; not run here, where other tests' labs may run)."""
+    lab_ids += ["7a02", "7a03"]
+    lab, other = labnet.Lab(2, "7a02"), labnet.Lab(1, "7a03")
     lab.up()
-    assert len(_ours("7a02")) == 3
+    other.up()
+    assert len(_ours("7a02")) == 3 and len(_ours("7a03")) == 2
+    assert set(_ours("7a02")) | set(_ours("7a03")) <= set(labnet.leftovers())
     sleeper = subprocess.Popen(["ip", "netns", "exec", lab.host(1), "sleep", "600"],
                                start_new_session=True)
     try:
-        out = subprocess.run([*SWARM, "lab", "down"], capture_output=True, text=True,
-                             timeout=60, check=False)
-        assert out.returncode == 0 and "removed" in out.stdout
+        out = subprocess.run([*SWARM, "lab", "down", "--id", "7a02"], capture_output=True,
+                             text=True, timeout=60, check=False)
+        assert out.returncode == 0 and "removed 3 namespace(s)" in out.stdout
         assert _ours("7a02") == []
         assert sleeper.wait(timeout=10) is not None  # the process inside was stopped
+        assert len(_ours("7a03")) == 2  # the other lab is untouched
     finally:
         if sleeper.poll() is None:
             sleeper.kill()
