@@ -19,9 +19,8 @@ from tests.integration.test_swarm_up import assert_same_episode
 
 SWARM = [sys.executable, "-m", "swarm.cli"]
 
-# one lab at a time (`swarm lab down` removes every lab): test_lab_faults.py's group
-pytestmark = [pytest.mark.skipif(labnet.can_run() is not None, reason=labnet.can_run() or ""),
-              pytest.mark.xdist_group("lab")]
+# each test's labs have ids of their own, so tests on two workers can run labs at once
+pytestmark = pytest.mark.skipif(labnet.can_run() is not None, reason=labnet.can_run() or "")
 
 
 def _ours(lab_id: str) -> list[str]:
@@ -117,12 +116,12 @@ def test_lab_down_removes_what_a_crashed_lab_left(lab_ids):
     """`swarm lab down --id` removes that lab's namespaces and stops what runs in them, and
     leaves another lab alone; without --id it takes every lab's (`leftovers()`: the same
     removal, over every lab's namespaces; not run here, where other tests' labs may run)."""
-    lab_ids += ["7a02", "7a03"]
-    lab, other = labnet.Lab(2, "7a02"), labnet.Lab(1, "7a03")
+    lab_ids += ["7a02", "7a06"]
+    lab, other = labnet.Lab(2, "7a02"), labnet.Lab(1, "7a06")
     lab.up()
     other.up()
-    assert len(_ours("7a02")) == 3 and len(_ours("7a03")) == 2
-    assert set(_ours("7a02")) | set(_ours("7a03")) <= set(labnet.leftovers())
+    assert len(_ours("7a02")) == 3 and len(_ours("7a06")) == 2
+    assert set(_ours("7a02")) | set(_ours("7a06")) <= set(labnet.leftovers())
     sleeper = subprocess.Popen(["ip", "netns", "exec", lab.host(1), "sleep", "600"],
                                start_new_session=True)
     try:
@@ -131,7 +130,7 @@ def test_lab_down_removes_what_a_crashed_lab_left(lab_ids):
         assert out.returncode == 0 and "removed 3 namespace(s)" in out.stdout
         assert _ours("7a02") == []
         assert sleeper.wait(timeout=10) is not None  # the process inside was stopped
-        assert len(_ours("7a03")) == 2  # the other lab is untouched
+        assert len(_ours("7a06")) == 2  # the other lab is untouched
     finally:
         if sleeper.poll() is None:
             sleeper.kill()

@@ -37,10 +37,9 @@ FAULT_AFTER_S = 1.0  # after every agent is live
 # after a partition heals, 4 s after a router restarts: docs/deploy.md), with room to spare
 STEPS = {"partition": 200, "router": 150, "frozen": 100, "world": 100, "cap": 200}
 
-# one lab at a time: `swarm lab down` (test_lab.py) removes every lab on the machine, so
-# pytest-xdist runs the "lab" group's tests on one worker, one after the other
+# each test's lab has an id of its own (7c0N), so tests on two workers can run labs at once
 pytestmark = [pytest.mark.skipif(labnet.can_run() is not None, reason=labnet.can_run() or ""),
-              pytest.mark.timeout(600), pytest.mark.xdist_group("lab")]
+              pytest.mark.timeout(600)]
 
 
 class LabRun:
