@@ -80,11 +80,13 @@ def disc_exit(e: np.ndarray, v_e: float, pos: np.ndarray, speed: np.ndarray,
     w = pos - e  # (P, 2)
     # element by element (not a matrix product), so a pursuer's row does not depend on the
     # other rows: a utility may compute its rows lazily and get the same numbers
-    d2 = (w[:, 0] * w[:, 0] + w[:, 1] * w[:, 1])[:, None]
-    c = w[:, :1] * dirs[None, :, 0] + w[:, 1:] * dirs[None, :, 1]  # (P, n)
-    l2 = lam * lam
-    root = np.sqrt(l2 * l2 * c * c + (1.0 - l2) * l2 * d2)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    # a pursuer with no known state has an infinite position: its inf * 0 and inf - inf
+    # give NaN here, and its row is inf at the end (`valid`)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        d2 = (w[:, 0] * w[:, 0] + w[:, 1] * w[:, 1])[:, None]
+        c = w[:, :1] * dirs[None, :, 0] + w[:, 1:] * dirs[None, :, 1]  # (P, n)
+        l2 = lam * lam
+        root = np.sqrt(l2 * l2 * c * c + (1.0 - l2) * l2 * d2)
         t = np.where((d2 > 0.0) & (l2 > 0.0), l2 * d2 / (l2 * c + root), 0.0)
     valid = np.isfinite(lam) & np.all(np.isfinite(pos), axis=1)[:, None]
     return np.where(valid & np.isfinite(t), t, np.inf)
