@@ -60,6 +60,10 @@ def test_growing_chain_budget_converges_to_the_full_budgets_kss(problem):
     res = run_ks_coal(problem, ks, rounds=2000, k_start=1)
     assert res.converged and res.consensus
     assert improving_chain(problem, res.assignment, ks) is None
+    # and with the periodic re-sending of a faulty radio's runs, converged means the same
+    resent = run_ks_coal(problem, ks, rounds=2000, k_start=1, refresh=int(ks.max()) + 2)
+    assert resent.converged and resent.consensus
+    assert improving_chain(problem, resent.assignment, ks) is None
 
 
 @SETTINGS
