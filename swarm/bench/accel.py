@@ -175,7 +175,7 @@ def run_accel(methods: Sequence[str] = METHODS, seeds: Sequence[int] = SEEDS,
     else:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             per = [t for ts in pool.map(_job, work) for t in ts]
-    data = {"kind": "accel", "machine": machine(), "command": command, "scenario": cfg.name,
+    data = {"kind": "accel", "machine": machine(quick), "command": command, "scenario": cfg.name,
             "driver": DRIVER, "seeds": list(seeds), "steps": steps or cfg.world.steps,
             "rounds": rounds, "target": TARGET, "triggers": per}
     write_accel(data, out_dir)

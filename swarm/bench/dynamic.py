@@ -225,7 +225,7 @@ def run_dynamic(algos: Sequence[str], seeds: Sequence[int], steps: int | None, j
     if quick:
         cfg = cfg.scaled(24)
     cluster: dict[str, Any] = {}
-    info, t0 = machine(), time.perf_counter()  # the code as it was when the run began
+    info, t0 = machine(quick), time.perf_counter()  # the code as it was when the run began
     eps = run_episodes([cfg], algos, seeds, steps, jobs, scheduler, cluster, model)[cfg.name]
     info["wall_s"] = time.perf_counter() - t0
     summary = {a: summarise(e) for a, e in eps.items()}
@@ -330,7 +330,7 @@ def run_novel(algos: Sequence[str], seeds: Sequence[int], steps: int | None, job
         cases = [c.with_counts(max(4, c.swat.count // 10), 2, max(2, c.target.count // 10))
                  for c in cases]
     cluster: dict[str, Any] = {}
-    info, t0 = machine(), time.perf_counter()
+    info, t0 = machine(quick), time.perf_counter()
     eps = run_episodes(cases, algos, seeds, steps, jobs, scheduler, cluster, model)
     info["wall_s"] = time.perf_counter() - t0
     summary = {case: {a: summarise(e) for a, e in by_algo.items()} for case, by_algo in eps.items()}

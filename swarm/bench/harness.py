@@ -20,10 +20,10 @@ BOOTSTRAP = 2000  # resamples of a bootstrap interval
 NON_LEARNED = ("ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum", "idle")
 
 
-def machine() -> dict[str, Any]:
+def machine(quick: bool = False) -> dict[str, Any]:
     """What a figure was measured on (every results file carries it), with the reference
-    episode's figures (`swarm.bench.processors`), by which `merge_owners` knows that two
-    machines' runs are comparable."""
+    episode's figures (`swarm.bench.processors`; the quick one for a `--quick` run), by
+    which `merge_owners` knows that two machines' runs are comparable."""
     info: dict[str, Any] = {"platform": platform.platform(), "python": sys.version.split()[0],
                             "numpy": np.__version__, "cpus": os.cpu_count(),
                             "when": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
@@ -45,15 +45,15 @@ def machine() -> dict[str, Any]:
                 break
     except OSError:
         pass
-    info["reference"] = _reference()
+    info["reference"] = _reference(quick)
     return info
 
 
-@functools.lru_cache(maxsize=1)
-def _reference() -> dict[str, Any]:
+@functools.lru_cache(maxsize=2)
+def _reference(quick: bool) -> dict[str, Any]:
     from swarm.bench.processors import reference_episode
 
-    return reference_episode()
+    return reference_episode(quick)
 
 
 def _versions(names: Sequence[str]) -> dict[str, str]:

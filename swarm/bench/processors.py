@@ -26,6 +26,10 @@ EMULATED: dict[str, dict[str, str]] = {
 CLOCKED = ("coord_wall_s", "wall_s", "inference_s")
 
 REFERENCE: dict[str, Any] = {"scenario": "default", "algo": "ks2", "seed": 0, "steps": 12}
+# what a `--quick` run (the test suite's size) carries instead: the same episode on the
+# scene scaled to 24 robots, a few hundred milliseconds; its digest differs from the full
+# one, so a quick run never merges with a full-size one
+QUICK_REFERENCE: dict[str, Any] = {**REFERENCE, "robots": 24}
 
 
 def episode_figures(episode: dict[str, Any]) -> dict[str, Any]:
@@ -33,16 +37,21 @@ def episode_figures(episode: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in episode.items() if k not in CLOCKED}
 
 
-def reference_episode() -> dict[str, Any]:
-    """The figures of the REFERENCE episode (a few seconds), and a 16-hex digest of them."""
+def reference_episode(quick: bool = False) -> dict[str, Any]:
+    """The figures of the REFERENCE episode (a few seconds; QUICK_REFERENCE's with `quick`),
+    and a 16-hex digest of them."""
     from swarm.config import load_scenario
     from swarm.episode import run_episode
 
-    r = REFERENCE
-    result = run_episode(load_scenario(r["scenario"]), r["algo"], r["seed"], r["steps"])
+    r = QUICK_REFERENCE if quick else REFERENCE
+    cfg = load_scenario(r["scenario"])
+    if "robots" in r:
+        cfg = cfg.scaled(r["robots"])
+    result = run_episode(cfg, r["algo"], r["seed"], r["steps"])
     figures = episode_figures(result.as_dict())
     digest = hashlib.sha256(json.dumps(figures, sort_keys=True).encode()).hexdigest()[:16]
     return {**r, "figures": figures, "digest": digest}
 
 
-__all__ = ["CLOCKED", "EMULATED", "REFERENCE", "episode_figures", "reference_episode"]
+__all__ = ["CLOCKED", "EMULATED", "QUICK_REFERENCE", "REFERENCE", "episode_figures",
+           "reference_episode"]

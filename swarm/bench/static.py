@@ -101,7 +101,7 @@ def run_static(algos: Sequence[str], rounds: int, budget: int, quick: bool = Fal
         per.append({"problem": meta, "n_robots": problem.n_robots, "n_tasks": problem.n_tasks,
                     "digest": problem_digest(problem), "initial_utility": start_u,
                     "runs": runs})
-    data = {"kind": "static", "machine": machine(), "command": command,
+    data = {"kind": "static", "machine": machine(quick), "command": command,
             "snapshot_rule": "default scene, (seed, step) in " + str(list(snapshots))
                              + f", driven by {SNAPSHOT_ALGO}; start {start}",
             "rounds": rounds, "budget": budget, "problems": per}

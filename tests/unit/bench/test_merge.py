@@ -9,7 +9,9 @@ from typing import Any
 import pytest
 
 from swarm.bench import dynamic
+from swarm.bench.harness import merge_owners
 from swarm.cli import main
+from swarm.errors import SwarmError
 
 
 def _run(tmp: Path, name: str, *args: str) -> dict[str, Any]:
@@ -151,3 +153,12 @@ def test_a_novel_table_pairs_nac_with_each_method_by_seed_within_each_case(tmp_p
         assert "nac" not in run["paired"][case]  # not against itself
     table = (tmp_path / "n" / "novel.md").read_text()
     assert "nac minus each, paired by seed within each case" in table
+
+
+def test_a_quick_run_carries_the_quick_reference_and_never_merges_with_a_full_one(tmp_path):
+    quick = _run(tmp_path, "q", "dynamic", "--algos", "idle")
+    assert quick["machine"]["reference"]["robots"] == 24  # the scene of QUICK_REFERENCE
+    full = Path(__file__).resolve().parents[3] / "docs" / "results" / "dynamic.json"
+    assert "robots" not in json.loads(full.read_text())["machine"]["reference"]
+    with pytest.raises(SwarmError, match="reference episodes differ"):
+        merge_owners([quick, json.loads(full.read_text())], lambda run: [], replace=True)
