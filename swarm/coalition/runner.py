@@ -26,8 +26,8 @@ from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
 
 DEFAULT_K = 2
-# NAC's chain budget, the same for every robot (the K head's k_i did not beat a fixed k
-# from the network's start, docs/nac.md, "The K head", so NAC does not use it): chains start
+# NAC's chain budget, the same for every robot (the K head's k_i did not beat it from the
+# same start, docs/nac.md, "The chain budget", so NAC does not run the head): chains start
 # at NAC_K_START switches on each new best and grow by one each round the robot ends quiet,
 # up to NAC_K, the k that the converged result is serial stable for (KsCoalRobot's k_start)
 NAC_K = 2
