@@ -56,7 +56,6 @@ class GainEvaluator:
             self._derive(parent)
         self.rho = sum(self._values) / team.m
         self._memo: dict[Delta, float] = {}
-        self._task_memo: dict[tuple[int, frozenset[int], frozenset[int]], float] = {}
         self._after: dict[Delta, dict[int, list[Any]]] = {}
         self._solo: dict[tuple[int, int, bool], float] = {}
         self._joins: dict[int, dict[int, float]] = {}
@@ -85,32 +84,28 @@ class GainEvaluator:
             self._values[m] = self.team.f(m, self.sorted_c[m])
 
     def gain(self, delta: Delta) -> float:
+        """Delta rho of `delta` (memoised): for each task it touches, in the order of the
+        set of touched tasks, f_m of the changed members minus f_m of the base's, over M."""
         g = self._memo.get(delta)
         if g is not None:
             return g
-        adds: dict[int, set[int]] = {}
-        drops: dict[int, set[int]] = {}
+        base = self.base_list
+        adds: dict[int, int] = {}  # task -> bitmask of the robots that join it
+        drops: dict[int, int] = {}  # task -> bitmask of the robots that leave it
         for r, t in delta:
-            old = int(self.base[r])
+            old = base[r]
             if old != IDLE:
-                drops.setdefault(old, set()).add(r)
+                drops[old] = drops.get(old, 0) | (1 << r)
             if t != IDLE:
-                adds.setdefault(t, set()).add(r)
+                adds[t] = adds.get(t, 0) | (1 << r)
+        f_mask = self.team.f_mask
+        masks, values = self.masks, self._values
         total = 0.0
         for m in set(adds) | set(drops):
-            a = frozenset(adds.get(m, ()))
-            d = frozenset(drops.get(m, ()))
-            key = (m, a, d)
-            dm = self._task_memo.get(key)
-            if dm is None:
-                c = self.coalitions[m]
-                dm = self.team.f(m, tuple(sorted((c - d) | a))) - self.team.f(m, self.sorted_c[m])
-                self._task_memo[key] = dm
-            total += dm
+            total += f_mask(m, (masks[m] & ~drops.get(m, 0)) | adds.get(m, 0)) - values[m]
         g = total / self.team.m
         self._memo[delta] = g
         return g
-
 
     def after(self, delta: Delta) -> dict[int, list[Any]]:
         """The members, once `delta` is applied, of each task that it touches, each as
@@ -203,6 +198,9 @@ class BaseCache:
         self.team = team
         self.size = size
         self._by_key: dict[int, GainEvaluator] = {}
+        # key -> (best as received, as an array) of received bests found valid: a best is
+        # broadcast to every neighbour, so most robots of a process check one already checked
+        self._valid: dict[int, tuple[tuple[int, ...], np.ndarray]] = {}
 
     def validated(self, key: int, best: tuple[int, ...], problem: CoalitionProblem,
                   parent: GainEvaluator | None = None) -> GainEvaluator | None:
@@ -217,12 +215,19 @@ class BaseCache:
         ev = self._by_key.get(key)
         if ev is not None:
             return ev.base if ev.base_tuple == best else None
+        known = self._valid.get(key)
+        if known is not None and type(best) is tuple:
+            return known[1] if known[0] is best or known[0] == best else None
         try:
             cand = np.asarray(best, dtype=np.int64)
         except (TypeError, ValueError, OverflowError):
             return None
         if not problem.is_valid(cand) or assignment_key(cand) != key:
             return None
+        if type(best) is tuple:
+            if len(self._valid) >= 4 * self.size:
+                self._valid.pop(next(iter(self._valid)))
+            self._valid[key] = (best, cand)
         return cand
 
     def get(self, key: int, assign: np.ndarray,

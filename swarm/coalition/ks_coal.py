@@ -442,15 +442,22 @@ class KsCoalRobot:
 
     def _merge(self, top: np.ndarray, others: list[np.ndarray]) -> np.ndarray:
         """`top` plus each other best's changes (relative to our old best) that raise rho."""
+        if not others:
+            return top
         ev = self.bases.get(assignment_key(top), top, self.evaluator)
         accum: dict[int, int] = {}
         gain = 0.0
-        for other in others:
-            diff = np.flatnonzero((other != self.best) & (other != top))
-            if len(diff) == 0:
+        stacked = np.stack(others)
+        rows, robots = np.nonzero((stacked != self.best) & (stacked != top))
+        tasks = stacked[rows, robots].tolist()
+        cuts = np.searchsorted(rows, np.arange(len(others) + 1)).tolist()
+        robots_l = robots.tolist()
+        for j in range(len(others)):
+            lo, hi = cuts[j], cuts[j + 1]
+            if lo == hi:
                 continue
             trial = dict(accum)
-            trial.update((int(r), int(other[r])) for r in diff)
+            trial.update(zip(robots_l[lo:hi], tasks[lo:hi]))
             g = ev.gain(tuple(sorted(trial.items())))
             if g > gain + EPS:
                 accum, gain = trial, g
