@@ -26,8 +26,10 @@ pytestmark = pytest.mark.timeout(180)
 
 @pytest.fixture(scope="module")
 def scheduler() -> Iterator[str]:
+    # the scheduler's HTTP server on a free port: its default, 8787, is taken when the
+    # other xdist worker runs this module's fixture too
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                       host="127.0.0.1", dashboard_address=None)
+                                       host="127.0.0.1", dashboard_address="127.0.0.1:0")
     try:
         yield cluster.scheduler_address
     finally:
