@@ -1,4 +1,4 @@
-"""The suite's order: the longest work first, so that two xdist workers finish together.
+"""The suite's order: the longest work first, so that the xdist workers finish together.
 
 pytest-xdist (`--dist loadgroup`) hands the tests to the workers in collection order. The
 lab tests (test_lab*.py), a minute or so of timed faults each and mostly waiting, go first,
