@@ -12,8 +12,6 @@ from collections.abc import Sequence
 from functools import cached_property
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import shortest_path
 
 UNREACHABLE = -1
 
@@ -27,6 +25,9 @@ class Topology:
     @cached_property
     def dist(self) -> np.ndarray:
         """(N, N) int64 hops; UNREACHABLE between components."""
+        # scipy here, not at the top: half a second of a process's start-up
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import shortest_path
         n = len(self.neighbors)
         rows = [i for i, ns in enumerate(self.neighbors) for _ in ns]
         cols = [j for ns in self.neighbors for j in ns]

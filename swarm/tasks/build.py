@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from swarm import numerics as nm
 from swarm.config import ScenarioCfg
@@ -45,13 +44,25 @@ def _capable(view: DefenderView, cfg: ScenarioCfg,
     return out
 
 
+# up to this many robots in a team, its radio edges are found among all its pairs (a
+# k-d tree beyond): the same edges either way, judged by the same distance
+DENSE_TEAM = 600
+
+
 def team_edges(members: np.ndarray, pos: np.ndarray, comm_range: float) -> list[tuple[int, int]]:
     """Edges (robot index pairs) among one team: within `comm_range` metres (inclusive),
     or all pairs when the range is 0 (team-wide radio)."""
     idx = np.flatnonzero(members)
     if comm_range <= 0.0:
         return [(int(a), int(b)) for a, b in itertools.combinations(idx.tolist(), 2)]
-    pairs = idx[cKDTree(pos[idx]).query_pairs(r=comm_range * nm.SEARCH_SLACK, output_type="ndarray")]
+    if len(idx) <= DENSE_TEAM:  # every pair is a candidate
+        a, b = np.triu_indices(len(idx), k=1)
+        pairs = np.stack([idx[a], idx[b]], axis=1)
+    else:  # the candidates are the pairs a k-d tree finds a little beyond the range
+        # scipy here, not at the top: half a second of a process's start-up
+        from scipy.spatial import cKDTree
+        pairs = idx[cKDTree(pos[idx]).query_pairs(r=comm_range * nm.SEARCH_SLACK,
+                                                  output_type="ndarray")]
     pairs = pairs.reshape(-1, 2)  # (a, b) with a < b: idx is increasing
     # in range by the processor-independent distance, not by cKDTree's compiled one
     pairs = pairs[nm.norm2(pos[pairs[:, 0]] - pos[pairs[:, 1]]) <= comm_range]

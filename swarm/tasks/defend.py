@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from swarm import numerics as nm
 from swarm.config import ScenarioCfg
@@ -126,6 +125,8 @@ def ring_slots(center: np.ndarray, radius: float, pos: np.ndarray) -> np.ndarray
     goals = np.empty((m, 2))
     goals[0] = slots[0]
     if m > 1:
+        # scipy here, not at the top: half a second of a process's start-up
+        from scipy.optimize import linear_sum_assignment
         cost = nm.norm2(pos[1:, None, :] - slots[None, 1:])
         rows, cols = linear_sum_assignment(cost)
         goals[1 + rows] = slots[1 + cols]

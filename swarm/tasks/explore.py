@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from swarm import numerics as nm
 from swarm.config import ScenarioCfg
@@ -143,6 +142,8 @@ def explore_goals(pos: np.ndarray, cells: np.ndarray, ages: np.ndarray, band: fl
     cand = np.flatnonzero(ages >= ages[order[0]] - band)
     if len(cand) < len(pos):
         cand = order[:len(pos)]
+    # scipy here, not at the top: half a second of a process's start-up
+    from scipy.optimize import linear_sum_assignment
     cost = nm.norm2(pos[:, None, :] - cells[cand][None])
     rows, cols = linear_sum_assignment(cost)
     goals[rows] = cells[cand[cols]]

@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from swarm import numerics as nm
 from swarm.config import ScenarioCfg
@@ -53,6 +52,8 @@ def _relabel(new: np.ndarray, old: np.ndarray) -> np.ndarray:
     by distance) keep its index; so cluster k names the same cluster across refits."""
     if len(old) == 0:
         return np.arange(len(new))
+    # scipy here, not at the top: half a second of a process's start-up
+    from scipy.optimize import linear_sum_assignment
     cost = nm.norm2(new[:, None, :] - old[None, :, :])
     rows, cols = linear_sum_assignment(cost)
     slot = np.full(len(new), -1)

@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from swarm import numerics as nm
 from swarm.world.kinematics import goto
@@ -71,6 +70,8 @@ def nearest_within(points: np.ndarray, query: np.ndarray,
     else:
         # cKDTree's bound is strict, and its distances are its own compiled code's (which
         # may fuse a multiply-add): search a little wider, then judge by `_dense`'s formula
+        # scipy here, not at the top: half a second of a process's start-up
+        from scipy.spatial import cKDTree
         wide = np.nextafter(radius * nm.SEARCH_SLACK, np.inf)
         _, i = cKDTree(points).query(query, k=1, distance_upper_bound=wide)
         hit = i < len(points)
@@ -89,6 +90,8 @@ def pairs_within(a: np.ndarray, b: np.ndarray,
         dist = _dense(a, b)
         i, j = np.nonzero(dist <= radius[:, None])
         return i.astype(np.int64), j.astype(np.int64), dist[i, j]
+    # scipy here, not at the top: half a second of a process's start-up
+    from scipy.spatial import cKDTree
     wide = float(np.max(radius)) * nm.SEARCH_SLACK
     sdm = cKDTree(a).sparse_distance_matrix(cKDTree(b), wide,
                                             output_type="ndarray")

@@ -11,8 +11,10 @@ from swarm.config import load_scenario
 from swarm.errors import ConfigError
 from swarm.model.problem import IDLE, problem_from_json, problem_to_json
 from swarm.model.team import TeamUtility
+from swarm.tasks import build
 from swarm.tasks.build import (
     problem_from_view,
+    team_edges,
 )
 from swarm.tasks.kinds import task_id, task_ref
 from swarm.world.view import DefenderView
@@ -120,6 +122,23 @@ def test_comm_edges_scouts_all_to_all_swats_by_range_no_cross_team():
             else:
                 want = bool(np.hypot(*(xy[i] - xy[j])) <= CFG.swat.comm_range)
             assert ((i, j) in edges) == want
+
+
+@pytest.mark.parametrize("n", [2, 40, 300])
+def test_comm_edges_among_all_pairs_equal_the_k_d_trees(n, monkeypatch):
+    """A team up to DENSE_TEAM robots has its edges judged among all its pairs, a larger
+    one among a k-d tree's candidates: the same edges, pairs at exactly the range included."""
+    rng = np.random.default_rng(n)
+    pos = rng.uniform(0.0, 60.0, (n, 2))
+    pos[1] = pos[0] + [3.0, 4.0]  # exactly 5 m apart: in range
+    members = rng.random(n) < 0.8
+    members[:2] = True
+    dense = team_edges(members, pos, 5.0)
+    monkeypatch.setattr(build, "DENSE_TEAM", 0)
+    tree = team_edges(members, pos, 5.0)
+    assert dense == tree and (0, 1) in dense
+    assert dense == sorted(dense) and all(members[a] and members[b] and a < b
+                                          for a, b in dense)
 
 
 def test_initial_keeps_the_previous_assignment_where_still_valid():
