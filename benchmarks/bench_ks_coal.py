@@ -173,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"problem: {source}: {info['robots']} robots, {info['tasks']} tasks {info['kinds']}, "
           f"{info['edges']} edges, {info['components']} components, initial rho "
           f"{info['initial_utility']:.5f}")
-    print(f"machine: {machine['platform']}, {machine['cpu_count']} CPUs, python "
+    print(f"machine: {machine['platform']}, {machine['cpus']} CPUs, python "
           f"{machine['python']}, numpy {machine['numpy']}, load {machine.get('loadavg')}")
     print(f"rounds cap {args.rounds}, timeout {args.timeout:g} s per run, {args.repeat} run(s) "
           f"each, collector {args.gc}")
