@@ -225,7 +225,7 @@ class BaseCache:
         if not problem.is_valid(cand) or assignment_key(cand) != key:
             return None
         if type(best) is tuple:
-            if len(self._valid) >= 4 * self.size:
+            if len(self._valid) >= self.size:
                 self._valid.pop(next(iter(self._valid)))
             self._valid[key] = (best, cand)
         return cand

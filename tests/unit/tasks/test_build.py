@@ -130,7 +130,7 @@ def test_comm_edges_among_all_pairs_equal_the_k_d_trees(n, monkeypatch):
     one among a k-d tree's candidates: the same edges, pairs at exactly the range included."""
     rng = np.random.default_rng(n)
     pos = rng.uniform(0.0, 60.0, (n, 2))
-    pos[1] = pos[0] + [3.0, 4.0]  # exactly 5 m apart: in range
+    pos[:2] = [[10.0, 10.0], [13.0, 14.0]]  # exactly 5 m apart (every figure exact): in range
     members = rng.random(n) < 0.8
     members[:2] = True
     dense = team_edges(members, pos, 5.0)
