@@ -19,8 +19,11 @@ subscription, taking the GIL for every sample, which at 170 processes on 2 cores
 lockstep run a sixth of its agents' CPU (docs/results.md, "The lockstep protocol
 alone"). Either way `receive()` decodes and filters the samples (`PacketFilter`), records
 each accepted packet (an `Envelope` from the sender's world id) and its latency, and
-orders them by (sender, seq). The latency is the time the sample was taken in (its
-arrival with `notify`, when `receive` or `wait` took it off the channel without) minus the
+orders them by (sender, seq) within that call (with `notify` each subscription's thread
+queues its own samples, so a sender heard through two cells, having moved, may have a later
+packet taken by an earlier `receive` than an earlier packet). The latency is the time the
+sample was taken in (its arrival with `notify`, when `receive` or `wait` took it off the
+channel without) minus the
 sender's `sent_at` (one clock on one host, an NTP-disciplined one across hosts). A full
 deque loses its oldest samples, counted as `overflow` drops; a full ring channel (`RING`
 samples, or `buffer` if fewer) loses its oldest too, uncounted (Zenoh does not say), so a

@@ -147,9 +147,16 @@ class ZenohFabric(Fabric):
 
 
 def envelopes(fabric: Fabric, radio: Radio, n: int) -> list[Envelope]:
-    """What `radio` receives, polling until `n` envelopes or the deadline."""
-    out = radio.receive()
+    """What `radio` receives, polling until `n` envelopes or the deadline. A Zenoh radio with
+    `notify` queues each subscription's samples on that subscription's own thread, so a
+    sender heard through two cells (it moved) may have a later packet queued before an
+    earlier one; its order holds within one `receive` (swarm/transport/zenoh.py), so the `n`
+    samples are awaited before the first `receive`."""
     end = time.monotonic() + DEADLINE
+    if getattr(radio, "_notify", None) is not None:
+        while len(radio._inq) < n and time.monotonic() < end:  # type: ignore[attr-defined]
+            time.sleep(0.005)
+    out = radio.receive()
     while fabric.polls and len(out) < n and time.monotonic() < end:
         time.sleep(0.005)
         out += radio.receive()
