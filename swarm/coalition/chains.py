@@ -48,9 +48,7 @@ class GainEvaluator:
         self.base_list: list[int] = list(self.base_tuple)
         if parent is None:
             coalitions = team.coalitions(base)
-            self.sorted_c = coalitions
-            self.coalitions = [frozenset(c) for c in coalitions]
-            self.masks = [mask_of(c) for c in coalitions]
+            self.masks = [mask_of(c) for c in coalitions]  # task -> bitmask of its members
             self._values = [team.f(m, c) for m, c in enumerate(coalitions)]
         else:
             self._derive(parent)
@@ -61,27 +59,20 @@ class GainEvaluator:
         self._joins: dict[int, dict[int, float]] = {}
 
     def _derive(self, parent: GainEvaluator) -> None:
-        """Coalitions and task values from a parent base, redoing only the changed tasks."""
-        self.sorted_c = list(parent.sorted_c)
-        self.coalitions = list(parent.coalitions)
-        self.masks = list(parent.masks)
+        """Members and task values from a parent base, redoing only the changed tasks."""
+        masks = self.masks = list(parent.masks)
         self._values = list(parent._values)
         old, new = parent.base_list, self.base_list
-        leave: dict[int, list[int]] = {}
-        join: dict[int, list[int]] = {}
+        changed: set[int] = set()
         for r in np.flatnonzero(self.base != parent.base).tolist():
             if old[r] != IDLE:
-                leave.setdefault(old[r], []).append(r)
+                masks[old[r]] &= ~(1 << r)
+                changed.add(old[r])
             if new[r] != IDLE:
-                join.setdefault(new[r], []).append(r)
-        for m in sorted(leave.keys() | join.keys()):
-            c = set(self.coalitions[m])
-            c.difference_update(leave.get(m, ()))
-            c.update(join.get(m, ()))
-            self.coalitions[m] = frozenset(c)
-            self.sorted_c[m] = tuple(sorted(c))
-            self.masks[m] = mask_of(c)
-            self._values[m] = self.team.f(m, self.sorted_c[m])
+                masks[new[r]] |= 1 << r
+                changed.add(new[r])
+        for m in sorted(changed):
+            self._values[m] = self.team.f_mask(m, masks[m])
 
     def gain(self, delta: Delta) -> float:
         """Delta rho of `delta` (memoised): for each task it touches, in the order of the

@@ -158,7 +158,8 @@ def test_a_novel_table_pairs_nac_with_each_method_by_seed_within_each_case(tmp_p
 def test_a_quick_run_carries_the_quick_reference_and_never_merges_with_a_full_one(tmp_path):
     quick = _run(tmp_path, "q", "dynamic", "--algos", "idle")
     assert quick["machine"]["reference"]["robots"] == 24  # the scene of QUICK_REFERENCE
-    full = Path(__file__).resolve().parents[3] / "docs" / "results" / "dynamic.json"
-    assert "robots" not in json.loads(full.read_text())["machine"]["reference"]
+    full = json.loads((Path(__file__).resolve().parents[3] / "docs" / "results"
+                       / "dynamic.json").read_text())
+    assert "robots" not in full["machine"]["reference"]
     with pytest.raises(SwarmError, match="reference episodes differ"):
-        merge_owners([quick, json.loads(full.read_text())], lambda run: [], replace=True)
+        merge_owners([quick, full], lambda run: [], replace=True)

@@ -435,8 +435,7 @@ def test_derived_evaluator_equals_fresh(data):
         cached = bases.get(assignment_key(a), a, ev)
         for e in (derived, cached):
             assert e.base_tuple == fresh.base_tuple
-            assert e.coalitions == fresh.coalitions
-            assert [tuple(c) for c in e.sorted_c] == [tuple(c) for c in fresh.sorted_c]
+            assert e.masks == fresh.masks  # every task's members, as bitmasks
             assert e._values == fresh._values
             assert e.rho == fresh.rho == team.rho(a)
         d = deltas(data, problem, a)
