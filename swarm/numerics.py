@@ -254,13 +254,24 @@ def matvec(a: ArrayLike, x: ArrayLike) -> np.ndarray:
     return np.add.reduce(np.ascontiguousarray(prod), axis=-1)
 
 
-def matmul(a: ArrayLike, b: ArrayLike) -> np.ndarray:
+def matmul(a: ArrayLike, b: ArrayLike, start: np.ndarray | None = None) -> np.ndarray:
     """a @ b for (n, k) @ (k, m), accumulated over k in increasing order (one product and
-    one sum per step, each correctly rounded)."""
+    one sum per step, each correctly rounded). `start`: (n, m) sums to go on from (what
+    earlier columns gave: ``matmul(a2, b2, matmul(a1, b1))`` is ``matmul([a1 a2], [b1;
+    b2])`` bit for bit), zeros if None."""
     a, b = _f(a), _f(b)
     if a.shape[-1] != b.shape[0]:
         raise ValueError(f"matmul: shapes {a.shape} and {b.shape} do not align")
-    out = np.zeros(a.shape[:-1] + b.shape[1:])
+    shape = a.shape[:-1] + b.shape[1:]
+    if start is None and a.ndim == 2 and b.shape[1:] == (1,) and b.shape[0] > 0:
+        # one column: every product at once, then numpy's accumulate, which sums in index
+        # order by definition (0.0 + the first product, as the loop's first step)
+        prod = a * b[:, 0]
+        prod[:, 0] += 0.0
+        return np.add.accumulate(prod, axis=1)[:, -1:]
+    out = np.zeros(shape) if start is None else np.array(start, dtype=np.float64)
+    if out.shape != shape:
+        raise ValueError(f"matmul: start of shape {out.shape}, the product is {shape}")
     for k in range(b.shape[0]):
         out += a[..., k, None] * b[k]
     return out

@@ -7,7 +7,7 @@ themselves from `swarm.tasks`.
 """
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol
 
@@ -71,6 +71,26 @@ def batch_values(u: Utility, pool: np.ndarray, masks: np.ndarray) -> np.ndarray:
         return np.asarray(fn(pool, masks), dtype=np.float64)
     return np.array([float(u.value(pool[row])) if row.any() else 0.0 for row in masks],
                     dtype=np.float64)
+
+
+def batch_values_many(requests: Sequence[tuple[Utility, np.ndarray, np.ndarray]],
+                      ) -> list[np.ndarray]:
+    """``[batch_values(u, pool, masks) for u, pool, masks in requests]``, the same values,
+    with the requests of a kind that defines ``values_many(requests)`` (a static method:
+    `capture_time`'s takes one `exp` over all of them) answered in one call."""
+    out: list[np.ndarray] = [np.zeros(0)] * len(requests)
+    grouped: dict[Any, list[int]] = {}  # kind (a class) -> its requests
+    for i, (u, pool, masks) in enumerate(requests):
+        if hasattr(type(u), "values_many"):
+            grouped.setdefault(type(u), []).append(i)
+        else:
+            out[i] = batch_values(u, pool, masks)
+    for kind, idx in grouped.items():
+        got = kind.values_many([(requests[i][0], np.asarray(requests[i][1], dtype=np.int64),
+                                 np.asarray(requests[i][2], dtype=bool)) for i in idx])
+        for i, v in zip(idx, got, strict=True):
+            out[i] = np.asarray(v, dtype=np.float64)
+    return out
 
 
 def _masked_prod(factor: np.ndarray, masks: np.ndarray) -> np.ndarray:

@@ -37,7 +37,7 @@ import numpy as np
 
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
-from swarm.model.utility import Utility, batch_values
+from swarm.model.utility import Utility, batch_values_many
 
 ROBOT_TYPES = ("scout", "swat", "target", "other")
 # every utility kind the package defines, then a bucket for kinds registered by users
@@ -117,14 +117,14 @@ class Features:
         attr = np.zeros((len(pair_robot), EDGE_DIM), dtype=np.float64)
         by_task = np.argsort(self.pair_task, kind="stable")  # edges by task, then robot
         ends = np.cumsum(np.bincount(self.pair_task, minlength=problem.n_tasks)).tolist()
-        start = 0
-        for m, end in enumerate(ends):
-            if end > start:
-                edges = by_task[start:end]
-                pool = self.pair_robot[edges]  # the robots capable of m, sorted
-                attr[edges, :EDGE_DIM - 1] = _task_marginals(problem.tasks[m].utility, pool,
-                                                             a[pool] == m)
-            start = end
+        runs = [(m, by_task[start:end]) for m, (start, end)
+                in enumerate(zip([0, *ends[:-1]], ends, strict=True)) if end > start]
+        # per task, the robots capable of it (sorted) and which of them are on it
+        pools = [self.pair_robot[edges] for _, edges in runs]
+        marginals = _task_marginals([(problem.tasks[m].utility, pool, a[pool] == m)
+                                     for (m, _), pool in zip(runs, pools, strict=True)])
+        for (_, edges), rows in zip(runs, marginals, strict=True):
+            attr[edges, :EDGE_DIM - 1] = rows
         attr[:, EDGE_DIM - 1] = (a[self.pair_robot] == self.pair_task).astype(np.float64)
         self.edge_attr = attr.astype(np.float32)
         self.robot_init = _stacks(attr, self.pair_robot, problem.n_robots)
@@ -193,36 +193,42 @@ def local_graph(problem: CoalitionProblem, robot: int, layers: int,
     return f.graph(robots, tasks)
 
 
-def _task_marginals(utility: Utility, pool: np.ndarray, on: np.ndarray) -> np.ndarray:
-    """(len(pool), 1 + SIZES): the marginals of `MARGINALS` but the indicator, for each robot
-    of `pool` (the robots capable of the task, sorted) on one task; `on` marks its current
-    coalition.
+def _task_marginals(tasks: list[tuple[Utility, np.ndarray, np.ndarray]]) -> list[np.ndarray]:
+    """Per (utility, pool, on) of `tasks`: (len(pool), 1 + SIZES), the marginals of
+    `MARGINALS` but the indicator, for each robot of `pool` (the robots capable of the task,
+    sorted) on that task; `on` marks its current coalition.
 
     Each marginal of robot i is taken over a base set B: f(B + i) - f(B) when i is not in B,
     f(B) - f(B - i) when it is. The bases are the current coalition and the sets `top_k` of
     the k robots best alone (ties by index): for "i with the s - 1 best others" B is `top_s`
     when i is among the s - 1 best, else `top_(s-1)` (for s = 1 that is f({i}), the robot
-    alone). So a task costs two `batch_values` calls: the robots alone, then the bases and
-    each robot's toggle of its base."""
-    n = len(pool)
-    eye = _eye(n)
-    alone = batch_values(utility, pool, eye)
-    if n == 1:  # every coalition of the task holding the robot is the robot alone
-        return np.repeat(alone[:, None], 1 + SIZES, axis=1)
-    rank = np.empty(n, dtype=np.int64)
-    rank[np.argsort(-alone, kind="stable")] = _diagonal(n)
-    bases = np.concatenate([on[None, :], rank[None, :] < _TOP])  # on, top_1 .. top_SIZES
-    # robot i's base (a row of `bases`) in the families current, s = 2 .. SIZES
-    base_of = np.where(rank[None, :] < _FAMILY - 1, _FAMILY, _FAMILY - 1)
-    base_of[0] = 0
-    base = bases[base_of]  # (SIZES, n, n)
-    values = batch_values(utility, pool,
-                          np.concatenate([bases, (base ^ eye).reshape(-1, n)]))
-    f_base = values[:len(bases)][base_of]
-    f_toggled = values[len(bases):].reshape(base_of.shape)
-    inside = base[:, _diagonal(n), _diagonal(n)]
-    gain = np.where(inside, f_base - f_toggled, f_toggled - f_base)
-    return np.concatenate([gain[:1], alone[None, :], gain[1:]]).T
+    alone). So a task takes two vectorised evaluations: the robots alone, then the bases
+    and each robot's toggle of its base; each is made for every task at once
+    (`batch_values_many`)."""
+    alone = batch_values_many([(u, pool, _eye(len(pool))) for u, pool, _ in tasks])
+    plans = []  # per task of more than one robot: (its index, base_of, base, the masks)
+    for j, ((_, pool, on), f_alone) in enumerate(zip(tasks, alone, strict=True)):
+        n = len(pool)
+        if n == 1:  # every coalition of the task holding the robot is the robot alone
+            continue
+        rank = np.empty(n, dtype=np.int64)
+        rank[np.argsort(-f_alone, kind="stable")] = _diagonal(n)
+        bases = np.concatenate([on[None, :], rank[None, :] < _TOP])  # on, top_1 .. top_SIZES
+        # robot i's base (a row of `bases`) in the families current, s = 2 .. SIZES
+        base_of = np.where(rank[None, :] < _FAMILY - 1, _FAMILY, _FAMILY - 1)
+        base_of[0] = 0
+        base = bases[base_of]  # (SIZES, n, n)
+        plans.append((j, base_of, base, np.concatenate([bases, (base ^ _eye(n)).reshape(-1, n)])))
+    values = batch_values_many([(tasks[j][0], tasks[j][1], masks) for j, _, _, masks in plans])
+    out = [np.repeat(f[:, None], 1 + SIZES, axis=1) for f in alone]  # the lone robots' rows
+    for (j, base_of, base, _), v in zip(plans, values, strict=True):
+        n = len(tasks[j][1])
+        f_base = v[:1 + SIZES][base_of]
+        f_toggled = v[1 + SIZES:].reshape(base_of.shape)
+        inside = base[:, _diagonal(n), _diagonal(n)]
+        gain = np.where(inside, f_base - f_toggled, f_toggled - f_base)
+        out[j] = np.concatenate([gain[:1], alone[j][None, :], gain[1:]]).T
+    return out
 
 
 @functools.cache

@@ -88,8 +88,15 @@ class NacModel:
         init_robot, init_task = self._middle(_linear(p, "init_robot", graph.robot_init),
                                              _linear(p, "init_task", graph.task_init),
                                              er, et, None, into)
-        pair = np.concatenate([init_robot[er], init_task[et], attr], axis=1)
-        return _mlp(p, "edge_head", pair)[:, 0], _linear(p, "idle", init_robot)[:, 0]
+        # the edge head's first layer on [robot, task, attributes] of each edge: the robot
+        # columns' sums are made once per robot, then each edge goes on from its robot's
+        # (the same bits as over the concatenation, for a third of the products)
+        w = p["edge_head.hidden.weight"].T
+        width = init_robot.shape[1]
+        hidden = nm.matmul(np.concatenate([init_task[et], attr], axis=1), w[width:],
+                           nm.matmul(init_robot, w[:width])[er])
+        hidden = np.maximum(hidden + p["edge_head.hidden.bias"], 0.0)
+        return _linear(p, "edge_head.out", hidden)[:, 0], _linear(p, "idle", init_robot)[:, 0]
 
     @property
     def k_thresholds(self) -> tuple[float, float] | None:
@@ -126,7 +133,8 @@ class NacModel:
                              er, et, attr, into[1])
             to_robot = _gatv2(self.params, f"layer{i}.rev_can", self.heads, h_task, h_robot,
                               et, er, attr, into[0])
-            h_robot, h_task = h_robot + _elu(to_robot), h_task + _elu(to_task)
+            act = _elu(np.concatenate([to_robot, to_task]))  # elementwise: one call for both
+            h_robot, h_task = h_robot + act[:len(h_robot)], h_task + act[len(h_robot):]
         return h_robot, h_task
 
 

@@ -12,6 +12,7 @@ monotone and submodular. Metres, seconds.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -183,14 +184,29 @@ class CaptureTime(CaptureUtility):
 
     def values(self, pool: np.ndarray, masks: np.ndarray) -> np.ndarray:
         """`value` of each row's members (swarm.model.utility.batch_values)."""
-        if len(pool) == 0 or len(self._dirs) == 0:
-            return np.zeros(len(masks))
-        ex = self.rows(pool)
-        t = np.min(_repeated(ex, len(masks)), axis=1, initial=np.inf,
-                   where=masks[:, :, None])
-        caught = np.isfinite(t).any(axis=1)
-        worst = np.max(np.minimum(t, self._t_ws), axis=1) / self.evader_speed
-        return np.where(caught, self.v * nm.exp(-worst / self.tau), 0.0)
+        return CaptureTime.values_many([(self, pool, masks)])[0]
+
+    @staticmethod
+    def values_many(requests: Sequence[tuple[CaptureTime, np.ndarray, np.ndarray]],
+                    ) -> list[np.ndarray]:
+        """`values(pool, masks)` of each request (swarm.model.utility.batch_values_many),
+        with one `exp` over all of them: elementwise, so the same bits as one call each,
+        without the fixed cost of an `exp` per request (about 30 numpy calls)."""
+        caught, exponent = [], []
+        for u, pool, masks in requests:
+            if len(pool) == 0 or len(u._dirs) == 0:
+                caught.append(np.zeros(len(masks), dtype=bool))
+                exponent.append(np.zeros(len(masks)))
+                continue
+            t = np.min(_repeated(u.rows(pool), len(masks)), axis=1, initial=np.inf,
+                       where=masks[:, :, None])
+            caught.append(np.isfinite(t).any(axis=1))
+            worst = np.max(np.minimum(t, u._t_ws), axis=1) / u.evader_speed
+            exponent.append(-worst / u.tau)
+        e = nm.exp(np.concatenate(exponent)) if exponent else np.zeros(0)
+        cuts = np.cumsum([len(x) for x in exponent])[:-1]
+        return [np.where(c, u.v * x, 0.0)
+                for (u, _, _), c, x in zip(requests, caught, np.split(e, cuts), strict=True)]
 
     def to_json(self, robots: RobotTable) -> dict[str, Any]:
         return {"kind": self.kind, "value": self.v, "evader": list(self.evader),

@@ -80,6 +80,26 @@ def test_fixed_order_products_equal_blas_up_to_rounding():
         nm.matmul(a, a)
 
 
+def test_matmul_sums_in_index_order_and_goes_on_from_a_start():
+    """Each entry is ((0 + a0 b0) + a1 b1) + ... in Python floats, bit for bit (a single
+    column too, which takes numpy's accumulate); starting from the sums of the first
+    columns gives the product over all of them."""
+    a, b = RNG.normal(size=(30, 23)), RNG.normal(size=(23, 5))
+    a[0, 0], b[0, 0] = -0.0, 0.0  # 0 + (-0) is +0: the first step is a sum too
+    for cols in (b, b[:, :1]):
+        got = nm.matmul(a, cols)
+        for i in range(len(a)):
+            for j in range(cols.shape[1]):
+                acc = 0.0
+                for k in range(a.shape[1]):
+                    acc = acc + float(a[i, k]) * float(cols[k, j])
+                assert got[i, j].tobytes() == np.float64(acc).tobytes()
+    whole = nm.matmul(a, b)
+    assert nm.matmul(a[:, 9:], b[9:], nm.matmul(a[:, :9], b[:9])).tobytes() == whole.tobytes()
+    with pytest.raises(ValueError, match="start"):
+        nm.matmul(a, b, np.zeros((30, 4)))
+
+
 DIGEST = r'''
 import hashlib, json, numpy as np
 from swarm import numerics as nm
@@ -88,7 +108,8 @@ x = rng.uniform(-30, 30, 20000)
 m = rng.random((64, 300)) < 0.4
 out = [nm.exp(-np.abs(x)), nm.log(np.abs(x) + 1e-3), nm.expm1(x / 40), nm.tanh(x / 9),
        nm.sin(x), nm.cos(x), nm.atan2(x[::-1], x), nm.hypot(x, x[::-1]),
-       nm.matvec(m, x[:300]), nm.matmul(x[:64 * 50].reshape(64, 50), x[:50 * 20].reshape(50, 20))]
+       nm.matvec(m, x[:300]), nm.matmul(x[:64 * 50].reshape(64, 50), x[:50 * 20].reshape(50, 20)),
+       nm.matmul(x[:64 * 50].reshape(64, 50), x[:50].reshape(50, 1))]
 print(json.dumps([hashlib.sha256(a.tobytes()).hexdigest() for a in out]))
 '''
 

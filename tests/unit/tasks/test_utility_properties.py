@@ -14,6 +14,7 @@ from swarm.model.utility import (
     Utility,
     WeightedCap,
     batch_values,
+    batch_values_many,
 )
 from swarm.tasks.apollonius import (
     apollonius_disc,
@@ -269,3 +270,28 @@ def test_batch_values_falls_back_to_value_for_a_kind_without_values():
     got = batch_values(u, np.array([0, 1, 2]), masks)
     assert got.tolist() == [np.sqrt(10.0), 0.0, np.sqrt(14.0)]
     assert u.calls == 2  # the empty row is not evaluated
+
+
+@st.composite
+def _request(draw, ui):
+    u, n = ui
+    size = draw(st.integers(1, n))
+    pool = np.sort(np.array(draw(st.permutations(range(n)))[:size], dtype=np.int64))
+    masks = np.array(draw(st.lists(st.lists(st.booleans(), min_size=size, max_size=size),
+                                   min_size=1, max_size=8)), dtype=bool)
+    return u, pool, masks
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.one_of(utilities(), capture_times(), capture_times(), generic_utilities())
+                .flatmap(_request), min_size=1, max_size=6))
+def test_batch_values_many_gives_each_requests_batch_values_bit_for_bit(requests):
+    """NAC's features evaluate every task at once (one `exp` over all the time-to-capture
+    tasks): the values are those of one call per request, to the last bit."""
+    requests.append((_ValueOnly(np.array([1.0, 4.0, 9.0])), np.array([0, 2]),
+                     np.array([[True, True], [False, False]])))
+    got = batch_values_many(requests)
+    assert len(got) == len(requests)
+    for (u, pool, masks), g in zip(requests, got, strict=True):
+        assert g.dtype == np.float64 and g.tobytes() == batch_values(u, pool, masks).tobytes()
+    assert got[-1].tolist() == [np.sqrt(10.0), 0.0]
