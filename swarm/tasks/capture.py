@@ -192,6 +192,8 @@ class CaptureTime(CaptureUtility):
         """`values(pool, masks)` of each request (swarm.model.utility.batch_values_many),
         with one `exp` over all of them: elementwise, so the same bits as one call each,
         without the fixed cost of an `exp` per request (about 30 numpy calls)."""
+        if not requests:
+            return []
         caught, exponent = [], []
         for u, pool, masks in requests:
             if len(pool) == 0 or len(u._dirs) == 0:
@@ -203,7 +205,7 @@ class CaptureTime(CaptureUtility):
             caught.append(np.isfinite(t).any(axis=1))
             worst = np.max(np.minimum(t, u._t_ws), axis=1) / u.evader_speed
             exponent.append(-worst / u.tau)
-        e = nm.exp(np.concatenate(exponent)) if exponent else np.zeros(0)
+        e = nm.exp(np.concatenate(exponent))
         cuts = np.cumsum([len(x) for x in exponent])[:-1]
         return [np.where(c, u.v * x, 0.0)
                 for (u, _, _), c, x in zip(requests, caught, np.split(e, cuts), strict=True)]

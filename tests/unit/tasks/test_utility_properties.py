@@ -295,3 +295,4 @@ def test_batch_values_many_gives_each_requests_batch_values_bit_for_bit(requests
     for (u, pool, masks), g in zip(requests, got, strict=True):
         assert g.dtype == np.float64 and g.tobytes() == batch_values(u, pool, masks).tobytes()
     assert got[-1].tolist() == [np.sqrt(10.0), 0.0]
+    assert batch_values_many([]) == []
