@@ -279,6 +279,18 @@ class ZenohRadio:
         return self._filter.echoes
 
     @property
+    def notifies(self) -> bool:
+        """Whether samples are queued as they arrive, on zenoh-python's callback threads
+        (`notify` given), rather than taken from Zenoh's channels by `receive` and `wait`."""
+        return self._notify is not None
+
+    @property
+    def queued(self) -> int:
+        """Samples queued and not yet taken by `receive` (with `notify`: each subscription's
+        thread adds its own, so the count can grow between two calls)."""
+        return len(self._inq)
+
+    @property
     def subscriptions(self) -> tuple[int, float]:
         """(the most coalition subscriptions held at once, their mean over the positions
         the radio has taken)."""

@@ -153,8 +153,8 @@ def envelopes(fabric: Fabric, radio: Radio, n: int) -> list[Envelope]:
     earlier one; its order holds within one `receive` (swarm/transport/zenoh.py), so the `n`
     samples are awaited before the first `receive`."""
     end = time.monotonic() + DEADLINE
-    if getattr(radio, "_notify", None) is not None:
-        while len(radio._inq) < n and time.monotonic() < end:  # type: ignore[attr-defined]
+    if getattr(radio, "notifies", False):  # a Zenoh radio with notify
+        while radio.queued < n and time.monotonic() < end:  # type: ignore[attr-defined]
             time.sleep(0.005)
     out = radio.receive()
     while fabric.polls and len(out) < n and time.monotonic() < end:
@@ -278,6 +278,30 @@ def test_order_is_preserved_when_the_sender_changes_cells(fabric):
         send(tx, packet(rnd))
     fabric.deliver()
     assert [p.round for p in gather(fabric, rx, 10)] == list(range(10))
+
+
+@pytest.mark.timeout(60)
+def test_a_notifying_zenoh_radio_counts_the_samples_it_has_queued():
+    """What `envelopes` waits on: the samples the callback threads queued, taken by one
+    `receive`; a radio that reads Zenoh's channels queues nothing before it is asked."""
+    before = _threads()
+    for notify in (True, False):
+        f = ZenohFabric(notify=notify)
+        try:
+            tx, rx = f.radio(0, (10.0, 10.0)), f.radio(1, (12.0, 10.0))
+            f.settle()
+            for rnd in range(3):
+                send(tx, packet(rnd))
+            f.deliver()
+            end = time.monotonic() + DEADLINE
+            while notify and rx.queued < 3 and time.monotonic() < end:
+                time.sleep(0.005)
+            assert (rx.notifies, rx.queued) == (notify, 3 if notify else 0)
+            assert [e.payload.round for e in rx.receive()] == [0, 1, 2]
+            assert rx.queued == 0
+        finally:
+            f.close()
+    assert not (left := _threads_left(before)), f"threads left behind: {left}"
 
 
 def test_after_a_move_across_a_cell_border_a_robot_hears_its_new_neighbours(fabric):
