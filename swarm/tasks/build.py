@@ -16,12 +16,12 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from swarm import numerics as nm
 from swarm.config import ScenarioCfg
 from swarm.errors import ConfigError
 from swarm.model.problem import IDLE, CoalitionProblem, Robot, Task, build_problem
 from swarm.model.utility import RobotTable
 from swarm.tasks.kinds import KINDS
+from swarm.world.targets import pairs_within
 from swarm.world.view import DefenderView
 
 
@@ -44,8 +44,9 @@ def _capable(view: DefenderView, cfg: ScenarioCfg,
     return out
 
 
-# up to this many robots in a team, its radio edges are found among all its pairs (a
-# k-d tree beyond): the same edges either way, judged by the same distance
+# up to this many robots in a team, its radio edges are found among all its pairs (a k-d
+# tree beyond, whose scipy costs an agent half a second of start-up): the same edges either
+# way, judged by the same distance (`swarm.world.targets.pairs_within`)
 DENSE_TEAM = 600
 
 
@@ -55,18 +56,10 @@ def team_edges(members: np.ndarray, pos: np.ndarray, comm_range: float) -> list[
     idx = np.flatnonzero(members)
     if comm_range <= 0.0:
         return [(int(a), int(b)) for a, b in itertools.combinations(idx.tolist(), 2)]
-    if len(idx) <= DENSE_TEAM:  # every pair is a candidate
-        a, b = np.triu_indices(len(idx), k=1)
-        pairs = np.stack([idx[a], idx[b]], axis=1)
-    else:  # the candidates are the pairs a k-d tree finds a little beyond the range
-        # scipy here, not at the top: half a second of a process's start-up
-        from scipy.spatial import cKDTree
-        pairs = idx[cKDTree(pos[idx]).query_pairs(r=comm_range * nm.SEARCH_SLACK,
-                                                  output_type="ndarray")]
-    pairs = pairs.reshape(-1, 2)  # (a, b) with a < b: idx is increasing
-    # in range by the processor-independent distance, not by cKDTree's compiled one
-    pairs = pairs[nm.norm2(pos[pairs[:, 0]] - pos[pairs[:, 1]]) <= comm_range]
-    return list(map(tuple, pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))].tolist()))
+    at = pos[idx]
+    i, j, _ = pairs_within(at, at, np.full(len(idx), comm_range), DENSE_TEAM * DENSE_TEAM)
+    keep = i < j  # each pair once, (a, b) with a < b: idx is increasing
+    return list(zip(idx[i[keep]].tolist(), idx[j[keep]].tolist(), strict=True))
 
 
 def _initial(robots: list[Robot], tasks: list[Task], previous: dict[int, int] | None) -> np.ndarray:

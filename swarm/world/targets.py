@@ -81,12 +81,14 @@ def nearest_within(points: np.ndarray, query: np.ndarray,
     return np.where(found, i, -1).astype(np.int64), np.where(found, d, np.inf)
 
 
-def pairs_within(a: np.ndarray, b: np.ndarray,
-                 radius: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """All pairs (i, j, d) with |a_i - b_j| = d <= radius[i], sorted by (i, j)."""
+def pairs_within(a: np.ndarray, b: np.ndarray, radius: np.ndarray,
+                 dense_up_to: int = BRUTE_PAIRS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """All pairs (i, j, d) with |a_i - b_j| = d <= radius[i], sorted by (i, j): from a dense
+    distance matrix up to `dense_up_to` pairs, from a k-d tree's candidates beyond (the same
+    pairs and distances either way)."""
     if len(a) == 0 or len(b) == 0:
         return np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0)
-    if len(a) * len(b) <= BRUTE_PAIRS:
+    if len(a) * len(b) <= dense_up_to:
         dist = _dense(a, b)
         i, j = np.nonzero(dist <= radius[:, None])
         return i.astype(np.int64), j.astype(np.int64), dist[i, j]
