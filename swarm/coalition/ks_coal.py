@@ -243,11 +243,16 @@ class KsCoalRobot:
         return int(self.best[self.i])
 
     @property
+    def caught_up(self) -> bool:
+        """No chain waits in the queue and the robot's own chains have their full budget k
+        (work still waiting is work not yet done)."""
+        return not self.queue and self.k == self.k_max
+
+    @property
     def idle(self) -> bool:
         """Nothing to send: every chain through this robot has been extended and passed on
         (and its own chains have their full budget k)."""
-        return (not self.pending and not self.announce and not self.queue
-                and self.k == self.k_max)
+        return not self.pending and not self.announce and self.caught_up
 
     # ------------------------------------------------------------ one round
     def step(self, inbox: list[Envelope]) -> KsPacket | None:

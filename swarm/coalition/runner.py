@@ -146,11 +146,8 @@ def run_ks_coal(problem: CoalitionProblem, ks: np.ndarray, rounds: int = 200,
         done = r
         history.append(_snapshot(r, start, robots, team, net))
         if refresh:
-            # also every queue empty (work still waiting is work not yet done) and every
-            # growing chain budget at its full k
             converged = _agree(problem, robots) and all(
-                r - rb.changed_round >= patience and not rb.queue and rb.k == rb.k_max
-                for rb in robots)
+                r - rb.changed_round >= patience and rb.caught_up for rb in robots)
         else:
             converged = settled(problem, {i: rb.key for i, rb in enumerate(robots)},
                                 all(rb.idle for rb in robots), net.in_flight())

@@ -90,7 +90,7 @@ def test_a_lockstep_run_with_half_its_agents_on_another_processor_is_swarm_sims(
     robots, steps, seed = 40, 60, 0
     out = subprocess.run(
         [sys.executable, str(ROOT / "examples/by_hand.py"), "-n", str(robots), "-t", str(steps),
-         "-s", str(seed), "--mixed", "sse4+sandybridge", "--log-dir", str(tmp_path),
+         "-s", str(seed), "--mixed", "sse4+sandybridge", "--deadline", "60", "--log-dir", str(tmp_path),
          "--timeout", "400"],
         capture_output=True, text=True, timeout=500, check=False, cwd=ROOT)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]

@@ -15,7 +15,7 @@ import pytest
 
 from swarm.commands import lab as labnet
 from tests.integration.procs import group_alive
-from tests.integration.test_swarm_up import assert_same_episode
+from tests.integration.test_swarm_up import EXACT, assert_same_episode
 
 SWARM = [sys.executable, "-m", "swarm.cli"]
 
@@ -55,7 +55,7 @@ def test_a_lab_run_over_three_hosts_plain_and_secure_equals_swarm_sim(tmp_path, 
     `--secure` (mutual TLS between every process and its router and between the routers,
     access control on every router), and the lab leaves no namespace and no process."""
     lab_ids += ["7a01", "7a04"]
-    common = ["--robots", "12", "--steps", "15", "--seed", "2", "--json"]
+    common = ["--robots", "12", "--steps", "15", "--seed", "2", "--json", *EXACT]
     lab = _run([*SWARM, "lab", "up", "--hosts", "3", "--id", "7a01", "--run-dir",
                 str(tmp_path / "lab"), *common])
     secure = _run([*SWARM, "lab", "up", "--hosts", "3", "--id", "7a04", "--secure",

@@ -14,7 +14,7 @@ from swarm.coalition.algorithms import algorithm, names, solve
 from swarm.coalition.registry import PLUGINS_ENV, load_plugins
 from swarm.errors import SwarmError
 from swarm.tasks import load_problem
-from tests.integration.test_swarm_up import Up, _assert_nothing_left, assert_same_episode
+from tests.integration.test_swarm_up import EXACT, Up, _assert_nothing_left, assert_same_episode
 
 ROOT = Path(__file__).resolve().parents[2]
 PLUGIN = str(ROOT / "examples" / "priority_greedy.py")
@@ -52,7 +52,7 @@ def test_an_unknown_plugin_is_one_clear_line():
 
 @pytest.mark.timeout(300)
 def test_swarm_up_runs_the_plugin_one_process_per_robot_as_swarm_sim(plugin, up, tmp_path):
-    run = Up(tmp_path, "--steps", "12", "--clock", "lockstep", "--seed", "1", "--algo",
+    run = Up(tmp_path, *EXACT, "--steps", "12", "--clock", "lockstep", "--seed", "1", "--algo",
              "priority_greedy")
     up.append(run)
     got = run.finish()

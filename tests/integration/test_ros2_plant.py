@@ -17,7 +17,7 @@ import pytest
 
 from swarm.protocol import ros2
 from tests.integration.procs import free_port, group_alive
-from tests.integration.test_swarm_up import ROBOTS, SWARM, Up, sim_episode
+from tests.integration.test_swarm_up import EXACT, ROBOTS, SWARM, Up, sim_episode
 
 pytest.importorskip("rosbags")
 pytest.importorskip("mcap_ros2")
@@ -41,9 +41,11 @@ def test_the_fake_fleet_gives_the_captures_of_the_simulated_plant(up, tmp_path):
     common = ("--steps", str(STEPS), "--seed", str(SEED))
     want = sim_episode(SEED, STEPS)
     mcap = tmp_path / "live.mcap"
-    ros = Up(tmp_path / "ros", *common, "--plant", "ros2", "--fleet", "fake", "--mcap", str(mcap))
+    ros = Up(tmp_path / "ros", *common, *EXACT, "--plant", "ros2", "--fleet", "fake",
+             "--mcap", str(mcap))
     up.append(ros)
     got = ros.finish()
+    assert got["server"]["late"] == {}, "a robot missed the world server's deadline"
     assert got["plant"] == "ros2"
     assert want["captures"] >= 3
     for key in ("captures", "taken", "score", "messages"):
@@ -160,10 +162,11 @@ def test_twist_stamped_commands_drive_the_fleet_as_twists_do(up, tmp_path):
     want = sim_episode(SEED, steps)
     inv = tmp_path / "inventory.toml"
     inv.write_text('[ros2]\ncmd_vel_type = "twist_stamped"\n')
-    ros = Up(tmp_path / "ros", *common, "--plant", "ros2", "--fleet", "fake", "--inventory",
-             str(inv))
+    ros = Up(tmp_path / "ros", *common, *EXACT, "--plant", "ros2", "--fleet", "fake",
+             "--inventory", str(inv))
     up.append(ros)
     got = ros.finish()
+    assert got["server"]["late"] == {}, "a robot missed the world server's deadline"
     for key in ("captures", "taken", "score", "messages"):
         assert got["episode"][key] == want[key], key
     assert got["plant_drops"] == {} and got["plant_late"] == {}

@@ -65,6 +65,14 @@ class Up:
             self.proc.wait(timeout=10)
 
 
+# The world server's deadline in the runs a test compares with `swarm sim`. At the 10 s
+# default, a robot starved on a loaded machine (the suite runs three workers on two cores)
+# can miss a step: the world goes on without its command and the run is no longer sim's.
+# These runs wait longer, and `assert_same_episode` checks that no robot was late, so a lost
+# message still fails them.
+EXACT = ("--deadline", "60")
+
+
 @functools.cache
 def sim_episode(seed: int, steps: int) -> dict[str, Any]:
     """`swarm sim`'s KS2 episode of the default scene scaled to ROBOTS (what a lockstep run
@@ -77,6 +85,7 @@ def assert_same_episode(got: dict, algo: str, seed: int, steps: int, fields: tup
                         **kwargs: Any) -> tuple[Any, list[list[int]]]:
     """The run's `fields` and every defender's task at each step equal `swarm sim`'s
     episode of the same algorithm, seed and steps; that episode and those tasks."""
+    assert got["server"]["late"] == {}, "a robot missed the world server's deadline"
     cfg = load_scenario("default").scaled(ROBOTS)
     ids = list(range(cfg.swat.count + cfg.scout.count))
     sim_tasks: list[list[int]] = []
@@ -98,7 +107,7 @@ def _assert_nothing_left(run: Up) -> None:
 
 @pytest.mark.timeout(300)
 def test_lockstep_run_equals_swarm_sim_with_one_process_per_robot(up, tmp_path):
-    run = Up(tmp_path, "--steps", "20", "--clock", "lockstep", "--seed", "3", "--algo", "ks2")
+    run = Up(tmp_path, *EXACT, "--steps", "20", "--clock", "lockstep", "--seed", "3", "--algo", "ks2")
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
@@ -144,7 +153,7 @@ def test_nac_agents_in_lockstep_equal_swarm_sim(up, tmp_path):
 
     model = tmp_path / "nac.npz"
     export_npz(NacNet(hidden=8, heads=2, seed=1), model, {"note": "untrained"})
-    run = Up(tmp_path, "--steps", "12", "--clock", "lockstep", "--seed", "2", "--algo", "nac",
+    run = Up(tmp_path, *EXACT, "--steps", "12", "--clock", "lockstep", "--seed", "2", "--algo", "nac",
              "--model", str(model))
     up.append(run)
     got = run.finish()
@@ -165,7 +174,7 @@ def test_plan_agents_execute_the_shipped_networks_choice_as_swarm_sim_does(up, t
     execute it; RL agents each the shipped policy's choice from their own observation: no
     packet is sent, and the clock settles each trigger after one round (in-process, neither
     reports a round)."""
-    run = Up(tmp_path, "--steps", "12", "--clock", "lockstep", "--seed", "4", "--algo", algo)
+    run = Up(tmp_path, *EXACT, "--steps", "12", "--clock", "lockstep", "--seed", "4", "--algo", algo)
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)
@@ -186,7 +195,7 @@ def test_baseline_agents_in_lockstep_equal_swarm_sim(up, tmp_path, algo):
     """Each agent runs its own GreedyNeRobot (arbiters and relays included) or FmsRobot
     (the factors it hosts, relays) and its packets cross Zenoh as GreedyPackets or
     MaxSumPackets: the episode is the in-process one."""
-    run = Up(tmp_path, "--steps", "15", "--clock", "lockstep", "--seed", "5",
+    run = Up(tmp_path, *EXACT, "--steps", "15", "--clock", "lockstep", "--seed", "5",
              "--algo", algo)
     up.append(run)
     got = run.finish()
@@ -205,7 +214,7 @@ def test_a_secure_run_equals_the_plain_one(up, tmp_path):
     """`--secure`: credentials made in the run directory, a router with mutual TLS and
     access control, every process its team's user (TARGETs included); the same episode."""
     pytest.importorskip("cryptography")
-    run = Up(tmp_path, "--steps", "20", "--clock", "lockstep", "--seed", "3", "--secure")
+    run = Up(tmp_path, *EXACT, "--steps", "20", "--clock", "lockstep", "--seed", "3", "--secure")
     up.append(run)
     got = run.finish()
     _assert_nothing_left(run)

@@ -152,13 +152,14 @@ def test_network_delivers_to_neighbours_only():
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problems(max_robots=5))
 def test_bounded_work_per_round_still_converges_to_kss(problem):
-    """A budget of 2 chain extensions per robot and round delays chains but drops none."""
+    """A budget of 2 chain extensions per robot and round delays chains but drops none: the
+    run still ends in a K-serial stable consensus. (Not always in more rounds than an
+    unbounded run: the budget changes the order chains are explored in, and the unbounded
+    run may spend rounds passing on chains the bounded one never made.)"""
     ks = problem.ks(2)
-    full = run_ks_coal(problem, ks, rounds=500)
     slow = run_ks_coal(problem, ks, rounds=2000, budget=2)
     assert slow.converged and slow.consensus
     assert is_kss(problem, slow.assignment, ks)
-    assert slow.rounds >= full.rounds
 
 
 @SETTINGS
