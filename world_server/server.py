@@ -263,21 +263,32 @@ class WorldServer:
         (then the late are logged)."""
         got: dict[int, Any] = {}
         end = time.monotonic() + (self.deadline if deadline is None else deadline)
+
+        def take(msg: Any) -> None:
+            robot = accept(msg)
+            if robot is not None and robot in want:
+                got[robot] = msg
+
         while True:
             missing = (want & (self.live if live is None else live)) - set(got)
             if not missing:
                 return got
             left = end - time.monotonic()
             if left <= 0:
-                for r in sorted(missing):
-                    self.stats.late[r] = self.stats.late.get(r, 0) + 1
-                log.warning("step %d: no %s from robots %s within %.1f s; going on without",
-                            self.world.step_count, what, sorted(missing), self.deadline)
+                # a server that ran late (a loaded machine) finds answers that came in
+                # time still queued: they count before anyone is called late (what is
+                # queued now, not what keeps coming: a flood must not hold the step)
+                for _ in range(self._q.qsize()):
+                    take(self._pump(0.0))
+                missing = (want & (self.live if live is None else live)) - set(got)
+                if missing:
+                    for r in sorted(missing):
+                        self.stats.late[r] = self.stats.late.get(r, 0) + 1
+                    log.warning("step %d: no %s from robots %s within %.1f s; going on "
+                                "without", self.world.step_count, what, sorted(missing),
+                                self.deadline)
                 return got
-            msg = self._pump(left)
-            robot = accept(msg)
-            if robot is not None and robot in want:
-                got[robot] = msg
+            take(self._pump(left))
 
     def join(self) -> None:
         """Wait until every defender's agent is live (or the join timeout)."""
