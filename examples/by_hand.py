@@ -154,9 +154,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                    help="viewers the world server waits for before its first step")
     p.add_argument("--mixed", default=None, choices=sorted(set(EMULATED) - {"native"}),
                    help="run every second agent (odd ids) as on this emulated processor")
-    p.add_argument("--deadline", type=float, default=10.0,
+    p.add_argument("--deadline", type=float, default=None,
                    help="seconds the world server waits for a robot's answer before it goes "
-                        "on without it (default: %(default)s)")
+                        "on without it (default: the world server's own)")
     p.add_argument("--log-dir", default=None, help="the children's logs (default: a temp dir)")
     p.add_argument("--timeout", type=float, default=300.0,
                    help="give up if the episode has not ended after this many seconds")
@@ -195,8 +195,8 @@ def main(argv: list[str] | None = None) -> int:
             py, "-m", "world_server", "--connect", endpoint, "--run", run,
             "--scenario", args.scenario, "--robots", str(args.robots),
             "--steps", str(args.steps), "--seed", str(args.seed),
-            "--viewers", str(args.viewers), "--deadline", str(args.deadline),
-            "--summary", str(summary)])
+            "--viewers", str(args.viewers), "--summary", str(summary),
+            *(() if args.deadline is None else ("--deadline", str(args.deadline)))])
         for robot in defenders:
             other = args.mixed is not None and robot % 2 == 1
             children.start(f"agent-{robot}", [py, "-m", "agent", "--id", str(robot),

@@ -269,9 +269,11 @@ class WorldServer:
             if robot is not None and robot in want:
                 got[robot] = msg
 
+        def missing() -> set[int]:
+            return (want & (self.live if live is None else live)) - set(got)
+
         while True:
-            missing = (want & (self.live if live is None else live)) - set(got)
-            if not missing:
+            if not missing():
                 return got
             left = end - time.monotonic()
             if left <= 0:
@@ -280,13 +282,12 @@ class WorldServer:
                 # queued now, not what keeps coming: a flood must not hold the step)
                 for _ in range(self._q.qsize()):
                     take(self._pump(0.0))
-                missing = (want & (self.live if live is None else live)) - set(got)
-                if missing:
-                    for r in sorted(missing):
+                late = sorted(missing())
+                if late:
+                    for r in late:
                         self.stats.late[r] = self.stats.late.get(r, 0) + 1
                     log.warning("step %d: no %s from robots %s within %.1f s; going on "
-                                "without", self.world.step_count, what, sorted(missing),
-                                self.deadline)
+                                "without", self.world.step_count, what, late, self.deadline)
                 return got
             take(self._pump(left))
 

@@ -17,7 +17,7 @@ import pytest
 
 from swarm.protocol import ros2
 from tests.integration.procs import free_port, group_alive
-from tests.integration.test_swarm_up import EXACT, ROBOTS, SWARM, Up, sim_episode
+from tests.integration.test_swarm_up import EXACT, ROBOTS, SWARM, Up, assert_none_late, sim_episode
 
 pytest.importorskip("rosbags")
 pytest.importorskip("mcap_ros2")
@@ -45,7 +45,7 @@ def test_the_fake_fleet_gives_the_captures_of_the_simulated_plant(up, tmp_path):
              "--mcap", str(mcap))
     up.append(ros)
     got = ros.finish()
-    assert got["server"]["late"] == {}, "a robot missed the world server's deadline"
+    assert_none_late(got)
     assert got["plant"] == "ros2"
     assert want["captures"] >= 3
     for key in ("captures", "taken", "score", "messages"):
@@ -166,7 +166,7 @@ def test_twist_stamped_commands_drive_the_fleet_as_twists_do(up, tmp_path):
              "--inventory", str(inv))
     up.append(ros)
     got = ros.finish()
-    assert got["server"]["late"] == {}, "a robot missed the world server's deadline"
+    assert_none_late(got)
     for key in ("captures", "taken", "score", "messages"):
         assert got["episode"][key] == want[key], key
     assert got["plant_drops"] == {} and got["plant_late"] == {}

@@ -73,6 +73,11 @@ class Up:
 EXACT = ("--deadline", "60")
 
 
+def assert_none_late(got: dict) -> None:
+    """No robot missed the world server's deadline in the run `got` summarises."""
+    assert got["server"]["late"] == {}, "a robot missed the world server's deadline"
+
+
 @functools.cache
 def sim_episode(seed: int, steps: int) -> dict[str, Any]:
     """`swarm sim`'s KS2 episode of the default scene scaled to ROBOTS (what a lockstep run
@@ -85,7 +90,7 @@ def assert_same_episode(got: dict, algo: str, seed: int, steps: int, fields: tup
                         **kwargs: Any) -> tuple[Any, list[list[int]]]:
     """The run's `fields` and every defender's task at each step equal `swarm sim`'s
     episode of the same algorithm, seed and steps; that episode and those tasks."""
-    assert got["server"]["late"] == {}, "a robot missed the world server's deadline"
+    assert_none_late(got)
     cfg = load_scenario("default").scaled(ROBOTS)
     ids = list(range(cfg.swat.count + cfg.scout.count))
     sim_tasks: list[list[int]] = []
