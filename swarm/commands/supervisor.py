@@ -25,12 +25,6 @@ from swarm.launch import call, call_in_netns, call_niced, call_with_env, supervi
 
 AGENT = "agent.runtime"  # the agent program, started by name (`swarm.launch.call`)
 TARGET_AGENT = "agent.target"  # a TARGET robot's program
-# What the fork server imports before it forks an agent: the two programs, and what they
-# import only on their first command (the ring and exploration goals' assignment,
-# `swarm.tasks`, keep scipy out of start-ups that never plan a motion). Imported after the
-# fork, scipy.optimize cost each agent half a second of CPU, half of a 150-step run's; here it
-# is imported once and its pages are shared.
-PRELOAD = [AGENT, TARGET_AGENT, "scipy.optimize"]
 
 
 @dataclass(frozen=True)
@@ -81,7 +75,7 @@ class Supervisor:
         credentials), or None; `netns_of(robot)`: the network namespace it joins first (a
         lab host), or None; `nice`: how much lower its CPU priority is (os.nice)."""
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(PRELOAD)
+        ctx.set_forkserver_preload([AGENT, TARGET_AGENT])
         stats = self.run_dir / "stats"
         stats.mkdir(exist_ok=True)
         prefix = "agent" if program == AGENT else "target"

@@ -17,6 +17,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from swarm import numerics as nm
+from swarm.assignment import linear_sum_assignment
 from swarm.config import ScenarioCfg
 from swarm.model.utility import RobotTable, Utility, register
 from swarm.model.validate import as_float, as_point, need, positive_field, reject_unknown
@@ -125,8 +126,6 @@ def ring_slots(center: np.ndarray, radius: float, pos: np.ndarray) -> np.ndarray
     goals = np.empty((m, 2))
     goals[0] = slots[0]
     if m > 1:
-        # scipy here, not at the top: half a second of a process's start-up
-        from scipy.optimize import linear_sum_assignment
         cost = nm.norm2(pos[1:, None, :] - slots[None, 1:])
         rows, cols = linear_sum_assignment(cost)
         goals[1 + rows] = slots[1 + cols]

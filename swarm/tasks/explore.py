@@ -18,6 +18,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from swarm import numerics as nm
+from swarm.assignment import linear_sum_assignment
 from swarm.config import ScenarioCfg
 from swarm.errors import ProblemError
 from swarm.model.utility import RobotTable, Utility, register
@@ -142,8 +143,6 @@ def explore_goals(pos: np.ndarray, cells: np.ndarray, ages: np.ndarray, band: fl
     cand = np.flatnonzero(ages >= ages[order[0]] - band)
     if len(cand) < len(pos):
         cand = order[:len(pos)]
-    # scipy here, not at the top: half a second of a process's start-up
-    from scipy.optimize import linear_sum_assignment
     cost = nm.norm2(pos[:, None, :] - cells[cand][None])
     rows, cols = linear_sum_assignment(cost)
     goals[rows] = cells[cand[cols]]

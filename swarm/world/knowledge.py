@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from swarm import numerics as nm
+from swarm.assignment import linear_sum_assignment
 from swarm.config import ScenarioCfg
 from swarm.world.gmm import fit_spherical_gmm
 from swarm.world.sim import Observation
@@ -52,8 +53,6 @@ def _relabel(new: np.ndarray, old: np.ndarray) -> np.ndarray:
     by distance) keep its index; so cluster k names the same cluster across refits."""
     if len(old) == 0:
         return np.arange(len(new))
-    # scipy here, not at the top: half a second of a process's start-up
-    from scipy.optimize import linear_sum_assignment
     cost = nm.norm2(new[:, None, :] - old[None, :, :])
     rows, cols = linear_sum_assignment(cost)
     slot = np.full(len(new), -1)
