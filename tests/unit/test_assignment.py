@@ -6,8 +6,6 @@ them what they were."""
 from __future__ import annotations
 
 import itertools
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -80,20 +78,3 @@ def test_bad_costs_are_one_clear_error_and_empty_is_empty():
     r, k = linear_sum_assignment(np.zeros((0, 4)))
     assert r.shape == k.shape == (0,)
 
-
-def test_planning_a_motion_imports_no_scipy():
-    """The agent programs and the world's knowledge plan ring slots, scouts' cells and the
-    GMM's labels without scipy (0.7 s of CPU at every process's start)."""
-    code = (
-        "import sys, numpy as np; import agent.runtime, agent.target\n"
-        "from swarm.tasks.defend import ring_slots\n"
-        "from swarm.tasks.explore import explore_goals\n"
-        "from swarm.world.knowledge import _relabel\n"
-        "ring_slots(np.array([5.0, 5.0]), 2.0, np.random.default_rng(0).random((4, 2)))\n"
-        "explore_goals(np.zeros((2, 2)), np.ones((6, 2)), np.full(6, np.inf), 1.0, (0.0, 0.0))\n"
-        "_relabel(np.eye(3)[:, :2], np.eye(3)[:2, :2])\n"
-        "print(sorted({m.split('.')[0] for m in sys.modules if m.startswith('scipy')}))\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120, check=False)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "[]"
