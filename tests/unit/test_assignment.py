@@ -1,53 +1,68 @@
 """`swarm.assignment.linear_sum_assignment`: scipy's answer, ties included, without scipy.
 
-scipy stays the reference here (it is a dependency of the project for its k-d tree); the
-episodes, benches and tables were made with scipy's assignments, and the same pairs keep
-them what they were."""
+The episodes, benches and tables were made with scipy 1.17's assignments, and the same
+pairs keep them what they were. Where a matrix has one optimum, any scipy must agree, and
+the tests compare with the installed one. Where costs tie, scipy's pick is a detail of its
+release (a later one breaks some ties the other way), so tied matrices are compared with
+the pairs scipy 1.17.1 gave, frozen in `assignment_ties.json` beside this file
+(`python -m tests.unit.test_assignment` wrote it, and rewrites it from the installed
+scipy)."""
 from __future__ import annotations
 
 import itertools
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.optimize import linear_sum_assignment as scipy_lsap
 
 from swarm.assignment import linear_sum_assignment
 
+TIES = Path(__file__).with_name("assignment_ties.json")
 
-def _matrices(rng: np.random.Generator, n: int):
-    """Random shapes up to 13 x 13 (wide, square, tall), of six kinds, three with ties."""
+
+def _tied(rng: np.random.Generator, n: int) -> list[np.ndarray]:
+    """Matrices up to 9 x 9 (wide, square, tall) whose costs tie: small integers, one
+    value, decimal steps (inexact in binary), distances to points half of which coincide
+    (as ring slots can)."""
+    out = []
     for trial in range(n):
-        rows, cols = (int(x) for x in rng.integers(1, 14, size=2))
-        kind = trial % 6
+        rows, cols = (int(x) for x in rng.integers(1, 10, size=2))
+        kind = trial % 4
         if kind == 0:
-            yield rng.random((rows, cols))
-        elif kind == 1:  # small integers: many ties
-            yield rng.integers(0, 4, (rows, cols)).astype(float)
-        elif kind == 2:  # all one value
-            yield np.full((rows, cols), 3.0)
-        elif kind == 3:  # negative and large
-            yield rng.normal(size=(rows, cols)) * 1e3 - 500
-        elif kind == 4:  # distances to points half of which coincide, as ring slots can
-            p, q = rng.random((rows, 2)) * 10, rng.random((cols, 2)) * 10
+            out.append(rng.integers(0, 4, (rows, cols)).astype(float))
+        elif kind == 1:
+            out.append(np.full((rows, cols), 3.0))
+        elif kind == 2:
+            out.append(rng.integers(0, 3, (rows, cols)) * 0.1)
+        else:
+            p, q = rng.integers(0, 6, (rows, 2)), rng.integers(0, 6, (cols, 2)).astype(float)
             q[: cols // 2] = q[0]
-            yield np.sqrt(((p[:, None] - q[None]) ** 2).sum(-1))
-        else:  # decimal steps, ties that are inexact in binary
-            yield rng.integers(0, 3, (rows, cols)) * 0.1
+            out.append(np.sqrt(((p[:, None] - q[None]) ** 2).sum(-1)))
+    return out
 
 
-def test_the_pairs_are_scipys_on_random_integer_constant_and_tied_matrices():
-    for c in _matrices(np.random.default_rng(7), 4000):
+def test_the_pairs_are_scipys_where_the_optimum_is_one():
+    from scipy.optimize import linear_sum_assignment as scipy_lsap
+
+    rng = np.random.default_rng(7)
+    for trial in range(2000):
+        rows, cols = (int(x) for x in rng.integers(1, 14, size=2))
+        c = rng.random((rows, cols)) if trial % 2 else rng.normal(size=(rows, cols)) * 1e3
         want, got = scipy_lsap(c), linear_sum_assignment(c)
         assert np.array_equal(want[0], got[0]) and np.array_equal(want[1], got[1]), c
         assert got[0].dtype == np.int64 and got[1].dtype == np.int64
-
-
-def test_the_pairs_are_scipys_on_larger_matrices():
-    rng = np.random.default_rng(3)
-    for c in (rng.random((60, 200)), rng.random((200, 60)),
-              rng.integers(0, 5, (40, 40)).astype(float)):
+    for c in (rng.random((60, 200)), rng.random((200, 60))):
         want, got = scipy_lsap(c), linear_sum_assignment(c)
         assert np.array_equal(want[0], got[0]) and np.array_equal(want[1], got[1])
+
+
+def test_tied_costs_get_scipy_1_17s_pairs():
+    cases = json.loads(TIES.read_text())
+    assert len(cases) == 600
+    for case in cases:
+        rows, cols = linear_sum_assignment(np.array(case["cost"], dtype=float))
+        assert rows.tolist() == case["rows"] and cols.tolist() == case["cols"], case["cost"]
 
 
 def test_the_cost_is_the_least_of_every_assignment():
@@ -78,3 +93,14 @@ def test_bad_costs_are_one_clear_error_and_empty_is_empty():
     r, k = linear_sum_assignment(np.zeros((0, 4)))
     assert r.shape == k.shape == (0,)
 
+
+if __name__ == "__main__":  # the frozen pairs of tied matrices, from the installed scipy
+    import scipy
+    from scipy.optimize import linear_sum_assignment as scipy_lsap
+
+    frozen = []
+    for c in _tied(np.random.default_rng(5), 600):
+        r, k = scipy_lsap(c)
+        frozen.append({"cost": c.tolist(), "rows": r.tolist(), "cols": k.tolist()})
+    TIES.write_text(json.dumps(frozen, separators=(",", ":")) + "\n")
+    print(f"wrote {len(frozen)} cases from scipy {scipy.__version__} to {TIES}")
