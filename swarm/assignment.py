@@ -64,8 +64,9 @@ def _assign(c: np.ndarray) -> np.ndarray:
             cols = np.array(left)
             reduced = reach + c[i, cols] - u[i] - v[cols]
             shorter = reduced < dist[cols]
-            dist[cols[shorter]] = reduced[shorter]
-            via[cols[shorter]] = i
+            nearer = cols[shorter]
+            dist[nearer] = reduced[shorter]
+            via[nearer] = i
             d = dist[cols]
             reach = float(d.min())
             ties = np.flatnonzero(d == reach)
