@@ -23,6 +23,11 @@ SIGKILL), so nothing is left running.
 kernels and OpenBLAS's core type held back in its environment: `swarm.bench.processors`),
 as a lab of mixed onboard computers would; the episode is the same (docs/determinism.md).
 
+`--mixed aarch64` runs every second agent on an aarch64 onboard computer: Debian's arm64
+Python under qemu-user with the core install (`pip install swarm-kscoal`, no extras) of
+aarch64 wheels, built once into ~/.cache/swarm/aarch64 (`swarm.bench.aarch64`; needs
+qemu-user-static and dpkg's arm64 architecture). The episode is the same again.
+
 `--viewers 1` makes the world server wait, before its first step, for one viewer
 (a `swarm viz` bridge, or `examples/listen.py --viewer`), so that it misses no step.
 """
@@ -44,6 +49,8 @@ from typing import IO, Any
 import swarm
 from swarm.bench.processors import EMULATED
 
+AARCH64 = "aarch64"
+
 GRACE_S = 5.0  # how long a child gets to stop after SIGTERM before SIGKILL
 
 
@@ -63,13 +70,13 @@ class Children:
         self._logs: list[IO[bytes]] = []
         self.env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
-    def start(self, name: str, argv: list[str],
-              env: dict[str, str] | None = None) -> subprocess.Popen[bytes]:
+    def start(self, name: str, argv: list[str], env: dict[str, str] | None = None,
+              cwd: Path | None = None) -> subprocess.Popen[bytes]:
         log = open(self.log_dir / f"{name}.log", "wb")  # noqa: SIM115 (closed in stop())
         self._logs.append(log)
         proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log,
                                 stderr=subprocess.STDOUT, env={**self.env, **(env or {})},
-                                start_new_session=True)
+                                cwd=cwd, start_new_session=True)
         self.procs.append((name, proc))
         print(f"started {name} (pid {proc.pid}): {' '.join(argv[1:])}", flush=True)
         return proc
@@ -152,8 +159,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--scenario", default="default", help="scenario name or TOML path")
     p.add_argument("--viewers", type=int, default=0,
                    help="viewers the world server waits for before its first step")
-    p.add_argument("--mixed", default=None, choices=sorted(set(EMULATED) - {"native"}),
-                   help="run every second agent (odd ids) as on this emulated processor")
+    p.add_argument("--mixed", default=None,
+                   choices=sorted(set(EMULATED) - {"native"}) + [AARCH64],
+                   help="run every second agent (odd ids) as on this emulated processor, or "
+                        "on aarch64 under qemu-user")
     p.add_argument("--deadline", type=float, default=None,
                    help="seconds the world server waits for a robot's answer before it goes "
                         "on without it (default: the world server's own)")
@@ -183,6 +192,19 @@ def main(argv: list[str] | None = None) -> int:
           f"{args.steps} steps, run {run!r} on {endpoint}, logs in {log_dir}", flush=True)
 
     py = sys.executable  # the venv's python: the children import swarm from it
+    other_python, other_env, other_cwd = [py], EMULATED.get(args.mixed or "native"), None
+    if args.mixed == AARCH64:
+        from swarm.bench.aarch64 import default_cache, prepare
+
+        try:
+            arm = prepare(default_cache())
+        except swarm.SwarmError as e:
+            print(f"error: no aarch64 agents: {e}")
+            return 2
+        # outside the checkout, which `python -m` would put first on the path
+        other_python, other_env, other_cwd = arm.python(), arm.env_vars(), log_dir
+        print(f"aarch64 agents: {' '.join(other_python)}, the core install {arm.site}",
+              flush=True)
     children = Children(log_dir)
     previous = signal.signal(signal.SIGTERM, _interrupt)
     t0 = time.monotonic()
@@ -199,9 +221,10 @@ def main(argv: list[str] | None = None) -> int:
             *(() if args.deadline is None else ("--deadline", str(args.deadline)))])
         for robot in defenders:
             other = args.mixed is not None and robot % 2 == 1
-            children.start(f"agent-{robot}", [py, "-m", "agent", "--id", str(robot),
-                                              "--connect", endpoint, "--run", run],
-                           env=EMULATED[args.mixed] if other else None)
+            children.start(f"agent-{robot}", [*(other_python if other else [py]), "-m", "agent",
+                                              "--id", str(robot), "--connect", endpoint,
+                                              "--run", run],
+                           env=other_env if other else None, cwd=other_cwd if other else None)
         print(f"waiting for the world server ({args.steps} steps)...", flush=True)
         try:
             code = world.wait(timeout=args.timeout)

@@ -15,6 +15,8 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from swarm.errors import SwarmError
+
 RESULTS = Path("results")
 BOOTSTRAP = 2000  # resamples of a bootstrap interval
 NON_LEARNED = ("ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum", "idle")
@@ -79,10 +81,14 @@ def source_digest(root: Path | None = None) -> str:
 
 
 def progress(total: int, desc: str, unit: str = "episode") -> Any:
-    """A tqdm bar on stderr when it is a terminal (as `swarm sim` shows), else None."""
+    """A tqdm bar on stderr when it is a terminal (as `swarm sim` shows), else None; None too
+    where tqdm is not installed (the core install, without the `bench` extra)."""
     if not sys.stderr.isatty():
         return None
-    from tqdm import tqdm
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return None
 
     return tqdm(total=total, desc=desc, unit=unit, leave=False)
 
@@ -126,7 +132,12 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
 
 
 def pyplot() -> Any:
-    import matplotlib
+    """matplotlib's pyplot on the Agg backend; SwarmError where it is not installed."""
+    try:
+        import matplotlib
+    except ImportError:
+        raise SwarmError("plots need matplotlib, which the core install leaves out: "
+                         "pip install 'swarm-kscoal[bench]'") from None
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

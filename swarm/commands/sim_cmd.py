@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from collections.abc import Callable
 from typing import Any
 
+from swarm.bench.harness import progress
 from swarm.coalition.algorithms import names
 from swarm.commands import add_parser
 from swarm.commands.common import (
@@ -83,14 +83,6 @@ def register(sub: Any) -> dict[str, Any]:
     return {"sim": cmd_sim, "snapshot": cmd_snapshot}
 
 
-def _progress(total: int, desc: str) -> Any:
-    if not sys.stderr.isatty():
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, unit="step", leave=False)
-
-
 def _ticker(bar: Any) -> Callable[[int], None]:
     def tick(_step: int) -> None:
         bar.update(1)
@@ -104,7 +96,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     steps = args.steps or cfg.world.steps
     results: list[EpisodeResult] = []
     for seed in args.seeds:
-        bar = _progress(steps, f"{cfg.name} seed {seed}")
+        bar = progress(steps, f"{cfg.name} seed {seed}", unit="step")
         res = run_episode(cfg, args.algo, seed, steps=steps, k=args.k, model=args.model,
                           on_step=None if bar is None else _ticker(bar))
         if bar:
