@@ -37,6 +37,12 @@ def episode_figures(episode: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in episode.items() if k not in CLOCKED}
 
 
+def digest(figures: object) -> str:
+    """16 hex digits of figures (JSON, keys sorted): two machines that print the same digest
+    computed the same figures."""
+    return hashlib.sha256(json.dumps(figures, sort_keys=True).encode()).hexdigest()[:16]
+
+
 def reference_episode(quick: bool = False) -> dict[str, Any]:
     """The figures of the REFERENCE episode (a few seconds; QUICK_REFERENCE's with `quick`),
     and a 16-hex digest of them."""
@@ -49,9 +55,8 @@ def reference_episode(quick: bool = False) -> dict[str, Any]:
         cfg = cfg.scaled(r["robots"])
     result = run_episode(cfg, r["algo"], r["seed"], r["steps"])
     figures = episode_figures(result.as_dict())
-    digest = hashlib.sha256(json.dumps(figures, sort_keys=True).encode()).hexdigest()[:16]
-    return {**r, "figures": figures, "digest": digest}
+    return {**r, "figures": figures, "digest": digest(figures)}
 
 
-__all__ = ["CLOCKED", "EMULATED", "QUICK_REFERENCE", "REFERENCE", "episode_figures",
+__all__ = ["CLOCKED", "EMULATED", "QUICK_REFERENCE", "REFERENCE", "digest", "episode_figures",
            "reference_episode"]

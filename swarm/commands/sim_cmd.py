@@ -7,6 +7,7 @@ from collections.abc import Callable
 from typing import Any
 
 from swarm.bench.harness import progress
+from swarm.bench.processors import digest, episode_figures
 from swarm.coalition.algorithms import names
 from swarm.commands import add_parser
 from swarm.commands.common import (
@@ -68,6 +69,9 @@ def register(sub: Any) -> dict[str, Any]:
                    help="scale the scenario's team mix to this many robots in all")
     p.add_argument("--density", choices=DENSITIES, default="fixed", help=DENSITY_HELP)
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--digest", action="store_true",
+                   help="print one line: a digest of the episodes' figures, wall times left "
+                        "out, to compare two machines (docs/deploy.md)")
     p.add_argument("--model", default=None, help=MODEL_HELP)
     p.add_argument("--policy", default=None, help=POLICY_HELP)
     s = add_parser(sub, "snapshot")
@@ -102,8 +106,16 @@ def cmd_sim(args: argparse.Namespace) -> int:
         if bar:
             bar.close()
         results.append(res)
-        if not args.json:
+        if not (args.json or args.digest):
             print_episode(res)
+    if args.digest:
+        # one episode's digest is the one every results file records for its reference
+        figures = [episode_figures(r.as_dict()) for r in results]
+        figures = figures[0] if len(figures) == 1 else figures
+        robots = cfg.swat.count + cfg.scout.count + cfg.target.count
+        print(f"{digest(figures)}  swarm sim --algo {args.algo} --seeds "
+              f"{','.join(map(str, args.seeds))} --steps {steps} ({cfg.name}, {robots} robots)")
+        return 0
     totals = {key: sum(getattr(r, key) for r in results) for key in TOTAL_KEYS}
     if args.json:
         print(json.dumps({"scenario": cfg.name, "algo": args.algo, "steps": steps,

@@ -78,3 +78,16 @@ def test_unknown_scenario_one_line_exit_2(tmp_path, monkeypatch, capsys, cmd):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "unknown scenario 'nope'" in err
     assert "Traceback" not in err
+
+
+def test_sim_digest_is_the_reference_episodes_and_changes_with_the_episode(capsys):
+    from swarm.bench.processors import QUICK_REFERENCE, reference_episode
+
+    r = QUICK_REFERENCE
+    args = ["sim", "--algo", r["algo"], "--seeds", str(r["seed"]), "--steps", str(r["steps"]),
+            "--robots", str(r["robots"]), "--digest"]
+    assert main(args) == 0
+    line = capsys.readouterr().out.strip()
+    assert line.split()[0] == reference_episode(quick=True)["digest"]
+    assert main([*args[:4], str(r["seed"] + 1), *args[5:]]) == 0  # another seed
+    assert capsys.readouterr().out.split()[0] != line.split()[0]
