@@ -110,8 +110,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
             print_episode(res)
     if args.digest:
         # one episode's digest is the one every results file records for its reference
-        figures = [episode_figures(r.as_dict()) for r in results]
-        figures = figures[0] if len(figures) == 1 else figures
+        each = [episode_figures(r.as_dict()) for r in results]
+        figures: object = each[0] if len(each) == 1 else each
         robots = cfg.swat.count + cfg.scout.count + cfg.target.count
         print(f"{digest(figures)}  swarm sim --algo {args.algo} --seeds "
               f"{','.join(map(str, args.seeds))} --steps {steps} ({cfg.name}, {robots} robots)")
