@@ -1,11 +1,12 @@
 """What one agent counts over its run, and the JSON file it leaves (`--stats-dir`)."""
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
 from dataclasses import dataclass, field
+
+from swarm.files import write_json_atomic
 
 
 @dataclass
@@ -54,9 +55,6 @@ HEAVY = ("torch", "torch_geometric", "rerun")
 
 def write_stats(stats: AgentStats, stats_dir: str) -> None:
     stats.heavy_modules = [m for m in HEAVY if m in sys.modules]
-    path = os.path.join(stats_dir, f"agent-{stats.robot}.json")
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump({k: (v if not isinstance(v, float) or math.isfinite(v) else None)
-                   for k, v in stats.__dict__.items()}, f)
-    os.replace(tmp, path)
+    write_json_atomic(os.path.join(stats_dir, f"agent-{stats.robot}.json"),
+                      {k: (v if not isinstance(v, float) or math.isfinite(v) else None)
+                       for k, v in stats.__dict__.items()})

@@ -16,7 +16,6 @@ robot re-enters at the border as a new intruder), which the world server says in
 """
 from __future__ import annotations
 
-import json
 import logging
 import os
 import queue
@@ -30,6 +29,7 @@ import numpy as np
 from agent.link import log_to, messages, world_info
 from swarm.config import ScenarioCfg, scenario_from_json
 from swarm.errors import SwarmError
+from swarm.files import write_json_atomic
 from swarm.launch import settle_gc
 from swarm.protocol import keys
 from swarm.protocol.codec import DropCounter, encode
@@ -153,10 +153,8 @@ def main_process(robot: int, connect: list[str], run: str, timeout: float = 60.0
     finally:
         agent.close()
         if stats_dir is not None:
-            path = os.path.join(stats_dir, f"target-{robot}.json")
-            with open(path + ".tmp", "w") as f:
-                json.dump({**agent.stats.__dict__,
-                           "heavy_modules": [m for m in ("torch", "rerun")
-                                             if m in sys.modules]}, f)
-            os.replace(path + ".tmp", path)
+            write_json_atomic(os.path.join(stats_dir, f"target-{robot}.json"),
+                              {**agent.stats.__dict__,
+                               "heavy_modules": [m for m in ("torch", "rerun")
+                                                 if m in sys.modules]})
     return 0 if reason in ("finished", "interrupted") else 1

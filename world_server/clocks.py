@@ -33,10 +33,12 @@ class ClockHost(Protocol):
 
     cfg: ScenarioCfg
     ids: np.ndarray  # the defenders' world ids, in order
-    live: set[int]  # the defenders whose agents are live now
     pace: float  # lockstep: steps per wall second at most (0: no limit)
     # lockstep: (step, trigger, problem, executed assignment) of the last converged trigger
     last_converged: tuple[int, int, CoalitionProblem, np.ndarray] | None
+
+    @property
+    def live(self) -> set[int]: ...  # the defenders whose agents are live now
 
     def publish_view(self, view: DefenderView, trigger: int,
                      previous: dict[int, int]) -> None: ...

@@ -11,7 +11,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from swarm.coalition.chains import assignment_key
-from swarm.coalition.ks_coal import AGREE, EPS, KsCoalRobot, KsPacket, agrees, message_count
+from swarm.coalition.ks_coal import KsCoalRobot, KsPacket, message_count
+from swarm.coalition.ks_consensus import AGREE, agrees
+from swarm.coalition.ks_search import EPS
 from swarm.coalition.kss import improving_chain
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility

@@ -11,7 +11,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from swarm.coalition.ks_coal import KsCoalRobot, KsPacket, agrees, message_count
+from swarm.coalition.ks_coal import KsCoalRobot, KsPacket, message_count
+from swarm.coalition.ks_consensus import agrees
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.transport.memory import MemoryNetwork

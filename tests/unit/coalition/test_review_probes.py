@@ -18,7 +18,9 @@ from hypothesis import strategies as st
 
 from swarm.coalition.chains import EMPTY, BaseCache, GainEvaluator, apply, assignment_key
 from swarm.coalition.exact import solve_exact
-from swarm.coalition.ks_coal import BAD, EPS, KsCoalRobot, KsPacket, message_count
+from swarm.coalition.ks_checks import BAD, own_if_well_formed
+from swarm.coalition.ks_coal import KsCoalRobot, KsPacket, message_count
+from swarm.coalition.ks_search import EPS, ChainSearch
 from swarm.coalition.kss import _search_root, improving_chain
 from swarm.coalition.runner import run_ks_coal
 from swarm.errors import SwarmError
@@ -368,24 +370,24 @@ def test_extend_gains_and_deltas_match_fresh_rho(data):
     """One robot appends each of its switches (its own task, idle and revisits included)
     to an arbitrary chain: deltas are the expected ones and gains equal rho recomputed."""
     rb, delta, g0, exact = _one_switch(data)
-    rb.pending, rb.seen, rb.cand, rb.cand_gain = [], {}, EMPTY, EPS
-    rb._extend(delta, 3, g0)
-    assert len(rb.pending) == len(rb.options)
+    rb.search.pending, rb.search.seen, rb.search.cand, rb.search.cand_gain = [], {}, EMPTY, EPS
+    rb.search.extend(delta, 3, g0)
+    assert len(rb.pending) == len(rb.search.options)
     assert {d for d, _, _ in rb.pending} == set(exact)
     for d, left, g in rb.pending:
         assert left == 2
         assert abs(g - exact[d]) <= 1e-9
     top = max(exact.values())
     if top > EPS + 1e-9:
-        assert abs(rb.cand_gain - top) <= 1e-9 and exact[rb.cand] >= top - 1e-9
+        assert abs(rb.search.cand_gain - top) <= 1e-9 and exact[rb.search.cand] >= top - 1e-9
     elif top < EPS - 1e-9:
-        assert rb.cand == EMPTY
+        assert rb.search.cand == EMPTY
     # dominance: the same chain with as many switches left adds nothing, with more it does
-    rb.pending = []
-    rb._extend(delta, 3, g0)
+    rb.search.pending = []
+    rb.search.extend(delta, 3, g0)
     assert rb.pending == []
-    rb._extend(delta, 4, g0)
-    assert len(rb.pending) == len(rb.options)
+    rb.search.extend(delta, 4, g0)
+    assert len(rb.pending) == len(rb.search.options)
 
 
 @FAST
@@ -397,18 +399,18 @@ def test_last_switch_keeps_the_best_exact_result(data):
     before anything is evaluated."""
     rb, delta, g0, exact = _one_switch(data)
     held = data.draw(st.sampled_from([EPS, 0.05, -1.0]))
-    rb.pending, rb.seen, rb.cand, rb.cand_gain = [], {}, ((-1, -1),), held
-    rb._extend(delta, 1, g0)
-    assert rb.pending == [] and rb.seen.get(delta) == 0
+    rb.search.pending, rb.search.seen, rb.search.cand, rb.search.cand_gain = [], {}, ((-1, -1),), held
+    rb.search.extend(delta, 1, g0)
+    assert rb.pending == [] and rb.search.seen.get(delta) == 0
     top = max(exact.values())
     if top > held + 1e-9:
-        assert rb.cand in exact and exact[rb.cand] >= top - 1e-9
-        assert abs(rb.cand_gain - exact[rb.cand]) <= 1e-9
+        assert rb.search.cand in exact and exact[rb.search.cand] >= top - 1e-9
+        assert abs(rb.search.cand_gain - exact[rb.search.cand]) <= 1e-9
     elif top < held - 1e-9:
-        assert rb.cand == ((-1, -1),) and rb.cand_gain == held
-    rb.cand, rb.cand_gain = ((-1, -1),), -10.0
-    rb._extend(delta, 1, 0.0)  # dominated: not even the no-op is looked at
-    assert rb.cand == ((-1, -1),)
+        assert rb.search.cand == ((-1, -1),) and rb.search.cand_gain == held
+    rb.search.cand, rb.search.cand_gain = ((-1, -1),), -10.0
+    rb.search.extend(delta, 1, 0.0)  # dominated: not even the no-op is looked at
+    assert rb.search.cand == ((-1, -1),)
 
 
 @FAST
@@ -598,26 +600,35 @@ def test_any_chains_off_the_wire_are_checked_by_the_robot(junk, valid_at):
                           key=rb.key, utility=rb.best_u, best=None, chains=tuple(chains))
     got = decode(encode(pkt))
     assert isinstance(got, CoalitionPacket) and repr(got.chains) == repr(pkt.chains)  # (NaN)
-    before, grown = rb.rejected, rb.grown
+    before, grown = rb.rejected, rb.search.grown
     rb.step([Envelope(1, got.ks())])
     assert sum(map(_bad_shape, junk)) <= rb.rejected - before <= len(junk)
-    assert rb.grown - grown >= len({good[k % 2] for k, v in enumerate(valid_at) if v})
+    assert rb.search.grown - grown >= len({good[k % 2] for k, v in enumerate(valid_at) if v})
     assert problem.is_valid(rb.best)
 
 
-class _Counting(KsCoalRobot):
-    """Counts the chains it grows: `_grow`, or `_grow_last` for a chain's last switch
-    (which `_receive` calls directly, and `_grow` with none left hands on)."""
+class _CountingSearch(ChainSearch):
+    """Counts the chains it grows: `grow`, or `grow_last` for a chain's last switch
+    (which `receive` calls directly, and `grow` with none left hands on)."""
 
     grown = 0
 
-    def _grow(self, delta: Any, left: int, gain: float, own: int) -> None:
+    def grow(self, delta: Any, left: int, gain: float, own: int) -> None:
         self.grown += left > 0
-        super()._grow(delta, left, gain, own)
+        super().grow(delta, left, gain, own)
 
-    def _grow_last(self, delta: Any, gain: float, own: int) -> None:
+    def grow_last(self, delta: Any, gain: float, own: int) -> None:
         self.grown += 1
-        super()._grow_last(delta, gain, own)
+        super().grow_last(delta, gain, own)
+
+
+def _Counting(index: int, problem: Any, team: TeamUtility, k: int,  # a class once
+              initial: np.ndarray) -> KsCoalRobot:
+    """A KsCoalRobot whose search counts the chains it grows (`rb.search.grown`)."""
+    rb = KsCoalRobot(index, problem, team, k, initial)
+    rb.search = _CountingSearch(index, problem, rb.current.evaluator, rb.search.budget)
+    rb.search.root(rb.k, rb.round)
+    return rb
 
 
 # chains near well formed on `_flat_two_tasks(3)`: pairs equal to its switches (robots 0-2
@@ -638,18 +649,18 @@ _NEAR_CHAINS = st.tuples(
 @example((((2, 0), (1, 1)), 1, 0.5))  # robots out of order
 @example((((1, 0),), 1, 0.5))  # well formed
 def test_receive_accepts_what_own_if_well_formed_accepts(chain):
-    """`_receive` checks a chain inline (the hot path); the budgeted path checks it with
-    `_own_if_well_formed`: the same chains must pass. One chain on a fresh robot: it is
+    """`ChainSearch.receive` checks a chain inline (the hot path); the budgeted path checks
+    it with `own_if_well_formed`: the same chains must pass. One chain on a fresh robot: it is
     grown iff well formed and not dominated, and counted as rejected iff its head is bad,
     or it is not dominated and its switches are bad."""
     problem = _flat_two_tasks(3)
     rb = _Counting(0, problem, TeamUtility(problem), 2, problem.initial)
-    own = rb._own_if_well_formed(chain)
+    own = own_if_well_formed(chain, problem.switches, 0)
     head = type(chain) is tuple and len(chain) == 3 and not _bad_shape(chain)
-    dominated = head and rb.seen.get(chain[0], -1) >= chain[1] - 1
-    grown, rejected = rb.grown, rb.rejected
-    rb._receive((chain,))
-    assert rb.grown - grown == int(own != BAD and not dominated)
+    dominated = head and rb.search.seen.get(chain[0], -1) >= chain[1] - 1
+    grown, rejected = rb.search.grown, rb.rejected
+    rb.search.receive((chain,))
+    assert rb.search.grown - grown == int(own != BAD and not dominated)
     assert rb.rejected - rejected == int(not head or (own == BAD and not dominated))
 
 
@@ -733,7 +744,7 @@ def test_budget_without_refresh_converges_with_drained_queues(monkeypatch):
     made = _recording_runner(monkeypatch)
     problem = _flat_two_tasks(5)
     res = run_ks_coal(problem, np.full(5, 3), rounds=500, budget=2)
-    assert res.converged and all(not rb.queue for rb in made)
+    assert res.converged and all(not rb.search.queue for rb in made)
 
 
 def test_refresh_with_budget_is_refused():
@@ -752,15 +763,15 @@ def test_budget_extends_each_chain_state_once_per_best(monkeypatch):
     team = TeamUtility(problem)
     net = MemoryNetwork(problem.neighbors)
     extended: list[tuple[int, int, Any, int]] = []
-    original = KsCoalRobot._extend
+    original = ChainSearch.extend
 
-    def recording(self: KsCoalRobot, delta: Any, remaining: int, gain: float,
+    def recording(self: ChainSearch, delta: Any, remaining: int, gain: float,
                   *own: Any) -> None:
-        if delta or remaining != self.k:  # not the robot's own root
-            extended.append((self.i, self.key, delta, remaining))
+        if delta or remaining != 3:  # not the robot's own root (k = 3)
+            extended.append((self.i, assignment_key(self.evaluator.base), delta, remaining))
         original(self, delta, remaining, gain, *own)
 
-    monkeypatch.setattr(KsCoalRobot, "_extend", recording)
+    monkeypatch.setattr(ChainSearch, "extend", recording)
     robots = [KsCoalRobot(i, problem, team, 3, problem.initial, 0, None, 2) for i in range(5)]
     duplicates_offered = 0
     for _ in range(200):

@@ -8,6 +8,7 @@ import time
 from types import SimpleNamespace
 from typing import Any
 
+from world_server.liveness import ServerStats
 from world_server.server import WorldServer
 
 
@@ -22,7 +23,7 @@ class Host:
         self.flood = flood
         self.live = {0, 1, 2}
         self.deadline = deadline
-        self.stats = SimpleNamespace(late={})
+        self.stats = ServerStats()
         self.world = SimpleNamespace(step_count=7)
 
     def _pump(self, timeout: float) -> Any:

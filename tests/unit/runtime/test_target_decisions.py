@@ -1,4 +1,4 @@
-"""The world server's rule for the TARGET robots' answers (world_server.server.
+"""The world server's rule for the TARGET robots' answers (world_server.target_proxy.
 target_decisions): a missing answer holds the target, an answer steers it and sets its
 waypoint (clipped), and in realtime a waypoint redrawn after the senses went out stands."""
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from swarm.protocol.messages import TargetCommand
-from world_server.server import target_decisions
+from world_server.target_proxy import target_decisions
 
 XY = np.array([[10.0, 10.0], [50.0, 50.0], [90.0, 20.0]])
 WAYPOINTS = np.array([[30.0, 30.0], [60.0, 80.0], [95.0, 95.0]])
