@@ -70,7 +70,7 @@ def record_trigger(seed: int, step: int, k: int) -> dict[str, Any]:
     """One trigger of KS-COAL (k) in one process on the default scenario's snapshot, run by
     `run_ks_coal`: per robot its world id, team, position, radio range, neighbours (world
     ids) and, per round, the CoalitionPacket it broadcast (None: silent)."""
-    from swarm.coalition.runner import chain_budgets, run_ks_coal
+    from swarm.coalition.runner import ChainBudgets, run_ks_coal
     from swarm.config import load_scenario
     from swarm.episode import snapshot_problem
     from swarm.protocol.messages import CoalitionPacket
@@ -94,7 +94,7 @@ def record_trigger(seed: int, step: int, k: int) -> dict[str, Any]:
     cfg = load_scenario("default")
     p = snapshot_problem(cfg, seed, step)
     net = Recording(p.neighbors)
-    res = run_ks_coal(p, chain_budgets(p, "ks", k, seed), network=net,
+    res = run_ks_coal(p, ChainBudgets().of(p, k, seed), network=net,
                       budget=cfg.coordination.chains_per_round)
     # up to the first silent round after the last broadcast: the rounds run by the clock
     # after it until convergence carry nothing (replayed, they would only thin the load)

@@ -23,7 +23,6 @@ from typing import TYPE_CHECKING, Any
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "ALGORITHMS": "swarm.coalition.algorithms",
     "solve": "swarm.coalition.algorithms",
     "SolveResult": "swarm.coalition.result",
     "is_kss": "swarm.coalition.kss",
@@ -81,6 +80,10 @@ __all__ = [
 
 
 def __getattr__(name: str) -> Any:
+    if name == "ALGORITHMS":  # the live list: plugins register after import
+        from swarm.coalition.algorithms import names
+
+        return names()
     module = _EXPORTS.get(name)
     if module is None:
         raise AttributeError(f"module 'swarm' has no attribute {name!r}")
@@ -94,7 +97,9 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:
-    from swarm.coalition.algorithms import ALGORITHMS, solve
+    from swarm.coalition.algorithms import solve
+
+    ALGORITHMS: tuple[str, ...]
     from swarm.coalition.kss import is_kss
     from swarm.coalition.result import SolveResult
     from swarm.config import ScenarioCfg, load_scenario, scenario_names

@@ -21,7 +21,7 @@ from typing import Protocol
 
 import numpy as np
 
-from swarm.coalition.algorithms import solve
+from swarm.coalition.algorithms import algorithm, solve
 from swarm.config import ScenarioCfg
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
@@ -118,6 +118,7 @@ class InProcess:
 
     def __init__(self, cfg: ScenarioCfg, algo: str, seed: int, k: int | None = None,
                  model: str | None = None) -> None:
+        algorithm(algo).check_k(k)  # before the episode, not at its first trigger
         self.cfg, self.algo, self.seed, self.k, self.model = cfg, algo, seed, k, model
 
     def live(self, step: int) -> np.ndarray | None:

@@ -14,7 +14,7 @@ from dataclasses import MISSING, dataclass, fields
 from typing import Any
 
 from swarm.argtypes import nonneg, nonneg_float, positive
-from swarm.coalition.algorithms import names
+from swarm.coalition.algorithms import DEFAULT, names
 from swarm.config import DENSITIES, DENSITY_HELP
 from swarm.protocol import keys
 from swarm.protocol.messages import CLOCKS, PLANTS, RADIOS
@@ -49,7 +49,7 @@ class ServerOptions:
     steps: int | None = None
     clock: str = "lockstep"
     radio: str = "sim"
-    algo: str = "ks2"
+    algo: str = DEFAULT
     k: int | None = None
     deadline: float = 10.0
     join_timeout: float = 60.0

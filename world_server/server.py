@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm.coalition.algorithms import algorithm
 from swarm.coalition.algorithms import names as algorithm_names
 from swarm.config import ScenarioCfg, load_inventory, load_scenario, scenario_to_json
 from swarm.episode import Episode, EpisodeResult
@@ -80,6 +81,7 @@ def check_options(opts: ServerOptions) -> None:
         raise SwarmError(f"--algo {opts.algo!r} has no agent (agents run "
                          f"{', '.join(algorithm_names(agents=True))}); `swarm sim` runs every "
                          f"algorithm in-process")
+    algorithm(opts.algo).check_k(opts.k)
     if opts.pace < 0:
         raise SwarmError(f"--pace must be >= 0, got {opts.pace}")
 

@@ -46,10 +46,10 @@ from swarm.bench.harness import (
     pyplot,
     write_outputs,
 )
-from swarm.coalition.algorithms import solve
+from swarm.coalition.algorithms import algorithm, solve
 from swarm.coalition.klabel import LABELS, k_labels
 from swarm.coalition.result import SolveResult
-from swarm.coalition.runner import better_start, nac_start, run_ks_coal
+from swarm.coalition.runner import NAC, NACK, better_start, nac_start, run_ks_coal
 from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import Coordination, Episode, InProcess
 from swarm.model.problem import IDLE, CoalitionProblem
@@ -96,19 +96,21 @@ def run_method(method: str, problem: CoalitionProblem, cfg: ScenarioCfg, seed: i
     if method in ("nac_head", "nac_k1"):  # NAC's start with the K head's k_i (NAC before
         # the head was dropped from it) or with k = 1 (before the budget grew): NAC minus
         # each is what the head would add, and what the growing adds
-        ks, _, nu0, think = nac_start(problem, "nack" if method == "nac_head" else "nac",
+        ks, _, nu0, think = nac_start(problem, NACK if method == "nac_head" else NAC,
                                       1 if method == "nac_k1" else None, seed, team, model)
         start = better_start(team, problem.initial, nu0)
         res = run_ks_coal(problem, ks, rounds, start, team=team, algo=method, budget=budget)
         res.wall_s += think
         return res, start
     if method in ("ks1_nu0", "ks2_nu0", *ORACLES):
-        _, _, nu0, think = nac_start(problem, "nac", None, seed, team, model)
+        _, _, nu0, think = nac_start(problem, NAC, None, seed, team, model)
         if method in ORACLES:  # labelled as the training data is, from the real start
             ks = k_labels(problem, team, problem.initial, rounds=cfg.coordination.rounds,
                           budget=budget).of(ORACLES[method])
         else:
-            ks = np.full(problem.n_robots, int(method[2]), dtype=np.int64)
+            fixed = algorithm(method.removesuffix("_nu0")).fixed_k  # KS1 or KS2 from nu_0
+            assert fixed is not None
+            ks = np.full(problem.n_robots, fixed, dtype=np.int64)
         res = run_ks_coal(problem, ks, rounds, nu0, team=team, algo=method, budget=budget)
         res.wall_s += think
         return res, nu0

@@ -19,7 +19,6 @@ from swarm.errors import SwarmError
 
 RESULTS = Path("results")
 BOOTSTRAP = 2000  # resamples of a bootstrap interval
-NON_LEARNED = ("ks2", "ks3", "ks4", "random_k", "greedy_ne", "fast_max_sum", "idle")
 
 
 def machine(quick: bool = False) -> dict[str, Any]:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -208,6 +209,15 @@ def _scaling_table(data: dict[str, Any]) -> str:
                            "equals swarm sim"], rows) + f"\n\nLeast-squares fits: {fits}."
 
 
+# results file -> its table, for the files without a .md of their own
+TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
+    "bench_ks_coal": _ks_table, "bench_world": _world_table, "nac": _nac_table,
+    "rl": _rl_table, "bench_nac": _nac_cost_table, "determinism": _determinism_table,
+    "scaling": _scaling_table}
+FAMILY_TABLES: dict[str, Callable[[Path], str]] = {"bench_up": _up_table,
+                                                   "bench_transport": _transport_table}
+
+
 def build_report(results: Path, out: Path) -> Path:
     """Write `out` (markdown) from results/<name>.json + .md (+ .png) for each bench run."""
     parts = ["# Results", "",
@@ -229,24 +239,10 @@ def build_report(results: Path, out: Path) -> Path:
         md = results / f"{name}.md"
         if md.exists():
             parts.append(md.read_text().rstrip())
-        elif name == "bench_ks_coal":
-            parts.append(_ks_table(data))
-        elif name == "bench_world":
-            parts.append(_world_table(data))
-        elif name == "nac":
-            parts.append(_nac_table(data))
-        elif name == "rl":
-            parts.append(_rl_table(data))
-        elif name == "bench_nac":
-            parts.append(_nac_cost_table(data))
-        elif name == "determinism":
-            parts.append(_determinism_table(data))
-        elif name == "bench_up":
-            parts.append(_up_table(results))
-        elif name == "bench_transport":
-            parts.append(_transport_table(results))
-        elif name == "scaling":
-            parts.append(_scaling_table(data))
+        elif name in TABLES:
+            parts.append(TABLES[name](data))
+        elif name in FAMILY_TABLES:  # a file and its variants (name_*.json), one row each
+            parts.append(FAMILY_TABLES[name](results))
         png = results / f"{name}.png"
         if png.exists():
             rel = png.relative_to(out.parent) if png.is_relative_to(out.parent) else png

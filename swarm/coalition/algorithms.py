@@ -18,10 +18,15 @@ from swarm.coalition.registry import Algorithm, Options, entries, register
 from swarm.coalition.result import SolveResult
 from swarm.coalition.runner import (
     FMS_DAMPING,
+    HGAN,
+    NAC,
     NAC_K,
     NAC_K_START,
-    chain_budgets,
-    k_start_of,
+    NACINIT,
+    NACK,
+    RANDOM_K,
+    ChainBudgets,
+    NacVariant,
     ks_family_robot,
     nac_robot,
     nac_start,
@@ -36,30 +41,30 @@ from swarm.transport.memory import MemoryNetwork
 
 # ------------------------------------------------------------------ in-process solves
 
-def _ks_solve(algo: str):  # type: ignore[no-untyped-def]
+def _ks_solve(algo: str, budgets: ChainBudgets):  # type: ignore[no-untyped-def]
     def run(problem: CoalitionProblem, team: TeamUtility, o: Options) -> SolveResult:
-        ks = chain_budgets(problem, algo, o.k, o.seed)
+        ks = budgets.of(problem, o.k, o.seed)
         return run_ks_coal(problem, ks, o.rounds, o.initial, o.network, team, o.refresh,
                            algo=algo, budget=o.budget)
     return run
 
 
-def _nac_solve(algo: str):  # type: ignore[no-untyped-def]
+def _nac_solve(algo: str, variant: NacVariant):  # type: ignore[no-untyped-def]
     def run(problem: CoalitionProblem, team: TeamUtility, o: Options) -> SolveResult:
         """The network's start, then KS-COAL from it (HGAN: none). The JSON adds `k`
         (robot id -> k_i used; none for HGAN, which runs no chain) and `initial` (robot id
         -> task of the start)."""
-        ks, start, nu0, think = nac_start(problem, algo, o.k, o.seed, team, o.model,
+        ks, start, nu0, think = nac_start(problem, variant, o.k, o.seed, team, o.model,
                                           o.initial)
-        if algo == "hgan":
-            res = SolveResult("hgan", nu0, team.rho(nu0), 0, 0, 0, True, True, think)
+        if variant.one_shot:
+            res = SolveResult(algo, nu0, team.rho(nu0), 0, 0, 0, True, True, think)
             start = nu0
         else:
             res = run_ks_coal(problem, ks, o.rounds, start, o.network, team, o.refresh,
-                              algo=algo, budget=o.budget, k_start=k_start_of(algo, ks))
+                              algo=algo, budget=o.budget, k_start=variant.k_start(ks))
             res.wall_s += think
         ids = [r.id for r in problem.robots]
-        if algo != "hgan":
+        if not variant.one_shot:
             res.extra["k"] = {str(i): int(v) for i, v in zip(ids, ks)}
         res.extra["initial"] = {str(i): int(t)
                                 for i, t in problem.assignment_to_ids(start).items()}
@@ -108,46 +113,56 @@ def _fms_robot(problem: CoalitionProblem, index: int, team: TeamUtility,
 
 # ------------------------------------------------------------------ the entries
 
-_KS_HELP = {"ks": "KS-COAL with the problem file's k_i (default 2; --k sets every robot's)",
-            "ks1": "KS-COAL, k = 1 for every robot (Nash stability)",
-            "ks2": "KS-COAL, k = 2 for every robot", "ks3": "KS-COAL, k = 3 for every robot",
-            "ks4": "KS-COAL, k = 4 for every robot",
-            "random_k": "KS-COAL with each robot's k drawn from 1..4 (--seed)"}
-for _name, _help in _KS_HELP.items():
-    register(Algorithm(name=_name, help=_help, solve=_ks_solve(_name),
-                       robot=ks_family_robot(_name), wire=KS_WIRE, family="ks"))
+# (name, help, chain budgets, in the benches' default set)
+_KS = (("ks", "KS-COAL with the problem file's k_i (default 2; --k sets every robot's)",
+        ChainBudgets(), False),
+       ("ks1", "KS-COAL, k = 1 for every robot (Nash stability)", ChainBudgets(1), False),
+       ("ks2", "KS-COAL, k = 2 for every robot", ChainBudgets(2), True),
+       ("ks3", "KS-COAL, k = 3 for every robot", ChainBudgets(3), True),
+       ("ks4", "KS-COAL, k = 4 for every robot", ChainBudgets(4), True),
+       ("random_k", "KS-COAL with each robot's k drawn from 1..4 (--seed)", RANDOM_K, True))
+for _name, _help, _budgets, _benched in _KS:
+    register(Algorithm(name=_name, help=_help, solve=_ks_solve(_name, _budgets),
+                       robot=ks_family_robot(_budgets), wire=KS_WIRE, family="ks",
+                       takes_k=_budgets.takes_k, fixed_k=_budgets.fixed, benched=_benched))
 register(Algorithm(name="greedy_ne", help="distributed GreedyNE, arbitrated best responses "
                    "to a Nash-stable assignment (baseline)", solve=_gne_solve,
-                   robot=_gne_robot, wire=gne.GNE_WIRE, family="baseline"))
+                   robot=_gne_robot, wire=gne.GNE_WIRE, family="baseline", benched=True))
 register(Algorithm(name="fast_max_sum", help="FastMaxSum, max-sum message passing on the "
                    "task-robot factor graph (baseline)", solve=_fms_solve, robot=_fms_robot,
-                   wire=fms.FMS_WIRE, family="baseline"))
+                   wire=fms.FMS_WIRE, family="baseline", benched=True))
 register(Algorithm(name="exact", help="the optimum by exhaustive search (small problems, "
                    "in-process only)", solve=_exact_solve, family="floor"))
 register(Algorithm(name="idle", help="every robot idle, nothing said (the floor)",
-                   solve=_idle_solve, family="floor"))
-_NAC_HELP = {"nac": f"NAC: KS-COAL from the better of the network's initial assignment and "
-                    f"the previous solution, chains growing from {NAC_K_START} to k = {NAC_K} "
-                    "switches on a quiet best",
-             "nack": "NACK: the network's K head's k_i, KS-COAL from the previous solution "
-                     "(ablation)",
-             "nacinit": "NACInit: the network's initial assignment, random k_i, then KS-COAL",
-             "hgan": "HGAN: the network's initial assignment as it is, no exchange"}
-for _name, _help in _NAC_HELP.items():
-    register(Algorithm(name=_name, help=_help, solve=_nac_solve(_name), robot=nac_robot(_name),
-                       wire=None if _name == "hgan" else KS_WIRE, family="nac", needs="model",
-                       exchanges=_name != "hgan"))
+                   solve=_idle_solve, family="floor", benched=True))
+_NAC = (("nac", (f"NAC: KS-COAL from the better of the network's initial assignment and the "
+                f"previous solution, chains growing from {NAC_K_START} to k = {NAC_K} "
+                "switches on a quiet best"), NAC),
+        ("nack", ("NACK: the network's K head's k_i, KS-COAL from the previous solution "
+                 "(ablation)"), NACK),
+        ("nacinit", "NACInit: the network's initial assignment, random k_i, then KS-COAL",
+         NACINIT),
+        ("hgan", "HGAN: the network's initial assignment as it is, no exchange", HGAN))
+for _name, _help, _variant in _NAC:
+    register(Algorithm(name=_name, help=_help, solve=_nac_solve(_name, _variant),
+                       robot=nac_robot(_variant), wire=None if _variant.one_shot else KS_WIRE,
+                       family="nac", needs="model", exchanges=not _variant.one_shot,
+                       takes_k=_variant.takes_k))
 register(Algorithm(name="rl", help="RL baseline: each robot's task from a shared policy on "
                    "its own observation, no exchange", solve=_rl_solve, robot=rl_robot,
                    family="learned", needs="policy", exchanges=False))
 
 
-def names(*, agents: bool = False, family: str | None = None) -> tuple[str, ...]:
+def names(*, agents: bool = False, family: str | None = None,
+          learned: bool | None = None, benched: bool | None = None) -> tuple[str, ...]:
     """Registered algorithms (plugins included), in registration order: those an agent
-    process can run (`agents`), or those of one family."""
+    process can run (`agents`), of one family, learned or not, in the benches' default set
+    or not."""
     return tuple(n for n, a in entries().items()
                  if (not agents or not a.in_process_only)
-                 and (family is None or a.family == family))
+                 and (family is None or a.family == family)
+                 and (learned is None or a.learned == learned)
+                 and (benched is None or a.benched == benched))
 
 
 def algorithm(name: str) -> Algorithm:
@@ -163,13 +178,7 @@ def algorithm_help() -> str:
     return "; ".join(f"{n}: {a.help}" for n, a in entries().items())
 
 
-# The names registered when this module is first imported: the built-ins, and those of any
-# plugin $SWARM_PLUGINS named then (`names()` is the live list)
-KS_FAMILY = tuple(n for n, a in entries().items() if a.family == "ks")
-NAC_FAMILY = tuple(n for n, a in entries().items() if a.family == "nac")
-LEARNED = NAC_FAMILY + ("rl",)  # the paper's learned methods (section V.B)
-AGENT_ALGOS = tuple(n for n, a in entries().items() if not a.in_process_only)
-ALGORITHMS = tuple(entries())
+DEFAULT = "ks2"  # the default of swarm sim, up, lab and solve: the guaranteed one
 
 
 def solve(problem: CoalitionProblem, algo: str, *, k: int | None = None, rounds: int = 200,
@@ -185,8 +194,7 @@ def solve(problem: CoalitionProblem, algo: str, *, k: int | None = None, rounds:
     the shipped one.
     """
     entry = algorithm(algo)
-    if k is not None and k < 1:
-        raise SwarmError(f"--k must be >= 1, got {k}")
+    entry.check_k(k)
     opts = Options(k=k, rounds=rounds, seed=seed, initial=initial, network=network,
                    refresh=refresh, budget=budget, model=model, policy=policy)
     return entry.solve(problem, team or TeamUtility(problem), opts)

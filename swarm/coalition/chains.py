@@ -193,16 +193,10 @@ class BaseCache:
         # broadcast to every neighbour, so most robots of a process check one already checked
         self._valid: dict[int, tuple[tuple[int, ...], np.ndarray]] = {}
 
-    def validated(self, key: int, best: tuple[int, ...], problem: CoalitionProblem,
-                  parent: GainEvaluator | None = None) -> GainEvaluator | None:
-        """The evaluator of a received best, or None if it is malformed or its key is wrong."""
-        cand = self.checked(key, best, problem)
-        return None if cand is None else self.get(key, cand, parent)
-
     def checked(self, key: int, best: tuple[int, ...],
                 problem: CoalitionProblem) -> np.ndarray | None:
         """A received best as an array if it is a valid assignment with that key, else None
-        (the cheap half of `validated`: no evaluator is built)."""
+        (no evaluator is built)."""
         ev = self._by_key.get(key)
         if ev is not None:
             return ev.base if ev.base_tuple == best else None

@@ -103,6 +103,9 @@ class Algorithm:
     family: str = "other"  # "ks", "nac", "learned", "baseline" or "floor": for the benches
     needs: str | None = None  # "model" or "policy": a file that every robot must hold
     exchanges: bool = True  # False: each robot computes its plan alone, in one round
+    takes_k: bool = False  # whether --k (every robot's chain budget) means something
+    fixed_k: int | None = None  # the chain budget every robot has, where it is fixed
+    benched: bool = False  # in the benches' default set of methods (the non-learned ones)
 
     def __post_init__(self) -> None:
         if not self.name or not self.name.replace("_", "").isalnum():
@@ -113,6 +116,22 @@ class Algorithm:
     @property
     def in_process_only(self) -> bool:
         return self.robot is None
+
+    @property
+    def learned(self) -> bool:
+        """A learned method (the paper's section V.B): it needs a trained file."""
+        return self.needs is not None
+
+    def check_k(self, k: int | None) -> None:
+        """SwarmError, in one line, for a --k this algorithm would not use."""
+        if k is None:
+            return
+        if k < 1:
+            raise SwarmError(f"--k must be >= 1, got {k}")
+        if not self.takes_k:
+            what = f"its k is {self.fixed_k}" if self.fixed_k else "it takes no --k"
+            raise SwarmError(f"--k {k} does not apply to {self.name} ({what}); --k sets "
+                             f"the chain budget of {', '.join(_takes_k())}")
 
 
 _REGISTRY: dict[str, Algorithm] = {}
@@ -151,6 +170,10 @@ def load_plugins(spec: str | None = None) -> None:
             _loaded.discard(item)
             raise SwarmError(f"cannot load the algorithm plugin {item!r} "
                              f"(${PLUGINS_ENV}): {err}") from None
+
+
+def _takes_k() -> list[str]:
+    return [n for n, a in entries().items() if a.takes_k]
 
 
 def entries() -> dict[str, Algorithm]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -34,35 +35,81 @@ NAC_K = 2
 NAC_K_START = 1
 # max-sum's message damping as `solve` runs it: its best of 0, 0.5, 0.9 (docs/baselines.md)
 FMS_DAMPING = 0.5
-KS_FIXED = {"ks1": 1, "ks2": 2, "ks3": 3, "ks4": 4}
 # where a NAC agent finds its model when none is given: every agent must hold the same file
 MODEL_ENV = "SWARM_NAC_MODEL"
 POLICY_ENV = "SWARM_RL_POLICY"  # the same for the RL policy
 
 
-def chain_budgets(problem: CoalitionProblem, algo: str, k: int | None, seed: int) -> np.ndarray:
-    """k_i per robot: --k overrides; ks uses the file's k (default 2); Random-K draws 1..4."""
-    n = problem.n_robots
-    if algo in KS_FIXED:
-        return np.full(n, KS_FIXED[algo], dtype=np.int64)
-    if algo == "random_k":
-        return np.random.default_rng(seed).integers(1, 5, size=n)
-    if k is not None:
-        return np.full(n, k, dtype=np.int64)
-    return problem.ks(DEFAULT_K)
+@dataclass(frozen=True)
+class ChainBudgets:
+    """How a run of the KS family gives each robot its k_i: `fixed` for every robot
+    (KS1-KS4), `drawn` from 1..4 by the seed (Random-K), or else the problem file's k_i
+    (default `DEFAULT_K`), which `--k` overrides."""
+
+    fixed: int | None = None
+    drawn: bool = False
+
+    @property
+    def takes_k(self) -> bool:
+        """Whether `--k` means something here."""
+        return self.fixed is None and not self.drawn
+
+    def of(self, problem: CoalitionProblem, k: int | None, seed: int) -> np.ndarray:
+        n = problem.n_robots
+        if self.fixed is not None:
+            return np.full(n, self.fixed, dtype=np.int64)
+        if self.drawn:
+            return np.random.default_rng(seed).integers(1, 5, size=n)
+        if k is not None:
+            return np.full(n, k, dtype=np.int64)
+        return problem.ks(DEFAULT_K)
 
 
-def nac_start(problem: CoalitionProblem, algo: str, k: int | None, seed: int,
+RANDOM_K = ChainBudgets(drawn=True)
+
+
+@dataclass(frozen=True)
+class NacVariant:
+    """What a NAC-family method takes from the network (docs/nac.md):
+
+    - `start`: "better" (the better of the network's nu_0 and the previous solution),
+      "previous" (the previous solution) or "network" (nu_0);
+    - `budgets`: "nac" (`NAC_K` for every robot), "head" (the K head's k_i) or "random"
+      (Random-K's);
+    - `grows`: chains start at `NAC_K_START` switches on each new best and grow to k_i;
+    - `one_shot`: nu_0 is executed as it is, with no exchange (HGAN).
+    """
+
+    start: str
+    budgets: str
+    grows: bool = False
+    one_shot: bool = False
+
+    @property
+    def takes_k(self) -> bool:
+        """Whether `--k` means something here: the budgets of NAC and NACK."""
+        return self.budgets in ("nac", "head") and not self.one_shot
+
+    def k_start(self, ks: np.ndarray) -> int | None:
+        """The budget chains start at on each new best (None: the full k_i at once)."""
+        return min(NAC_K_START, int(ks.min(initial=NAC_K_START))) if self.grows else None
+
+
+NAC = NacVariant(start="better", budgets="nac", grows=True)
+NACK = NacVariant(start="previous", budgets="head")
+NACINIT = NacVariant(start="network", budgets="random")
+HGAN = NacVariant(start="network", budgets="nac", one_shot=True)
+
+
+def nac_start(problem: CoalitionProblem, variant: NacVariant, k: int | None, seed: int,
               team: TeamUtility, model: str | Path | None = None,
               initial: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                            float]:
-    """(k_i, start, the network's nu_0, inference seconds) of a NAC-family run: NAC starts
-    from the better of nu_0 and the previous solution (`initial`, default the problem's)
-    with k = `NAC_K` for every robot, its chains growing to it from `k_start_of`; NACK
-    takes the K head's k_i and the previous solution; NACInit nu_0 and Random-K's k_i;
-    HGAN nu_0 (its k_i are unused). `k` (--k) overrides NAC's and NACK's k_i. The same on
-    every robot that holds the problem: the choice of start compares two utilities every
-    robot computes alike (docs/determinism.md), so it needs no message."""
+    """(k_i, start, the network's nu_0, inference seconds) of a NAC-family run (`variant`);
+    `initial` is the previous solution (default the problem's), `k` (--k) overrides the
+    budgets of the variants that take it. The same on every robot that holds the problem:
+    the choice of start compares two utilities every robot computes alike
+    (docs/determinism.md), so it needs no message."""
     from swarm.nac.infer import load_model, plan, plan_with_outputs
 
     t0 = time.perf_counter()
@@ -70,29 +117,23 @@ def nac_start(problem: CoalitionProblem, algo: str, k: int | None, seed: int,
         net = load_model(model if model is not None else os.environ.get(MODEL_ENV) or None)
     except (OSError, ValueError, KeyError) as e:
         raise SwarmError(f"cannot load the NAC model: {e}") from None
-    if algo == "nack":  # the only one that runs the K head
+    if variant.budgets == "head":  # the only one that runs the K head
         ks, nu0, _ = plan_with_outputs(problem, net, team)
     else:
         nu0 = plan(problem, net, team)
-        ks = chain_budgets(problem, "random_k", None, seed) if algo == "nacinit" else \
+        ks = RANDOM_K.of(problem, None, seed) if variant.budgets == "random" else \
             np.full(problem.n_robots, NAC_K, dtype=np.int64)
     think = time.perf_counter() - t0
-    if k is not None and algo in ("nac", "nack"):
+    if k is not None and variant.takes_k:
         ks = np.full(problem.n_robots, k, dtype=np.int64)
     prev = problem.initial if initial is None else np.asarray(initial, dtype=np.int64)
-    if algo == "nack":
+    if variant.start == "previous":
         start = prev
-    elif algo == "nac":
+    elif variant.start == "better":
         start = better_start(team, prev, nu0)
     else:
         start = nu0
     return ks, start, nu0, think
-
-
-def k_start_of(algo: str, ks: np.ndarray) -> int | None:
-    """The budget NAC's chains start at on each new best (None: the full k_i at once, as
-    every other algorithm roots them)."""
-    return min(NAC_K_START, int(ks.min(initial=NAC_K_START))) if algo == "nac" else None
 
 
 def better_start(team: TeamUtility, previous: np.ndarray, nu0: np.ndarray) -> np.ndarray:
@@ -178,28 +219,29 @@ class PlanRobot:
         self.round += 1
 
 
-def ks_family_robot(algo: str) -> Callable[[CoalitionProblem, int, TeamUtility, Options],
-                                            KsCoalRobot]:
-    """The robot factory of a KS-family algorithm: robot `index` with its k_i
-    (`chain_budgets`) from the problem's start, as `run_ks_coal` builds it."""
+def ks_family_robot(budgets: ChainBudgets) -> Callable[
+        [CoalitionProblem, int, TeamUtility, Options], KsCoalRobot]:
+    """The robot factory of a KS-family algorithm: robot `index` with its k_i (`budgets`)
+    from the problem's start, as `run_ks_coal` builds it."""
     def build(problem: CoalitionProblem, index: int, team: TeamUtility,
               o: Options) -> KsCoalRobot:
-        ks = chain_budgets(problem, algo, o.k, o.seed)
+        ks = budgets.of(problem, o.k, o.seed)
         return KsCoalRobot(index, problem, team, int(ks[index]), problem.initial, 0,
                            BaseCache(team), o.budget)
     return build
 
 
-def nac_robot(algo: str) -> Callable[[CoalitionProblem, int, TeamUtility, Options], Robot]:
+def nac_robot(variant: NacVariant) -> Callable[[CoalitionProblem, int, TeamUtility, Options],
+                                              Robot]:
     """The robot factory of a NAC-family algorithm: the network runs on the team graph of
     the robot's own problem (every robot that holds the problem computes the same plan);
     NAC, NACK and NACInit then run KS-COAL from it, HGAN executes its nu_0 (`PlanRobot`)."""
     def build(problem: CoalitionProblem, index: int, team: TeamUtility, o: Options) -> Robot:
-        ks, start, nu0, _ = nac_start(problem, algo, o.k, o.seed, team, o.model)
-        if algo == "hgan":
+        ks, start, nu0, _ = nac_start(problem, variant, o.k, o.seed, team, o.model)
+        if variant.one_shot:
             return PlanRobot(index, nu0)
         return KsCoalRobot(index, problem, team, int(ks[index]), start, 0, BaseCache(team),
-                           o.budget, k_start_of(algo, ks))
+                           o.budget, variant.k_start(ks))
     return build
 
 

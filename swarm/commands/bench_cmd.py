@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from swarm.bench.harness import NON_LEARNED
+from swarm.coalition.algorithms import names
 from swarm.commands import add_parser
 from swarm.commands.common import MODEL_HELP, nonneg, positive
 from swarm.commands.sim_cmd import parse_seeds
@@ -41,7 +41,6 @@ def _methods(text: str) -> list[str]:
 
 
 def _algos(text: str) -> list[str]:
-    from swarm.coalition.algorithms import names
 
     return _listed(text, [a for a in names() if a != "exact"], "algorithm(s)", show=False)
 
@@ -77,9 +76,10 @@ def register(sub: Any) -> dict[str, Any]:
     kinds = b.add_subparsers(dest="bench", metavar="KIND", required=True)
     for kind in ("static", "dynamic", "novel"):
         p = kinds.add_parser(kind, help=f"the {kind} experiment")
-        p.add_argument("--algos", type=_algos, default=list(NON_LEARNED),
+        benched = names(benched=True)
+        p.add_argument("--algos", type=_algos, default=list(benched),
                        help="comma-separated methods (default: the non-learned ones: "
-                            + ",".join(NON_LEARNED) + ")")
+                            + ",".join(benched) + ")")
         p.add_argument("--quick", action="store_true", help="reduced size (the test suite's)")
         p.add_argument("--out", default="results", help="output folder")
         p.add_argument("--model", default=None, help=MODEL_HELP)

@@ -8,7 +8,7 @@ from typing import Any
 
 from swarm.bench.harness import progress
 from swarm.bench.processors import digest, episode_figures
-from swarm.coalition.algorithms import names
+from swarm.coalition.algorithms import DEFAULT, names
 from swarm.commands import add_parser
 from swarm.commands.common import (
     MODEL_HELP,
@@ -59,10 +59,12 @@ def register(sub: Any) -> dict[str, Any]:
     sim_algos = tuple(a for a in names() if a != "exact")
     p = add_parser(sub, "sim")
     p.add_argument("--scenario", default="default", help="a shipped scenario name or a path")
-    p.add_argument("--algo", choices=sim_algos, default="greedy_ne", metavar="ALGO",
-                   help=f"how the defenders coordinate (default greedy_ne): "
+    p.add_argument("--algo", choices=sim_algos, default=DEFAULT, metavar="ALGO",
+                   help=f"how the defenders coordinate (default {DEFAULT}): "
                         f"{', '.join(sim_algos)}")
-    p.add_argument("--k", type=positive, default=None, help="chain budget for --algo ks")
+    p.add_argument("--k", type=positive, default=None,
+                   help="every robot's chain budget, for the algorithms that take one (ks, "
+                        "nac, nack); refused by the others")
     p.add_argument("--seeds", type=parse_seeds, default=[0], help="e.g. 0, 0-9 or 1,4,7")
     p.add_argument("--steps", type=positive, default=None, help="default: the scenario's")
     p.add_argument("--robots", type=positive, default=None,
@@ -79,8 +81,8 @@ def register(sub: Any) -> dict[str, Any]:
     s.add_argument("--seed", type=nonneg, default=0, help="the episode's seed")
     s.add_argument("--step", type=nonneg, default=50,
                    help="the step whose problem is written")
-    s.add_argument("--algo", choices=sim_algos, default="greedy_ne", metavar="ALGO",
-                   help="how the defenders coordinate up to that step")
+    s.add_argument("--algo", choices=sim_algos, default=DEFAULT, metavar="ALGO",
+                   help=f"how the defenders coordinate up to that step (default {DEFAULT})")
     s.add_argument("--robots", type=positive, default=None,
                    help="scale the scenario to this many robots")
     s.add_argument("-o", "--output", required=True, help="the problem file to write")

@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from swarm.coalition.algorithms import algorithm
 from swarm.coalition.runner import MODEL_ENV
 from swarm.commands import add_parser, capacity
 from swarm.commands.common import POLICY_HELP, positive, print_episode, use_policy
@@ -92,6 +93,7 @@ def _display() -> bool:
 def plan_run(args: argparse.Namespace, default_run: str) -> RunPlan:
     """The scenario, the robots and the run's files; refuses (capacity) before anything
     starts. Also hands --model and --policy to every process of the run."""
+    algorithm(args.algo).check_k(args.k)
     cfg = load_scenario(args.scenario or "default")
     robots = args.robots if args.robots is not None else (None if args.scenario else DEFAULT_ROBOTS)
     if robots is not None:

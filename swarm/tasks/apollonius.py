@@ -47,12 +47,13 @@ def workspace_exit(e: np.ndarray, dirs: np.ndarray, size: float) -> np.ndarray:
     return np.maximum(np.min(t, axis=1), 0.0)
 
 
-def apollonius_disc(p: np.ndarray, v_p: float, e: np.ndarray,
-                    v_e: float) -> tuple[np.ndarray, float]:
-    """(centre (2,), radius) of the disc where the evader arrives first; needs v_e < v_p."""
-    lam = v_e / v_p
+def apollonius_disc(p: np.ndarray, v_p: np.ndarray | float, e: np.ndarray,
+                    v_e: float) -> tuple[np.ndarray, np.ndarray]:
+    """(centres (..., 2), radii (...)) of the discs where the evader at e arrives before the
+    pursuers at p (..., 2) with speeds v_p (...); needs v_e < v_p."""
+    lam = v_e / np.asarray(v_p, dtype=float)
     k = 1.0 - lam * lam
-    return (e - lam * lam * p) / k, lam * float(nm.norm2(p - e)) / k
+    return (e - (lam * lam)[..., None] * p) / k[..., None], lam * nm.norm2(p - e) / k
 
 
 def live_rays(evader: tuple[float, float], rays: int,
@@ -92,15 +93,6 @@ def disc_exit(e: np.ndarray, v_e: float, pos: np.ndarray, speed: np.ndarray,
     return np.where(valid & np.isfinite(t), t, np.inf)
 
 
-def safe_extent(e: np.ndarray, v_e: float, pos: np.ndarray, speed: np.ndarray, size: float,
-                dirs: np.ndarray) -> np.ndarray:
-    """(n,) t_safe(u): how far the evader runs along u before a pursuer or the border."""
-    t_ws = workspace_exit(e, dirs, size)
-    if len(pos) == 0:
-        return t_ws
-    return np.minimum(np.min(disc_exit(e, v_e, pos, speed, dirs), axis=0), t_ws)
-
-
 def safe_region_far_point(evader: np.ndarray, evader_speed: float, pos: np.ndarray,
                           speed: np.ndarray, size: float) -> np.ndarray:
     """(2,) the point of the safe region (discs of the faster pursuers, within the
@@ -113,10 +105,7 @@ def safe_region_far_point(evader: np.ndarray, evader_speed: float, pos: np.ndarr
     e = np.clip(np.asarray(evader, dtype=float), 0.0, size)
     v = np.asarray(speed, dtype=float)
     ok = np.isfinite(pursuer_ratio(v, evader_speed)) & np.all(np.isfinite(pos), axis=1)
-    lam = evader_speed / v[ok]
-    k = 1.0 - lam * lam
-    centre = (e - (lam * lam)[:, None] * pos[ok]) / k[:, None]
-    radius = lam * nm.norm2(pos[ok] - e) / k
+    centre, radius = apollonius_disc(pos[ok], v[ok], e, evader_speed)
     if np.any(radius <= _EPS):
         return e
     away = centre - e
@@ -164,8 +153,10 @@ def _circle_pairs(c: np.ndarray, r: np.ndarray) -> np.ndarray:
 def capture_time_estimate(evader: np.ndarray, evader_speed: float, pos: np.ndarray,
                           speed: np.ndarray, size: float) -> float:
     """Seconds the evader needs to reach the farthest point of its safe region: the time
-    it can survive when the pursuers close in. Monotone non-increasing in the pursuers
-    but NOT submodular, hence not the utility (docs/tasks.md)."""
+    it can survive when the pursuers close in. Monotone non-increasing in the pursuers but
+    not submodular (docs/tasks.md). `CaptureTime`, the default capture utility, computes
+    the same time over sampled escape rays, each pursuer's disc taken from its capture
+    front."""
     e = np.clip(np.asarray(evader, dtype=float), 0.0, size)
     far = safe_region_far_point(e, evader_speed, pos, speed, size)
     dist = float(nm.norm2(far - e))

@@ -25,7 +25,6 @@ from swarm.model.utility import RobotTable, Utility, register
 from swarm.model.validate import as_float, as_int, as_point, need, positive_field, reject_unknown
 from swarm.tasks.apollonius import (
     MIN_RAYS,
-    capture_time_estimate,
     disc_exit,
     live_rays,
     safe_region_far_point,
@@ -100,10 +99,6 @@ class Capture(CaptureUtility):
                       self.pos[robots], self.speed[robots], self._dirs)
         return 1.0 - np.minimum(t, self._t_ws) / self._t_ws
 
-    def cover(self, members: np.ndarray) -> np.ndarray:
-        """(len(members), n) coverage rows: 1 - t_safe / t_ws per live escape ray."""
-        return self.rows(members)
-
     def value(self, members: np.ndarray) -> float:
         if len(members) == 0 or self._rows.shape[1] == 0:
             return 0.0
@@ -118,11 +113,6 @@ class Capture(CaptureUtility):
                       initial=0.0, where=masks[:, :, None])
         return np.where(masks.any(axis=1), self.v * np.mean(best, axis=1), 0.0)
 
-    def time_estimate(self, members: np.ndarray) -> float:
-        """capture_time_estimate for this coalition, seconds (reporting and motion)."""
-        m = np.asarray(members, dtype=np.int64)
-        return capture_time_estimate(np.asarray(self.evader), self.evader_speed,
-                                     self.pos[m], self.speed[m], self.size)
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -155,11 +145,6 @@ class CaptureTime(CaptureUtility):
         t = disc_exit(e, self.evader_speed, front, self.speed[robots], self._dirs)
         t[gap <= self.capture_range] = 0.0  # within capture range: caught now
         return t
-
-    def exits(self, members: np.ndarray) -> np.ndarray:
-        """(len(members), n) how far the evader runs along each ray before member i's disc
-        (taken from its capture front) stops it, metres."""
-        return self.rows(members)
 
     def time_to_capture(self, members: np.ndarray) -> float:
         """T(C) in seconds (inf when no member is faster than the evader).

@@ -67,16 +67,6 @@ class Score:
 
 
 @dataclass(frozen=True, eq=False)
-class Detections:
-    """What one defender senses: target ids and positions, resource ids and positions."""
-
-    target_ids: np.ndarray  # (t,) int64
-    target_pos: np.ndarray  # (t, 2)
-    resource_ids: np.ndarray  # (q,) int64
-    resource_pos: np.ndarray  # (q, 2)
-
-
-@dataclass(frozen=True, eq=False)
 class Observation:
     """What the defenders sense at one instant, as flat pair arrays (vectorised).
 
@@ -100,12 +90,6 @@ class Observation:
     resource_by: np.ndarray  # (Q,) int64
     resource_ids: np.ndarray  # (Q,) int64
     resource_pos: np.ndarray  # (Q, 2)
-
-    def detections(self, i: int) -> Detections:
-        """What defender roster index i senses (the message a world server sends robot i)."""
-        t, r = self.target_by == i, self.resource_by == i
-        return Detections(self.target_ids[t], self.target_pos[t],
-                          self.resource_ids[r], self.resource_pos[r])
 
     def subset(self, sensors: np.ndarray) -> Observation:
         """The same instant with only the detections of the defenders in `sensors` (a (D,)
@@ -205,10 +189,6 @@ class World:
     @property
     def n_robots(self) -> int:
         return len(self.pose)
-
-    def target_pose(self) -> np.ndarray:
-        """(T, 3) true target poses, aligned with `target_ids` (for the server and viz only)."""
-        return self.pose[self.n_defenders:].copy()
 
     def score(self) -> Score:
         return Score(self.captures, self.taken, len(self.pool), self.captures - self.taken)

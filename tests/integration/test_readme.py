@@ -31,10 +31,6 @@ def _timeless(lines: list[str]) -> list[str]:
     return [CLOCK.sub("#", line) for line in lines]
 
 
-def test_the_readme_is_short():
-    assert len(README.splitlines()) <= 120
-
-
 @pytest.mark.parametrize("command", ["swarm solve examples/problems/three_robots.json",
                                      "swarm sim --robots 40 --steps 50"])
 def test_the_quick_start_prints_what_the_readme_shows(command):

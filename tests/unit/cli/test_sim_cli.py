@@ -22,7 +22,7 @@ def sim_json(capsys, *extra: str) -> dict:
 
 def test_sim_json_one_object_with_episodes_and_totals(capsys):
     out = sim_json(capsys)
-    assert (out["scenario"], out["algo"], out["steps"]) == ("default", "greedy_ne", 10)
+    assert (out["scenario"], out["algo"], out["steps"]) == ("default", "ks2", 10)
     assert [e["seed"] for e in out["episodes"]] == [0]
     ep = out["episodes"][0]
     assert ep["steps"] == 10 and ep["score"] == ep["captures"] - ep["taken"]
@@ -91,3 +91,25 @@ def test_sim_digest_is_the_reference_episodes_and_changes_with_the_episode(capsy
     assert line.split()[0] == reference_episode(quick=True)["digest"]
     assert main([*args[:4], str(r["seed"] + 1), *args[5:]]) == 0  # another seed
     assert capsys.readouterr().out.split()[0] != line.split()[0]
+
+
+@pytest.mark.parametrize("args", [["sim", "--algo", "ks2", "--k", "4", "--robots", "12"],
+                                  ["sim", "--algo", "greedy_ne", "--k", "2", "--robots", "12"],
+                                  ["solve", "examples/problems/three_robots.json", "--algo",
+                                   "random_k", "--k", "3"]])
+def test_a_k_the_algorithm_would_not_use_is_refused_in_one_line(args, capsys):
+    from pathlib import Path
+
+    args = [str(Path(__file__).parents[3] / a) if a.endswith(".json") else a for a in args]
+    assert main([*args, "--steps", "2"] if args[0] == "sim" else args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "does not apply to" in err and "ks, nac, nack" in err
+
+
+def test_a_k_that_means_something_is_used(capsys):
+    outs = []
+    for k in ("1", "3"):
+        assert main(["sim", "--algo", "ks", "--k", k, "--robots", "24", "--steps", "12",
+                     "--json"]) == 0
+        outs.append(json.loads(capsys.readouterr().out)["episodes"][0]["messages"])
+    assert outs[0] != outs[1]  # longer chains send more

@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from swarm.cli import main
-from swarm.coalition.algorithms import ALGORITHMS, LEARNED, solve
+from swarm.coalition.algorithms import names, solve
 from swarm.coalition.exact import solve_exact
 from swarm.coalition.fast_max_sum import run_fast_max_sum
 from swarm.coalition.fms_factor import TaskFactor
@@ -366,8 +366,8 @@ def test_exact_factor_messages_match_brute_force():
 # ------------------------------------------------------------------ registry
 
 def test_registry_names():
-    assert {"greedy_ne", "fast_max_sum"} <= set(ALGORITHMS)
-    assert set(LEARNED) == {"nac", "nack", "nacinit", "hgan", "rl"} <= set(ALGORITHMS)
+    assert {"greedy_ne", "fast_max_sum"} <= set(names())
+    assert set(names(learned=True)) == {"nac", "nack", "nacinit", "hgan", "rl"}
 
 
 def test_an_unknown_algorithm_is_a_clear_error():

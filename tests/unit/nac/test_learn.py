@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from swarm.cli import main
-from swarm.coalition.algorithms import NAC_FAMILY, solve
+from swarm.coalition.algorithms import names, solve
 from swarm.coalition.klabel import quantise_k
 from swarm.coalition.kss import is_kss
 from swarm.coalition.runner import NAC_K
@@ -103,7 +103,7 @@ def test_quick_pipeline_data_train_eval_solve(tmp_path, capsys):
     assert main(["snapshot", "--scenario", "default", "--robots", "17", "--seed", "1",
                  "--step", "10", "-o", str(problem_file)]) == 0
     capsys.readouterr()
-    for algo in NAC_FAMILY:
+    for algo in names(family="nac"):
         assert main(["solve", str(problem_file), "--algo", algo, "--model", str(model),
                      "--json"]) == 0
         out = json.loads(capsys.readouterr().out)

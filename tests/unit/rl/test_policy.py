@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from swarm.cli import main
-from swarm.coalition.algorithms import ALGORITHMS, solve
+from swarm.coalition.algorithms import names, solve
 from swarm.config import load_scenario
 from swarm.episode import run_episode, snapshot_problem
 from swarm.errors import SwarmError
@@ -34,9 +34,8 @@ def _snapshot(robots: int = 40):
 
 
 def test_rl_is_an_algorithm_of_solve_sim_and_the_agents():
-    from swarm.coalition.algorithms import AGENT_ALGOS
 
-    assert "rl" in ALGORITHMS and "rl" in AGENT_ALGOS
+    assert "rl" in names() and "rl" in names(agents=True)
 
 
 def test_the_policy_sees_at_run_time_what_the_environment_gave_it():

@@ -21,8 +21,8 @@ from swarm.tasks.apollonius import (
     capture_time_estimate,
     disc_exit,
     escape_directions,
-    safe_extent,
     safe_region_far_point,
+    workspace_exit,
 )
 from swarm.tasks.capture import make_capture, make_capture_time
 from swarm.tasks.defend import defenders_needed, make_defend, ring_radius
@@ -155,13 +155,24 @@ def test_pursuers_from_different_sides_are_worth_more():
     pos = np.vstack([spread, one_side])
     u = make_capture(1.0, tuple(e), 0.9, SIZE, table(pos, np.ones(6)), 32)
     assert u.value(np.array([0, 1, 2])) > u.value(np.array([3, 4, 5])) + 0.1
-    assert u.time_estimate(np.array([0, 1, 2])) < u.time_estimate(np.array([3, 4, 5]))
+    t = [capture_time_estimate(e, 0.9, pos[i], np.ones(3), SIZE) for i in ([0, 1, 2], [3, 4, 5])]
+    assert t[0] < t[1]
 
 
 def test_capture_ignores_pursuers_that_are_not_faster():
     pos = np.array([[40.0, 50.0], [60.0, 50.0]])
     u = make_capture(1.0, (50.0, 50.0), 0.9, SIZE, table(pos, np.array([0.9, 0.5])), 32)
     assert u.value(np.array([0, 1])) == 0.0
+
+
+def safe_extent(e: np.ndarray, v_e: float, pos: np.ndarray, speed: np.ndarray, size: float,
+                dirs: np.ndarray) -> np.ndarray:
+    """(n,) how far the evader runs along each direction before a pursuer's disc or the
+    border: the safe region, sampled densely."""
+    t_ws = workspace_exit(e, dirs, size)
+    if len(pos) == 0:
+        return t_ws
+    return np.minimum(np.min(disc_exit(e, v_e, pos, speed, dirs), axis=0), t_ws)
 
 
 def test_far_point_is_the_farthest_point_of_the_safe_region():

@@ -150,13 +150,12 @@ def test_observe_reports_exactly_what_is_in_range() -> None:
     d = w.n_defenders
     tpos = w.pose[d:, :2]
     for i in range(d):
-        det = obs.detections(i)
         dist = np.hypot(*(tpos - w.pose[i, :2]).T)
         truth = w.target_ids[dist <= w.sensing[i]]
-        assert sorted(det.target_ids.tolist()) == sorted(truth.tolist())
+        assert sorted(obs.target_ids[obs.target_by == i].tolist()) == sorted(truth.tolist())
         rdist = np.hypot(*(w.pool.pos - w.pose[i, :2]).T)
         truth = w.pool.ids[rdist <= w.sensing[i]]
-        assert sorted(det.resource_ids.tolist()) == sorted(truth.tolist())
+        assert sorted(obs.resource_ids[obs.resource_by == i].tolist()) == sorted(truth.tolist())
     assert len(obs.target_by) > 0
 
 
@@ -166,4 +165,5 @@ def test_observation_subset_keeps_only_those_sensors() -> None:
     sub = obs.subset(np.array([0, 1]))
     assert sub.sensors.sum() == 2 and len(sub.ids) == len(obs.ids)
     assert set(sub.target_by.tolist()) <= {0, 1}
-    np.testing.assert_array_equal(sub.detections(0).target_ids, obs.detections(0).target_ids)
+    np.testing.assert_array_equal(sub.target_ids[sub.target_by == 0],
+                                  obs.target_ids[obs.target_by == 0])
