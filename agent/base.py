@@ -72,16 +72,6 @@ class Trigger:
     by_id: dict[int, int]  # world id -> problem index
     neighbour_ids: tuple[int, ...]  # the neighbours' world ids, in problem order
     early: list[RadioPacket] = field(default_factory=list)  # of a later round
-    # realtime (`RealtimeAgent._tick`): rounds run so far, when the last one ran, the
-    # packets heard since, and per neighbour (world id) the newest round it was heard in
-    # and whether that packet was empty (nothing to extend, no new best: settled)
-    round: int = 0
-    round_at: float = 0.0
-    inbox: list[RadioPacket] = field(default_factory=list)
-    heard: dict[int, int] = field(default_factory=dict)
-    quiet: dict[int, bool] = field(default_factory=dict)
-    quiet_rounds: int = 0
-    active: bool = True  # rounds running (False: settled, until a neighbour wakes it)
 
 
 class Agent:
@@ -89,6 +79,7 @@ class Agent:
     subclass runs the rounds (`run_forever`, `_step`)."""
 
     KEEPS_TRIGGER = False  # a trigger's rounds go on over the steps (realtime)
+    TRIGGER: type[Trigger] = Trigger  # what a clock keeps of a coordination in progress
 
     def __init__(self, robot: int, session: Any, info: WorldInfo, *,
                  timeout: float = 60.0, drops: DropCounter | None = None) -> None:
@@ -211,9 +202,9 @@ class Agent:
         rb = self.algorithm.robot(p, index, team, Options(
             k=self.info.k or None, seed=trigger_seed(self.info.seed, self.msg.step),
             budget=self.cfg.coordination.chains_per_round))
-        neighbours = frozenset(p.neighbors[index])
+        neighbours = frozenset(p.neighbours[index])
         ids = tuple(p.robots[j].id for j in sorted(neighbours))
-        self.trigger = Trigger(self.msg, p, index, rb, neighbours, by_id, ids)
+        self.trigger = self.TRIGGER(self.msg, p, index, rb, neighbours, by_id, ids)
         self.radio.reach(ids)
         self.stats.triggers += 1
 
@@ -250,14 +241,13 @@ class Agent:
         best = tr.robot.best
         if tr.problem is p:
             return best
-        tasks_now = {t.id: j for j, t in enumerate(p.tasks)}
         out = p.initial.copy()
         for i, r in enumerate(p.robots):
             k = tr.by_id.get(r.id)
             if k is None:
                 continue
             j = int(best[k])
-            jj = IDLE if j == IDLE else tasks_now.get(tr.problem.tasks[j].id)
+            jj = IDLE if j == IDLE else p.task_by_id.get(tr.problem.tasks[j].id)
             if jj is not None and (jj == IDLE or p.capable[i, jj]):
                 out[i] = jj
         return out

@@ -6,7 +6,7 @@ import logging
 import os
 import queue
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from swarm.errors import SwarmError
@@ -54,3 +54,37 @@ def messages(inbox: queue.Queue[bytes | None], timeout: float, drops: DropCounte
             return
         if data is not None:
             yield decode(data, drops)
+
+
+def robot_process(kind: str, robot: int, open_robot: Callable[[], Any],
+                  save: Callable[[Any], None] | None, stats_dir: str | None,
+                  log_file: str | None) -> int:
+    """The body of one robot's process, `kind` "agent" or "target": its log, the robot
+    opened (`open_robot`; exit 2 on a SwarmError), its pid file in `stats_dir`, its run,
+    then `save(robot)` whatever ended it. Exit 0 when the episode finished or it was
+    interrupted, 1 otherwise."""
+    from swarm.launch import settle_gc
+
+    log_to(log_file)
+    logging.basicConfig(level=logging.INFO, format=f"{kind} {robot}: %(message)s", force=True)
+    log = logging.getLogger("agent")
+    try:
+        agent = open_robot()
+    except SwarmError as e:
+        log.error("%s", e)
+        return 2
+    if stats_dir is not None:  # who is who, for operators (and tests) that signal one robot
+        with open(os.path.join(stats_dir, f"{kind}-{robot}.pid"), "w") as f:
+            f.write(f"{os.getpid()}\n")
+    settle_gc()
+    try:
+        reason = agent.run_forever()
+        log.info("episode ended (%s) after %d steps", reason, agent.stats.steps)
+    except KeyboardInterrupt:
+        reason = "interrupted"
+    finally:
+        agent.close()
+        if save is not None:
+            save(agent)
+    return 0 if reason in ("finished", "interrupted") else 1
+

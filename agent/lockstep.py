@@ -148,7 +148,7 @@ class LockstepAgent(Agent):
     def _finish(self, go: RoundGo) -> None:
         tr = self.trigger
         assert tr is not None and self.msg is not None
-        by_id = {t.id: j for j, t in enumerate(tr.problem.tasks)}
+        by_id = tr.problem.task_by_id
         own = dict(zip(self.msg.ids, go.tasks))
         assign = np.array([by_id.get(own.get(r.id, IDLE), IDLE) for r in tr.problem.robots],
                           dtype=np.int64)

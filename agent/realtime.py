@@ -7,6 +7,7 @@ import logging
 import queue
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 from agent.base import Agent, Trigger
@@ -24,10 +25,28 @@ ROUND_WAIT_LATENCIES, ROUND_WAIT_MIN, ROUND_WAIT_MAX_DT = 5.0, 0.01, 1.0
 SETTLED_ROUNDS = 2
 
 
+@dataclass
+class RealtimeTrigger(Trigger):
+    """A coordination in progress under the realtime clock (`RealtimeAgent._tick`): rounds
+    run so far, when the last one ran, the packets heard since, and per neighbour (world id)
+    the newest round it was heard in and whether that packet was empty (nothing to extend,
+    no new best: settled)."""
+
+    round: int = 0
+    round_at: float = 0.0
+    inbox: list[RadioPacket] = field(default_factory=list)
+    heard: dict[int, int] = field(default_factory=dict)
+    quiet: dict[int, bool] = field(default_factory=dict)
+    quiet_rounds: int = 0
+    active: bool = True  # rounds running (False: settled, until a neighbour wakes it)
+
+
 class RealtimeAgent(Agent):
     """An agent that runs its rounds when they are due."""
 
     KEEPS_TRIGGER = True
+    TRIGGER = RealtimeTrigger
+    trigger: RealtimeTrigger | None
 
     def __init__(self, *args: Any, **kw: Any) -> None:
         super().__init__(*args, **kw)
@@ -55,45 +74,13 @@ class RealtimeAgent(Agent):
         behind it is skipped, so a slow robot catches up instead of falling behind."""
         last = time.monotonic()
         while True:
-            tr = self.trigger
-            wait = self.timeout if tr is None or not tr.active else self._round_due_in(tr)
-            try:
-                items = [self._q.get(timeout=max(wait, 0.0))]
-            except queue.Empty:
-                items = []
-            while True:
-                try:
-                    items.append(self._q.get_nowait())
-                except queue.Empty:
-                    break
-            view: TeamView | None = None
-            trigger_view: TeamView | None = None  # the newest trigger view among them
-            for data in items:
-                if data is RADIO_MARK:
-                    continue
+            items = self._wait_items()
+            if any(data is not RADIO_MARK for data in items):
                 last = time.monotonic()
-                msg = decode(data, self.drops)
-                if msg is None:
-                    self.stats.control_drops += 1
-                elif isinstance(msg, EpisodeEnd):
-                    return msg.reason
-                elif isinstance(msg, TeamView):
-                    if view is not None:
-                        self.stats.views_overtaken += 1
-                    view = msg if view is None or msg.step >= view.step else view
-                    if msg.trigger >= 0 and (trigger_view is None
-                                             or msg.step >= trigger_view.step):
-                        trigger_view = msg
-            # an overtaken trigger is still started (its rounds go on over the steps)
-            todo = [] if view is None else [view]
-            if trigger_view is not None and trigger_view is not view:
-                todo.insert(0, trigger_view)
-            for v in todo:
-                try:
-                    self._on_view(v)
-                except (SwarmError, ValueError, IndexError, KeyError) as e:
-                    self.stats.bad_messages += 1
-                    log.warning("robot %d: dropped a view it cannot act on: %s", self.robot, e)
+            ended, view, trigger_view = self._read(items)
+            if ended is not None:
+                return ended
+            self._act_on(view, trigger_view)
             # nothing from the world server for `timeout` (radio chatter does not count)
             if view is None and time.monotonic() - last >= self.timeout:
                 log.warning("robot %d: nothing from the world server for %.0f s; leaving",
@@ -101,6 +88,56 @@ class RealtimeAgent(Agent):
                 return "timeout"
             if self.trigger is not None:
                 self._tick(self.trigger)
+
+    def _wait_items(self) -> list[bytes | None]:
+        """What is queued, after waiting for the first item until the next round is due
+        (or the timeout, with no round running)."""
+        tr = self.trigger
+        wait = self.timeout if tr is None or not tr.active else self._round_due_in(tr)
+        try:
+            items = [self._q.get(timeout=max(wait, 0.0))]
+        except queue.Empty:
+            items = []
+        while True:
+            try:
+                items.append(self._q.get_nowait())
+            except queue.Empty:
+                return items
+
+    def _read(self, items: list[bytes | None]) -> tuple[str | None, TeamView | None,
+                                                         TeamView | None]:
+        """(the episode's end reason or None, the newest view, the newest trigger view) of
+        the queued messages; a view overtaken by a newer one is counted."""
+        view: TeamView | None = None
+        trigger_view: TeamView | None = None
+        for data in items:
+            if data is RADIO_MARK:
+                continue
+            msg = decode(data, self.drops)
+            if msg is None:
+                self.stats.control_drops += 1
+            elif isinstance(msg, EpisodeEnd):
+                return msg.reason, None, None
+            elif isinstance(msg, TeamView):
+                if view is not None:
+                    self.stats.views_overtaken += 1
+                view = msg if view is None or msg.step >= view.step else view
+                if msg.trigger >= 0 and (trigger_view is None or msg.step >= trigger_view.step):
+                    trigger_view = msg
+        return None, view, trigger_view
+
+    def _act_on(self, view: TeamView | None, trigger_view: TeamView | None) -> None:
+        """Take the newest view; an overtaken trigger is still started (its rounds go on
+        over the steps). A view the robot cannot act on is dropped and counted."""
+        todo = [] if view is None else [view]
+        if trigger_view is not None and trigger_view is not view:
+            todo.insert(0, trigger_view)
+        for v in todo:
+            try:
+                self._on_view(v)
+            except (SwarmError, ValueError, IndexError, KeyError) as e:
+                self.stats.bad_messages += 1
+                log.warning("robot %d: dropped a view it cannot act on: %s", self.robot, e)
 
     def _round_wait(self) -> float:
         """How long a round waits for its neighbours: ROUND_WAIT_LATENCIES x the p90 of the
@@ -111,13 +148,13 @@ class RealtimeAgent(Agent):
         return min(max(ROUND_WAIT_LATENCIES * p90, ROUND_WAIT_MIN),
                    ROUND_WAIT_MAX_DT * self.cfg.world.dt)
 
-    def _round_due_in(self, tr: Trigger) -> float:
+    def _round_due_in(self, tr: RealtimeTrigger) -> float:
         """Seconds until the next round is due at the latest (its wait runs out)."""
         if tr.round == 0:
             return 0.0
         return tr.round_at + self._wait - time.monotonic()
 
-    def _ready(self, tr: Trigger) -> bool:
+    def _ready(self, tr: RealtimeTrigger) -> bool:
         """Round tr.round + 1 may run: every radio neighbour that was still working when
         last heard has been heard in round tr.round (the first round needs nobody)."""
         if tr.round == 0:
@@ -125,7 +162,7 @@ class RealtimeAgent(Agent):
         return all(tr.quiet.get(n, False) or tr.heard.get(n, 0) >= tr.round
                    for n in tr.neighbour_ids)
 
-    def _tick(self, tr: Trigger) -> None:
+    def _tick(self, tr: RealtimeTrigger) -> None:
         """Take the radio's packets for this trigger; run the next round if it is due."""
         c0 = time.thread_time()
         got = tr.early + self._ahead + self._packets()

@@ -13,12 +13,11 @@ import time
 from typing import Any
 
 from agent.base import Agent
-from agent.link import log_to, world_info
+from agent.link import robot_process, world_info
 from agent.lockstep import LockstepAgent
 from agent.realtime import RealtimeAgent
 from agent.stats import write_stats
 from swarm.errors import SwarmError
-from swarm.launch import settle_gc
 from swarm.protocol import keys
 from swarm.protocol.codec import DropCounter
 from swarm.transport.zenoh import client_session
@@ -55,32 +54,18 @@ def single_threaded() -> None:
 def main_process(robot: int, connect: list[str], run: str, timeout: float = 60.0,
                  stats_dir: str | None = None, log_file: str | None = None) -> int:
     """The body of one agent process (`python -m agent` and `swarm up` both call it)."""
-    log_to(log_file)
-    logging.basicConfig(level=logging.INFO, format=f"agent {robot}: %(message)s", force=True)
-    try:
-        agent = open_agent(robot, connect, run, timeout=timeout)
-    except SwarmError as e:
-        log.error("%s", e)
-        return 2
-    if stats_dir is not None:  # who is who, for operators (and tests) that signal one robot
-        with open(os.path.join(stats_dir, f"agent-{robot}.pid"), "w") as f:
-            f.write(f"{os.getpid()}\n")
     profile = _profiler()
-    settle_gc()
-    try:
-        reason = agent.run_forever()
-        log.info("episode ended (%s) after %d steps", reason, agent.stats.steps)
-    except KeyboardInterrupt:
-        reason = "interrupted"
-    finally:
-        agent.close()
+
+    def save(agent: Agent) -> None:
         if profile is not None:
             profile.disable()
             profile.dump_stats(os.path.join(os.environ["SWARM_PROFILE_DIR"],
                                             f"agent-{robot}.prof"))
         if stats_dir is not None:
             write_stats(agent.stats, stats_dir)
-    return 0 if reason in ("finished", "interrupted") else 1
+
+    return robot_process("agent", robot, lambda: open_agent(robot, connect, run, timeout),
+                         save, stats_dir, log_file)
 
 
 def _profiler() -> Any:

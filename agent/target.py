@@ -26,11 +26,10 @@ from typing import Any
 
 import numpy as np
 
-from agent.link import log_to, messages, world_info
+from agent.link import messages, robot_process, world_info
 from swarm.config import ScenarioCfg, scenario_from_json
 from swarm.errors import SwarmError
 from swarm.files import write_json_atomic
-from swarm.launch import settle_gc
 from swarm.protocol import keys
 from swarm.protocol.codec import DropCounter, encode
 from swarm.protocol.messages import (
@@ -134,27 +133,13 @@ def decide(msg: TargetSense, size: float, sensing: float, threat: float,
 def main_process(robot: int, connect: list[str], run: str, timeout: float = 60.0,
                  stats_dir: str | None = None, log_file: str | None = None) -> int:
     """The body of one TARGET process (`python -m agent --target` and `swarm up`)."""
-    log_to(log_file)
-    logging.basicConfig(level=logging.INFO, format=f"target {robot}: %(message)s",
-                        force=True)
-    try:
-        agent = TargetAgent(robot, connect, run, timeout=timeout)
-    except SwarmError as e:
-        log.error("%s", e)
-        return 2
-    if stats_dir is not None:
-        with open(os.path.join(stats_dir, f"target-{robot}.pid"), "w") as f:
-            f.write(f"{os.getpid()}\n")
-    settle_gc()
-    try:
-        reason = agent.run_forever()
-    except KeyboardInterrupt:
-        reason = "interrupted"
-    finally:
-        agent.close()
+    def save(agent: TargetAgent) -> None:
         if stats_dir is not None:
             write_json_atomic(os.path.join(stats_dir, f"target-{robot}.json"),
                               {**agent.stats.__dict__,
                                "heavy_modules": [m for m in ("torch", "rerun")
                                                  if m in sys.modules]})
-    return 0 if reason in ("finished", "interrupted") else 1
+
+    return robot_process("target", robot, lambda: TargetAgent(robot, connect, run,
+                                                               timeout=timeout),
+                         save, stats_dir, log_file)

@@ -69,18 +69,18 @@ def _cpu(pids: list[int]) -> float:
 def record_trigger(seed: int, step: int, k: int) -> dict[str, Any]:
     """One trigger of KS-COAL (k) in one process on the default scenario's snapshot, run by
     `run_ks_coal`: per robot its world id, team, position, radio range, neighbours (world
-    ids) and, per round, the CoalitionPacket it broadcast (None: silent)."""
+    ids) and, per round, the KsWirePacket it broadcast (None: silent)."""
     from swarm.coalition.runner import ChainBudgets, run_ks_coal
     from swarm.config import load_scenario
     from swarm.episode import snapshot_problem
-    from swarm.protocol.messages import CoalitionPacket
+    from swarm.protocol.messages import KsWirePacket
     from swarm.transport.memory import MemoryNetwork
 
     class Recording(MemoryNetwork):
         """A MemoryNetwork that keeps what each robot broadcast in each round."""
 
-        def __init__(self, neighbors: Any) -> None:
-            super().__init__(neighbors)
+        def __init__(self, neighbours: Any) -> None:
+            super().__init__(neighbours)
             self.sent: list[dict[int, tuple[Any, int]]] = [{}]
 
         def broadcast(self, sender: int, payload: Any, messages: int) -> None:
@@ -93,7 +93,7 @@ def record_trigger(seed: int, step: int, k: int) -> dict[str, Any]:
 
     cfg = load_scenario("default")
     p = snapshot_problem(cfg, seed, step)
-    net = Recording(p.neighbors)
+    net = Recording(p.neighbours)
     res = run_ks_coal(p, ChainBudgets().of(p, k, seed), network=net,
                       budget=cfg.coordination.chains_per_round)
     # up to the first silent round after the last broadcast: the rounds run by the clock
@@ -107,13 +107,13 @@ def record_trigger(seed: int, step: int, k: int) -> dict[str, Any]:
         replay: list[Any] = []
         for rnd, sent in enumerate(rounds):
             pkt = sent.get(i)
-            replay.append(None if pkt is None else (CoalitionPacket.from_ks(
+            replay.append(None if pkt is None else (KsWirePacket.from_ks(
                 pkt[0], step=step, trigger=0, round=rnd + 1), pkt[1]))
         out.append({
             "robot": r.id, "team": "scout" if scout else "swat",
             "position": (float(r.pose[0]), float(r.pose[1])) if r.pose else (0.0, 0.0),
             "range": comm.comm_range,
-            "neighbours": [p.robots[j].id for j in p.neighbors[i]],
+            "neighbours": [p.robots[j].id for j in p.neighbours[i]],
             "packets": replay})
     return {"robots": out, "rounds": len(rounds)}
 
@@ -190,9 +190,9 @@ def _neighbour_rounds(radio: Any, go: Any, packets: list[Any], neighbours: set[i
     """One trigger's rounds under the neighbour synchronizer, from the clock's first call:
     round r + 1 starts once every neighbour's round-r packet or mark is here (or
     PACKET_WAIT passed). Returns (packets heard that were not marks, those of later rounds)."""
-    from swarm.protocol.messages import CoalitionPacket
+    from swarm.protocol.messages import KsWirePacket
 
-    mark = CoalitionPacket(step=go.step, trigger=go.trigger, round=0, key=0, utility=0.0,
+    mark = KsWirePacket(step=go.step, trigger=go.trigger, round=0, key=0, utility=0.0,
                            best=None, chains=())
     heard = 0
     for rnd in range(1, len(packets) + 1):

@@ -64,7 +64,7 @@ class PriorityGreedyRobot:
     def __init__(self, index: int, problem: CoalitionProblem, team: TeamUtility) -> None:
         self.i, self.problem, self.team = index, problem, team
         self.view = np.asarray(problem.initial, dtype=np.int64).copy()  # what it has heard
-        self.waiting = {j for j in problem.neighbors[index] if j < index}
+        self.waiting = {j for j in problem.neighbours[index] if j < index}
         self.done = False
 
     @property
@@ -104,7 +104,7 @@ def _robot(problem: CoalitionProblem, index: int, team: TeamUtility,
 
 
 def _solve(problem: CoalitionProblem, team: TeamUtility, o: Options) -> SolveResult:
-    net = o.network if o.network is not None else MemoryNetwork(problem.neighbors)
+    net = o.network if o.network is not None else MemoryNetwork(problem.neighbours)
     robots = [PriorityGreedyRobot(i, problem, team) for i in range(problem.n_robots)]
     start, done, converged = time.perf_counter(), 0, False
     for r in range(1, o.rounds + 1):

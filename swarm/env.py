@@ -203,7 +203,7 @@ def _own_share(team: TeamUtility, assign: np.ndarray, k: int) -> float:
         return 0.0
     members = tuple(int(j) for j in np.flatnonzero(assign == m))
     rest = tuple(j for j in members if j != k)
-    return (team.f(m, members) - (team.f(m, rest) if rest else 0.0)) / team.m
+    return (team.f(m, members) - (team.f(m, rest) if rest else 0.0)) / team.divisor
 
 
 def parallel_env(scenario: str = "default", **options: Any) -> SwarmParallelEnv:

@@ -101,7 +101,6 @@ class LockstepClock(_Clock):
         s = self.server
         index = {r.id: i for i, r in enumerate(problem.robots)}
         members = set(index)
-        task_index = {t.id: j for j, t in enumerate(problem.tasks)}
         own = {r.id: int(problem.initial[i]) for i, r in enumerate(problem.robots)}
 
         def done(rnd: int) -> Any:
@@ -123,9 +122,7 @@ class LockstepClock(_Clock):
                 messages += m.messages
                 packets += m.packets
                 sent += m.packets
-                j = task_index.get(m.task, IDLE)
-                # a task outside the robot's capable set is not a task it can execute
-                own[robot] = j if problem.capable[index[robot], j] else IDLE
+                own[robot] = problem.executable(index[robot], m.task)
             converged = len(got) == len(members & s.live) and settled(
                 problem, {index[r]: m.key for r, m in got.items()},
                 all(m.idle for m in got.values()), sent)
@@ -167,11 +164,9 @@ class RealtimeClock(_Clock):
 def reported(problem: CoalitionProblem, cmds: dict[int, VelocityCommand],
              fallback: np.ndarray) -> np.ndarray:
     """The assignment the agents say they execute (realtime: there is no round record)."""
-    by_id = {t.id: j for j, t in enumerate(problem.tasks)}
     out = fallback.copy()
     for i, r in enumerate(problem.robots):
         c = cmds.get(r.id)
         if c is not None:
-            j = by_id.get(c.task, IDLE)
-            out[i] = j if problem.capable[i, j] else IDLE
+            out[i] = problem.executable(i, c.task)
     return out

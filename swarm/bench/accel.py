@@ -46,7 +46,7 @@ from swarm.bench.harness import (
     pyplot,
     write_outputs,
 )
-from swarm.coalition.algorithms import algorithm, solve
+from swarm.coalition.algorithms import algorithm, names, solve
 from swarm.coalition.klabel import LABELS, k_labels
 from swarm.coalition.result import SolveResult
 from swarm.coalition.runner import NAC, NACK, better_start, nac_start, run_ks_coal
@@ -62,8 +62,13 @@ ROUNDS = 40
 AT = (1, 2, 3, 5, 10, 20)  # round budgets of the table
 TARGET = 0.995  # reached: within 0.5% of the best known
 ORACLES = {f"oracle_{name}": name for name in LABELS}  # method -> the K label it runs with
-METHODS = ("ks1", "ks2", "ks3", "ks4", "ks1_nu0", "ks2_nu0", "nac", "nac_head", "nac_k1",
-           "nack", "nacinit", "hgan", "greedy_ne", "fast_max_sum", *ORACLES)
+# NAC's ablations, which are not algorithms of the registry (`run_method` runs them): KS1
+# and KS2 from the network's nu_0, NAC's start with the K head's k_i or with k = 1
+ABLATIONS = ("ks1_nu0", "ks2_nu0", "nac_head", "nac_k1")
+# the table's methods: the KS family's fixed budgets, the ablations, the NAC family, the
+# baselines and the oracles
+METHODS = (*(n for n in names(family="ks") if algorithm(n).fixed_k), *ABLATIONS,
+           *names(family="nac"), *names(family="baseline"), *ORACLES)
 REFERENCE = "nac"  # the paired differences are this method minus each
 
 
@@ -118,7 +123,7 @@ def run_method(method: str, problem: CoalitionProblem, cfg: ScenarioCfg, seed: i
                 model=model)
     start = problem.initial
     if "initial" in res.extra:  # the NAC family says where it started (robot id -> task id)
-        task = {t.id: j for j, t in enumerate(problem.tasks)}
+        task = problem.task_by_id
         start = np.array([task.get(res.extra["initial"][str(r.id)], IDLE)
                           for r in problem.robots], dtype=np.int64)
     return res, start

@@ -52,7 +52,7 @@ class GainEvaluator:
             self._values = [team.f(m, c) for m, c in enumerate(coalitions)]
         else:
             self._derive(parent)
-        self.rho = sum(self._values) / team.m
+        self.rho = sum(self._values) / team.divisor
         self._memo: dict[Delta, float] = {}
         self._after: dict[Delta, dict[int, list[Any]]] = {}
         self._solo: dict[tuple[int, int, bool], float] = {}
@@ -94,7 +94,7 @@ class GainEvaluator:
         total = 0.0
         for m in set(adds) | set(drops):
             total += f_mask(m, (masks[m] & ~drops.get(m, 0)) | adds.get(m, 0)) - values[m]
-        g = total / self.team.m
+        g = total / self.team.divisor
         self._memo[delta] = g
         return g
 
@@ -144,7 +144,7 @@ class GainEvaluator:
         One call per extended chain: the hot path of KS-COAL."""
         after = self.after(delta)
         f_mask = self.team.f_mask
-        mm = self.team.m
+        mm = self.team.divisor
         bit = 1 << robot
         leave = self.leave(after, robot, cur)
         touched: dict[int, float] = {}
@@ -167,7 +167,7 @@ class GainEvaluator:
         members, value = got
         if value is None:
             value = got[1] = self.team.f_mask(cur, members)
-        return (self.team.f_mask(cur, members & ~(1 << robot)) - value) / self.team.m
+        return (self.team.f_mask(cur, members & ~(1 << robot)) - value) / self.team.divisor
 
     def solo_change(self, m: int, robot: int, add: bool) -> float:
         """Change of f_m / M when `robot` joins (add) or leaves task m as it stands in the
@@ -177,7 +177,7 @@ class GainEvaluator:
         if got is None:
             coal = self.masks[m]
             changed = coal | (1 << robot) if add else coal & ~(1 << robot)
-            got = self._solo[key] = (self.team.f_mask(m, changed) - self._values[m]) / self.team.m
+            got = self._solo[key] = (self.team.f_mask(m, changed) - self._values[m]) / self.team.divisor
         return got
 
 

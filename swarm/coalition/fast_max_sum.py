@@ -28,7 +28,7 @@ from swarm.coalition.rounds import exchange_round
 from swarm.coalition.routing import Topology
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
-from swarm.protocol.messages import MaxSumPacket
+from swarm.protocol.messages import FmsWirePacket
 from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
 
@@ -206,23 +206,23 @@ def fms_robot(problem: CoalitionProblem, index: int, seed: int,
               damping: float) -> FmsRobot:
     """Robot `index` of FastMaxSum built as `run_fast_max_sum` builds it (same hosts, same
     seeded preferences): what one agent process runs at a trigger."""
-    return build_robots(problem, Topology(problem.neighbors), seed, damping, only=index)[0]
+    return build_robots(problem, Topology(problem.neighbours), seed, damping, only=index)[0]
 
 
-def to_wire(pkt: FmsPacket, *, step: int, trigger: int, round: int) -> MaxSumPacket:
+def to_wire(pkt: FmsPacket, *, step: int, trigger: int, round: int) -> FmsWirePacket:
     """An FmsPacket as the radio carries it (header left for the radio to stamp)."""
-    return MaxSumPacket(step=step, trigger=trigger, round=round,
+    return FmsWirePacket(step=step, trigger=trigger, round=round,
                         values=tuple((m.hop, m.dest, m.task, m.robot, float(m.value),
                                       bool(m.to_factor)) for m in pkt.messages))
 
 
-def from_wire(msg: MaxSumPacket) -> FmsPacket:
-    """The FmsPacket a MaxSumPacket carries."""
+def from_wire(msg: FmsWirePacket) -> FmsPacket:
+    """The FmsPacket a FmsWirePacket carries."""
     return FmsPacket(tuple(FmsMessage(*v) for v in msg.values))
 
 
 # how FastMaxSum's packets cross a process boundary (swarm.coalition.registry)
-FMS_WIRE = Wire(packet=MaxSumPacket, to_wire=to_wire, from_wire=from_wire,
+FMS_WIRE = Wire(packet=FmsWirePacket, to_wire=to_wire, from_wire=from_wire,
                 messages=lambda pkt: len(pkt.messages))
 
 
@@ -237,8 +237,8 @@ def run_fast_max_sum(problem: CoalitionProblem, rounds: int = 20, seed: int = 0,
     messages, so `consensus` is reported as reaching a fixed point of them (= converged).
     """
     team = team or TeamUtility(problem)
-    net = network if network is not None else MemoryNetwork(problem.neighbors)
-    robots = build_robots(problem, Topology(problem.neighbors), seed, damping, exact_scope,
+    net = network if network is not None else MemoryNetwork(problem.neighbours)
+    robots = build_robots(problem, Topology(problem.neighbours), seed, damping, exact_scope,
                           tol, noise)
     start = time.perf_counter()
     history: list[dict[str, float]] = []

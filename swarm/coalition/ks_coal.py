@@ -25,7 +25,7 @@ from swarm.coalition.registry import Wire
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.protocol.coalition import Delta, KsPacket
-from swarm.protocol.messages import CoalitionPacket
+from swarm.protocol.messages import KsWirePacket
 from swarm.transport.base import Envelope
 
 
@@ -242,8 +242,8 @@ def _heartbeat(robot: KsCoalRobot) -> KsPacket:
 
 
 # how KS-COAL's packets cross a process boundary (swarm.coalition.registry)
-KS_WIRE = Wire(packet=CoalitionPacket, messages=message_count, heartbeat=_heartbeat,
-               to_wire=lambda pkt, *, step, trigger, round: CoalitionPacket.from_ks(
+KS_WIRE = Wire(packet=KsWirePacket, messages=message_count, heartbeat=_heartbeat,
+               to_wire=lambda pkt, *, step, trigger, round: KsWirePacket.from_ks(
                    pkt, step=step, trigger=trigger, round=round),
                from_wire=lambda packet: packet.ks(),
                empty=lambda packet: not packet.chains and packet.best is None)

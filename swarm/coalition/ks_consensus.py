@@ -3,7 +3,7 @@ other received bests' independent improvements where that raises rho further.
 
 A received best is a claim: its finder's utility with its assignment. The robot checks the
 assignment (a valid one, with that key) and computes its rho; the claim must agree with it
-(`agrees`), so a robot on another processor, whose arithmetic differs in the last bits,
+(`claim_agrees`), so a robot on another processor, whose arithmetic differs in the last bits,
 still reaches consensus, and a forged figure is refused (docs/ks_coal.md, "Robots on
 different processors").
 """
@@ -25,7 +25,7 @@ from swarm.transport.base import Envelope
 AGREE = 1e-12
 
 
-def agrees(rho: float, claimed: float) -> bool:
+def claim_agrees(rho: float, claimed: float) -> bool:
     """Whether a claimed utility is the rho computed here for the same assignment, up to
     the rounding of another processor: |rho - claimed| <= AGREE * max(1, |rho|). An
     infinite or NaN claim never agrees."""
@@ -40,7 +40,7 @@ class Best:
     key: int  # its fingerprint (`assignment_key`)
     evaluator: GainEvaluator  # gains of switches on it
     # the figure that orders bests in consensus and goes on the wire: the one its finder
-    # claimed (checked by `agrees`), or else the rho computed here, so every robot that
+    # claimed (checked by `claim_agrees`), or else the rho computed here, so every robot that
     # holds a best holds the same number for it, whichever processor computed it
     utility: float
     round: int  # the round it became the best
@@ -79,7 +79,7 @@ def consensus(inbox: list[Envelope], best: Best, bases: BaseCache,
             # our best, at a figure computed elsewhere: the higher of two agreeing figures
             # is kept, so that the team ends with one
             if isinstance(pkt.utility, float) and pkt.utility > utility:
-                if agrees(best.evaluator.rho, pkt.utility):
+                if claim_agrees(best.evaluator.rho, pkt.utility):
                     utility = verdict.utility = pkt.utility
                 else:
                     verdict.rejected += 1
@@ -99,7 +99,7 @@ def consensus(inbox: list[Envelope], best: Best, bases: BaseCache,
         top_u, top_key, top = cands[0]
         if (top_u, top_key) <= (utility, best.key):
             return verdict
-        if agrees(bases.get(top_key, top, best.evaluator).rho, top_u):
+        if claim_agrees(bases.get(top_key, top, best.evaluator).rho, top_u):
             break
         verdict.rejected += 1  # its claimed utility is not its rho
         cands.pop(0)
@@ -139,4 +139,4 @@ def merge(top: np.ndarray, top_key: int, others: list[np.ndarray], best: Best,
     return apply(tuple(sorted(accum.items())), top) if accum else top
 
 
-__all__ = ["AGREE", "Best", "Verdict", "agrees", "consensus", "merge"]
+__all__ = ["AGREE", "Best", "Verdict", "claim_agrees", "consensus", "merge"]

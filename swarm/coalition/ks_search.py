@@ -153,7 +153,7 @@ class ChainSearch:
         after = ev.after(delta)
         leave = ev.leave(after, i, cur)
         f_mask = ev.team.f_mask
-        mm = ev.team.m
+        mm = ev.team.divisor
         bit = 1 << i
         joins = self._joins
         seen = self.seen
@@ -223,11 +223,11 @@ class ChainSearch:
 
     def receive(self, chains: Any) -> None:
         """Extend each received chain unless it is dominated (see `extend`) or malformed
-        (dropped and counted: the rules of `ks_checks.own_if_well_formed`, here with the dominance
-        test between them). The dominance test comes before the check of the chain's switches: a
-        dominated chain is dropped whatever it holds, since a delta equal to one already
-        extended here adds nothing (on KS3 44% of received chains are). The hot path of
-        KS-COAL."""
+        (dropped and counted: the rules of `ks_checks.own_if_well_formed`, here with the
+        dominance test between them). The dominance test comes before the check of the
+        chain's switches: a dominated chain is dropped whatever it holds, since a delta equal
+        to one already extended here adds nothing, and many received chains are. The hot
+        path of KS-COAL."""
         if type(chains) is not tuple:
             self.rejected += 1
             return

@@ -54,7 +54,7 @@ def _search_root(problem: CoalitionProblem, team: TeamUtility, base: np.ndarray,
             return chain
         if len(chain) >= k:
             continue
-        for j in problem.neighbors[last]:
+        for j in problem.neighbours[last]:
             for m in problem.options(j):
                 b = a.copy()
                 b[j] = m

@@ -28,7 +28,7 @@ def exchange_round(robots: Sequence[Any], net: MemoryNetwork,
     return sent
 
 
-def agree(problem: CoalitionProblem, keys: Mapping[int, int]) -> bool:
+def islands_agree(problem: CoalitionProblem, keys: Mapping[int, int]) -> bool:
     """Robots (problem index -> fingerprint of its best) agree within each radio component.
 
     Robots that no radio path connects cannot agree; each component reaches its own
@@ -46,4 +46,4 @@ def settled(problem: CoalitionProblem, keys: Mapping[int, int], all_idle: bool,
     """KS-COAL has converged (no faults): every robot holds the same best as its component,
     has nothing left to extend or send (`all_idle`), and no packet is on its way, so every
     chain rooted on that best has been extended to its budget."""
-    return all_idle and in_flight == 0 and agree(problem, keys)
+    return all_idle and in_flight == 0 and islands_agree(problem, keys)

@@ -2,7 +2,7 @@
 
 The baselines use what a link-state routing layer (e.g. OLSR) gives every robot: the hop
 distance between any two robots and the next hop towards one that is not a neighbour.
-KS-COAL's robots hold the same graph (`problem.neighbors`); the routing layer's own traffic
+KS-COAL's robots hold the same graph (`problem.neighbours`); the routing layer's own traffic
 is not counted, as neighbour discovery is not for KS-COAL (docs/baselines.md). What the
 algorithms send over it goes through their radios and is counted there.
 """
@@ -19,8 +19,8 @@ UNREACHABLE = -1
 class Topology:
     """All-pairs hop distances of a communication graph (robot index -> neighbours)."""
 
-    def __init__(self, neighbors: Sequence[Sequence[int]]) -> None:
-        self.neighbors = [tuple(sorted(n)) for n in neighbors]
+    def __init__(self, neighbours: Sequence[Sequence[int]]) -> None:
+        self.neighbours = [tuple(sorted(n)) for n in neighbours]
 
     @cached_property
     def dist(self) -> np.ndarray:
@@ -28,9 +28,9 @@ class Topology:
         # scipy here, not at the top: half a second of a process's start-up
         from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import shortest_path
-        n = len(self.neighbors)
-        rows = [i for i, ns in enumerate(self.neighbors) for _ in ns]
-        cols = [j for ns in self.neighbors for j in ns]
+        n = len(self.neighbours)
+        rows = [i for i, ns in enumerate(self.neighbours) for _ in ns]
+        cols = [j for ns in self.neighbours for j in ns]
         graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
         d = shortest_path(graph, unweighted=True, directed=False)
         return np.where(np.isfinite(d), d, UNREACHABLE).astype(np.int64)
@@ -40,4 +40,4 @@ class Topology:
         d = self.dist[dst]
         if d[src] <= 0:
             raise ValueError(f"no route from robot {src} to robot {dst}")
-        return next(nb for nb in self.neighbors[src] if d[nb] == d[src] - 1)
+        return next(nb for nb in self.neighbours[src] if d[nb] == d[src] - 1)

@@ -19,7 +19,7 @@ from swarm.coalition.chains import BaseCache, assignment_key
 from swarm.coalition.ks_coal import KsCoalRobot, message_count
 from swarm.coalition.registry import Options, Robot
 from swarm.coalition.result import SolveResult
-from swarm.coalition.rounds import agree, exchange_round, settled
+from swarm.coalition.rounds import exchange_round, islands_agree, settled
 from swarm.errors import SwarmError
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
@@ -62,7 +62,7 @@ class ChainBudgets:
             return np.random.default_rng(seed).integers(1, 5, size=n)
         if k is not None:
             return np.full(n, k, dtype=np.int64)
-        return problem.ks(DEFAULT_K)
+        return problem.chain_budgets(DEFAULT_K)
 
 
 RANDOM_K = ChainBudgets(drawn=True)
@@ -168,7 +168,7 @@ def run_ks_coal(problem: CoalitionProblem, ks: np.ndarray, rounds: int = 200,
     the same best for `patience` rounds (default refresh + max k + 1: one full re-sent epoch).
     """
     team = team or TeamUtility(problem)
-    net = network if network is not None else MemoryNetwork(problem.neighbors)
+    net = network if network is not None else MemoryNetwork(problem.neighbours)
     init = problem.initial if initial is None else np.asarray(initial, dtype=np.int64)
     if not problem.is_valid(init):
         raise SwarmError("initial assignment puts a robot on a task outside its capable set")
@@ -187,7 +187,7 @@ def run_ks_coal(problem: CoalitionProblem, ks: np.ndarray, rounds: int = 200,
         done = r
         history.append(_snapshot(r, start, robots, team, net))
         if refresh:
-            converged = _agree(problem, robots) and all(
+            converged = _islands_agree(problem, robots) and all(
                 r - rb.changed_round >= patience and rb.caught_up for rb in robots)
         else:
             converged = settled(problem, {i: rb.key for i, rb in enumerate(robots)},
@@ -251,9 +251,9 @@ def rl_robot(problem: CoalitionProblem, index: int, team: TeamUtility, o: Option
     return PlanRobot(index, rl_plan(problem, team, o.policy)[0])
 
 
-def _agree(problem: CoalitionProblem, robots: list[KsCoalRobot]) -> bool:
+def _islands_agree(problem: CoalitionProblem, robots: list[KsCoalRobot]) -> bool:
     """Every robot holds the same best as the rest of its communication component."""
-    return agree(problem, {i: rb.key for i, rb in enumerate(robots)})
+    return islands_agree(problem, {i: rb.key for i, rb in enumerate(robots)})
 
 
 def executed(robots: list[KsCoalRobot]) -> np.ndarray:
@@ -292,4 +292,4 @@ def _result(algo: str, problem: CoalitionProblem, robots: list[KsCoalRobot], tea
              (robots[0].k_max if robots else None)}
     return SolveResult(algo, assign, team.rho(assign), net.counters.messages,
                        net.counters.packets, rounds, converged,
-                       _agree(problem, robots), wall, history, extra)
+                       _islands_agree(problem, robots), wall, history, extra)

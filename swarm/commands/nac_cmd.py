@@ -75,13 +75,14 @@ def cmd_nac(args: argparse.Namespace) -> int:
             raise SwarmError(f"{NAC_EXTRA} ({e})") from None
         from swarm.learn.data import data_scenario
 
-        report = train.train_model(Path(args.data), Path(args.output), epochs=args.epochs,
-                                   patience=args.patience, hidden=args.hidden,
-                                   heads=args.heads, batch=args.batch, lr=args.lr,
-                                   val_share=args.val, seed=args.seed, threads=args.threads,
-                                   label=args.label, tune_cfg=data_scenario(Path(args.data)),
-                                   tune_seeds=args.tune_seeds,
-                                   tune_triggers=args.tune_triggers, command=command)
+        config = train.TrainConfig(epochs=args.epochs, patience=args.patience,
+                                   hidden=args.hidden, heads=args.heads, batch=args.batch,
+                                   lr=args.lr, val_share=args.val, seed=args.seed,
+                                   threads=args.threads, label=args.label,
+                                   tune_seeds=args.tune_seeds, tune_triggers=args.tune_triggers,
+                                   command=command)
+        report = train.train_model(Path(args.data), Path(args.output), config,
+                                   data_scenario(Path(args.data)))
         print(f"wrote {args.output} and {report['curve_png']}: "
               + _metrics_line(report["metrics"]["validation"]))
         return 0

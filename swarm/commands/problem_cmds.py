@@ -81,7 +81,7 @@ def summary(problem: CoalitionProblem) -> list[str]:
     team = TeamUtility(problem)
     teams = Counter(r.team or "-" for r in problem.robots)
     kinds = Counter(t.kind for t in problem.tasks)
-    degrees = [len(n) for n in problem.neighbors]
+    degrees = [len(n) for n in problem.neighbours]
     caps = [len(r.tasks) for r in problem.robots]
     n_init = int((problem.initial != IDLE).sum())
     lines = [

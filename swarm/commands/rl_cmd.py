@@ -37,7 +37,7 @@ def register(sub: Any) -> dict[str, Any]:
 
 def cmd_rl(args: argparse.Namespace) -> int:
     try:
-        from swarm.learn.rl import QUICK, RlConfig, train_policy
+        from swarm.learn.ppo import QUICK, RlConfig, train_policy
     except ImportError as e:
         raise SwarmError(f"{RL_EXTRAS} ({e})") from None
     given = {"scenario": args.scenario, "jobs": args.jobs, "seed": args.seed}

@@ -23,6 +23,7 @@ import copy
 import json
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -121,24 +122,46 @@ def _epoch(net: NacNet, data: list[Any], weights: torch.Tensor, batch_size: int,
     return {"k": tot_k / max(count, 1), "init": tot_init / max(count, 1)}
 
 
-def train_model(data_dir: Path, out: Path, *, epochs: int = 60, patience: int = 8,
-                hidden: int = 32, heads: int = 2, batch: int = 16, lr: float = 3e-3,
-                val_share: float = 0.2, seed: int = 0, threads: int | None = None,
-                label: str = DEFAULT_LABEL, tune_cfg: ScenarioCfg | None = None,
-                tune_seeds: Sequence[int] = TUNE_SEEDS, tune_triggers: int = TUNE_TRIGGERS,
-                command: str = "") -> dict[str, Any]:
+@dataclass(frozen=True, kw_only=True)
+class TrainConfig:
+    """How `train_model` trains (the flags of `swarm nac train`)."""
+
+    epochs: int = 60  # at most this many
+    patience: int = 8  # epochs without a better validation loss before stopping
+    hidden: int = 32  # the layers' width
+    heads: int = 2  # attention heads (divides `hidden`)
+    batch: int = 16  # graphs per batch
+    lr: float = 3e-3  # Adam's learning rate
+    val_share: float = 0.2  # share of episode seeds held out
+    seed: int = 0  # the initial weights and the batch order
+    threads: int | None = None  # torch threads (None: torch's own)
+    label: str = DEFAULT_LABEL  # the K label HGAN-K learns
+    tune_seeds: Sequence[int] = TUNE_SEEDS  # held-out episodes that pick the K thresholds
+    tune_triggers: int = TUNE_TRIGGERS  # triggers per tuning episode (0: no tuning)
+    command: str = ""  # the command line, for the model's metadata
+
+    def __post_init__(self) -> None:
+        if self.hidden % self.heads:
+            raise SwarmError(f"--hidden ({self.hidden}) must be a multiple of --heads "
+                             f"({self.heads})")
+
+
+def train_model(data_dir: Path, out: Path, config: TrainConfig = TrainConfig(),
+                tune_cfg: ScenarioCfg | None = None) -> dict[str, Any]:
     """Train, pick the K thresholds on `tune_cfg`'s held-out triggers (None, or
-    `tune_triggers` 0: rounding), export the best epoch to `out` (.npz), with its curves
-    (.png) and its report (.json: what the .npz's metadata holds) beside it."""
-    if hidden % heads:
-        raise SwarmError(f"--hidden ({hidden}) must be a multiple of --heads ({heads})")
-    if threads:
-        torch.set_num_threads(threads)
+    `config.tune_triggers` 0: rounding), export the best epoch to `out` (.npz), with its
+    curves (.png) and its report (.json: what the .npz's metadata holds) beside it."""
+    c = config
+    epochs, patience, hidden, heads, batch, lr = c.epochs, c.patience, c.hidden, c.heads, \
+        c.batch, c.lr
+    label, seed = c.label, c.seed
+    if c.threads:
+        torch.set_num_threads(c.threads)
     meta, by_seed = load_dir(data_dir, label)
     if meta.get("fingerprint") != fingerprint():
         raise SwarmError(f"{data_dir} was made by other feature code (fingerprint "
                          f"{meta.get('fingerprint')}, now {fingerprint()}): run swarm nac data again")
-    train_seeds, val_seeds = split_seeds(sorted(by_seed), val_share)
+    train_seeds, val_seeds = split_seeds(sorted(by_seed), c.val_share)
     train_s = [s for sd in train_seeds for s in by_seed[sd]]
     val_s = [s for sd in val_seeds for s in by_seed[sd]]
     if not train_s or not val_s:
@@ -185,13 +208,13 @@ def train_model(data_dir: Path, out: Path, *, epochs: int = 60, patience: int = 
         "training": {"epochs_run": len(curve), "best_epoch": best_epoch, "seed": seed,
                      "hidden": hidden, "heads": heads, "batch": batch, "lr": lr,
                      "patience": patience, "k_weights": weights.tolist(), "wall_s": wall,
-                     "threads": torch.get_num_threads(), "command": command},
+                     "threads": torch.get_num_threads(), "command": c.command},
         "fingerprint": fingerprint(), "machine": machine(), "curve": curve,
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     model = NacModel(*to_numpy(net), report)  # the numpy forward pass the agents run
-    if tune_cfg is not None and tune_triggers > 0:
-        tuned = tune_thresholds(model, tune_cfg, tune_seeds, tune_triggers)
+    if tune_cfg is not None and c.tune_triggers > 0:
+        tuned = tune_thresholds(model, tune_cfg, c.tune_seeds, c.tune_triggers)
         report["tuning"] = tuned
         report["k_thresholds"] = tuned["k_thresholds"]
     report["metrics"] = {"train": metrics(model, train_s), "validation": metrics(model, val_s)}

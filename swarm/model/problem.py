@@ -58,7 +58,7 @@ class CoalitionProblem:
     robots: tuple[Robot, ...]
     tasks: tuple[Task, ...]
     table: RobotTable
-    neighbors: tuple[tuple[int, ...], ...]  # robot index -> neighbour indices (sorted)
+    neighbours: tuple[tuple[int, ...], ...]  # robot index -> neighbour indices (sorted)
     complete: bool
     initial: np.ndarray  # (N,) task index or IDLE
     meta: dict[str, Any] = field(default_factory=dict)
@@ -71,7 +71,7 @@ class CoalitionProblem:
     def n_tasks(self) -> int:
         return len(self.tasks)
 
-    def ks(self, default: int) -> np.ndarray:
+    def chain_budgets(self, default: int) -> np.ndarray:
         """Per-robot chain budget k_i: the file's value, else `default`."""
         return np.array([r.k if r.k is not None else default for r in self.robots], dtype=np.int64)
 
@@ -89,14 +89,14 @@ class CoalitionProblem:
             labels[start] = start
             stack = [start]
             while stack:
-                for j in self.neighbors[stack.pop()]:
+                for j in self.neighbours[stack.pop()]:
                     if labels[j] < 0:
                         labels[j] = start
                         stack.append(j)
         return labels
 
     def edges(self) -> list[tuple[int, int]]:
-        return [(i, j) for i, ns in enumerate(self.neighbors) for j in ns if i < j]
+        return [(i, j) for i, ns in enumerate(self.neighbours) for j in ns if i < j]
 
     def assignment_to_ids(self, assign: np.ndarray) -> dict[int, int]:
         return {r.id: (IDLE if a == IDLE else self.tasks[a].id)
@@ -110,6 +110,18 @@ class CoalitionProblem:
         if np.any((a < IDLE) | (a >= self.n_tasks)):
             return False
         return bool(self.capable[np.arange(self.n_robots), a].all())
+
+    @cached_property
+    def task_by_id(self) -> dict[int, int]:
+        """Task id -> its index in this problem."""
+        return {t.id: j for j, t in enumerate(self.tasks)}
+
+    def executable(self, robot: int, task_id: int) -> int:
+        """The index of the task with id `task_id` where robot index `robot` is capable of
+        it, else IDLE (for IDLE, a task not in the problem, or one outside its capable set:
+        not a task it can execute)."""
+        j = self.task_by_id.get(task_id, IDLE)
+        return j if self.capable[robot, j] else IDLE
 
     @cached_property
     def capable(self) -> np.ndarray:

@@ -25,7 +25,8 @@ class TeamUtility:
 
     def __init__(self, problem: CoalitionProblem) -> None:
         self.problem = problem
-        self.m = max(problem.n_tasks, 1)
+        # rho's divisor: the number of tasks (1 for a problem with none)
+        self.divisor = max(problem.n_tasks, 1)
         self._fs = [t.utility for t in problem.tasks]
         self._cache: dict[tuple[int, tuple[int, ...]], float] = {}
         self._mask_cache: dict[tuple[int, int], float] = {}
@@ -64,4 +65,4 @@ class TeamUtility:
 
     def rho(self, assign: np.ndarray) -> float:
         """Team utility: mean over tasks, summed in task order so every robot gets one float."""
-        return float(sum(self.f(m, c) for m, c in enumerate(self.coalitions(assign)))) / self.m
+        return float(sum(self.f(m, c) for m, c in enumerate(self.coalitions(assign)))) / self.divisor

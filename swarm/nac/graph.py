@@ -271,7 +271,7 @@ def _robot_k(problem: CoalitionProblem, attr: np.ndarray, pair_robot: np.ndarray
     current = np.zeros(n, dtype=np.float64)
     on = attr[:, EDGE_DIM - 1] > 0
     current[pair_robot[on]] = attr[on, 0]
-    degree = np.array([len(ns) for ns in problem.neighbors], dtype=np.float64)
+    degree = np.array([len(ns) for ns in problem.neighbours], dtype=np.float64)
     return np.stack([best - current, degree / DEGREE_SCALE], axis=1).astype(np.float32)
 
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from swarm.protocol.codec import DROPS, MAX_SIZE, SCHEMA, DropCounter, decode, encode
 from swarm.protocol.messages import (
-    CoalitionPacket,
     EpisodeEnd,
+    KsWirePacket,
     Message,
     RoundDone,
     RoundGo,
@@ -18,6 +18,20 @@ from swarm.protocol.messages import (
     WorldState,
 )
 
-__all__ = ["DROPS", "MAX_SIZE", "SCHEMA", "CoalitionPacket", "DropCounter", "EpisodeEnd",
-           "Message", "RoundDone", "RoundGo", "TeamView", "VelocityCommand", "WorldInfo",
-           "WorldState", "decode", "encode"]
+__all__ = [
+    "DROPS",
+    "MAX_SIZE",
+    "SCHEMA",
+    "DropCounter",
+    "EpisodeEnd",
+    "KsWirePacket",
+    "Message",
+    "RoundDone",
+    "RoundGo",
+    "TeamView",
+    "VelocityCommand",
+    "WorldInfo",
+    "WorldState",
+    "decode",
+    "encode",
+]

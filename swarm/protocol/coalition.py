@@ -1,6 +1,6 @@
 """The coalition packets robots exchange, as wire types (docs/protocol.md).
 
-`KsPacket` is what one KS-COAL robot says in one round; `CoalitionPacket`
+`KsPacket` is what one KS-COAL robot says in one round; `KsWirePacket`
 (`swarm.protocol.messages`) wraps it with the radio's header to cross a process boundary.
 They are defined here, below the algorithms, so that the protocol never imports
 `swarm.coalition`: the algorithms build and read these types, the codec checks them.

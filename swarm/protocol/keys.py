@@ -7,7 +7,7 @@
     swarm/<run>/go/<team>                   RoundGo, the lockstep clock's coalition rounds
     swarm/<run>/done/<team>/<id>            RoundDone from robot <id> (lockstep clock)
     swarm/<run>/end                         EpisodeEnd (agents exit)
-    swarm/<run>/coal/<team>/<cx>/<cy>       CoalitionPacket, keyed by the sender's cell
+    swarm/<run>/coal/<team>/<cx>/<cy>       KsWirePacket, keyed by the sender's cell
     swarm/<run>/alive/<team>/<id>           liveliness token of robot <id>
     swarm/<run>/sense/target/<id>           TargetSense for TARGET robot <id> (world server)
     swarm/<run>/cmd/target/<id>             TargetCommand from TARGET robot <id>

@@ -151,7 +151,7 @@ class RadioHeader:
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
-class CoalitionPacket(RadioHeader):
+class KsWirePacket(RadioHeader):
     """One KS-COAL packet (`KsPacket`) after the radio's header (`RadioHeader`)."""
 
     TAG: ClassVar[str] = "coal"
@@ -161,7 +161,7 @@ class CoalitionPacket(RadioHeader):
     chains: Annotated[tuple[Chain, ...], CONSUMER_CHECKED]  # KsCoalRobot checks each
 
     @classmethod
-    def from_ks(cls, ks: KsPacket, *, step: int, trigger: int, round: int) -> CoalitionPacket:
+    def from_ks(cls, ks: KsPacket, *, step: int, trigger: int, round: int) -> KsWirePacket:
         """Wrap a KsPacket; the header is left blank for the radio to stamp."""
         return cls(step=step, trigger=trigger, round=round, key=ks.key, utility=ks.utility,
                    best=ks.best, chains=ks.chains)
@@ -186,7 +186,7 @@ RECORD_KINDS = ("request", "confirm", "decision")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
-class GreedyPacket(RadioHeader):
+class GneWirePacket(RadioHeader):
     """One GreedyNE packet (`swarm.coalition.greedy_ne.GnePacket`) after the radio's header
     (`RadioHeader`). Its records are split by kind, and
     `kinds` (an index into RECORD_KINDS per record) keeps their order; `size` is the
@@ -214,7 +214,7 @@ class GreedyPacket(RadioHeader):
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
-class MaxSumPacket(RadioHeader):
+class FmsWirePacket(RadioHeader):
     """One FastMaxSum packet (`swarm.coalition.fast_max_sum.FmsPacket`) after the radio's
     header (`RadioHeader`). Each message is (hop, dest, task, robot, value,
     to_factor) in problem indices: one number on its way to a factor or a variable."""
@@ -367,11 +367,11 @@ class TargetCommand:
     waypoint: Point
 
 
-Message = (WorldInfo | VelocityCommand | WorldState | CoalitionPacket | TeamView | RoundGo
-           | RoundDone | EpisodeEnd | TargetSense | TargetCommand | GreedyPacket
-           | MaxSumPacket | RadioHeader)  # the last: a plugin's packet (codec.register_message)
+Message = (WorldInfo | VelocityCommand | WorldState | KsWirePacket | TeamView | RoundGo
+           | RoundDone | EpisodeEnd | TargetSense | TargetCommand | GneWirePacket
+           | FmsWirePacket | RadioHeader)  # the last: a plugin's packet (codec.register_message)
 MESSAGE_TYPES: tuple[type[Any], ...] = (WorldInfo, VelocityCommand, WorldState,
-                                        CoalitionPacket, TeamView, RoundGo, RoundDone,
-                                        EpisodeEnd, TargetSense, TargetCommand, GreedyPacket,
-                                        MaxSumPacket)
+                                        KsWirePacket, TeamView, RoundGo, RoundDone,
+                                        EpisodeEnd, TargetSense, TargetCommand, GneWirePacket,
+                                        FmsWirePacket)
 TARGET_TEAM = "target"  # the intruders' team: its own keys (swarm.protocol.keys)

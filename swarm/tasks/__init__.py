@@ -2,7 +2,7 @@
 
 Importing this package registers the three utility kinds with `swarm.model.utility`, so
 problem files that use them load (`load_problem` here, or `swarm.load_problem`). Each kind
-is one module with a `TaskKind` (`swarm.tasks.kind`), listed in `swarm.tasks.kinds.KINDS`.
+is one module with a `TaskKind` (`swarm.tasks.task_kind`), listed in `swarm.tasks.kinds.KINDS`.
 The coalition problem of a simulation step is built by `swarm.tasks.build.problem_from_view`,
 and the robots' goal points by `swarm.tasks.motion.motion_goals`.
 """

@@ -29,7 +29,7 @@ from swarm.tasks.apollonius import (
     live_rays,
     safe_region_far_point,
 )
-from swarm.tasks.kind import Places, Point, TaskKind, nearest_ranked
+from swarm.tasks.task_kind import Places, Point, TaskKind, nearest_ranked
 from swarm.world.view import DefenderView
 
 

@@ -17,11 +17,11 @@ from typing import Any, ClassVar
 import numpy as np
 
 from swarm import numerics as nm
-from swarm.assignment import linear_sum_assignment
 from swarm.config import ScenarioCfg
+from swarm.linear_assignment import linear_sum_assignment
 from swarm.model.utility import RobotTable, Utility, register
 from swarm.model.validate import as_float, as_point, need, positive_field, reject_unknown
-from swarm.tasks.kind import Places, Point, TaskKind, in_list, nearest_ranked
+from swarm.tasks.task_kind import Places, Point, TaskKind, in_list, nearest_ranked
 from swarm.world.view import DefenderView
 
 RING_FACTOR = 3.0  # ring radius in cluster standard deviations beyond the capture range

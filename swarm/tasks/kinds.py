@@ -8,7 +8,7 @@ problem builder, the motion strategies and the viewer pick it up (docs/architect
 from __future__ import annotations
 
 from swarm.tasks import capture, defend, explore
-from swarm.tasks.kind import TaskKind
+from swarm.tasks.task_kind import TaskKind
 
 KINDS: tuple[TaskKind, ...] = (explore.KIND, capture.KIND, defend.KIND)
 BY_NAME = {k.name: k for k in KINDS}

@@ -22,11 +22,11 @@ from swarm.transport.packets import as_point
 
 
 class MemoryNetwork:
-    def __init__(self, neighbors: Sequence[Sequence[int]], seed: int = 0, loss: float = 0.0,
+    def __init__(self, neighbours: Sequence[Sequence[int]], seed: int = 0, loss: float = 0.0,
                  max_delay: int = 0, reorder: bool = False) -> None:
         if not 0.0 <= loss < 1.0:
             raise ValueError(f"loss must be in [0, 1), got {loss}")
-        self.neighbors = [tuple(n) for n in neighbors]
+        self.neighbours = [tuple(n) for n in neighbours]
         self.loss = loss
         self.max_delay = max_delay
         self.reorder = reorder
@@ -39,14 +39,14 @@ class MemoryNetwork:
 
     def radio(self, index: int) -> MemoryRadio:
         """Robot `index`'s radio on this network (one per index)."""
-        if not 0 <= index < len(self.neighbors):
-            raise ValueError(f"no robot {index} on a network of {len(self.neighbors)}")
+        if not 0 <= index < len(self.neighbours):
+            raise ValueError(f"no robot {index} on a network of {len(self.neighbours)}")
         if index not in self._radios:
             self._radios[index] = MemoryRadio(self, index)
         return self._radios[index]
 
     def radios(self) -> list[MemoryRadio]:
-        return [self.radio(i) for i in range(len(self.neighbors))]
+        return [self.radio(i) for i in range(len(self.neighbours))]
 
     def set_faults(self, loss: float = 0.0, max_delay: int = 0, reorder: bool = False) -> None:
         """Change the fault model from the next round on (e.g. losses stop)."""
@@ -54,7 +54,7 @@ class MemoryNetwork:
 
     def broadcast(self, sender: int, payload: Any, messages: int) -> None:
         env = Envelope(sender, payload, messages, self.round)
-        nbs = self.neighbors[sender]
+        nbs = self.neighbours[sender]
         for nb in nbs:
             self._outgoing.append((nb, env))
         self.counters.sent(len(nbs), messages)
@@ -111,7 +111,7 @@ class MemoryRadio:
         return self._latencies
 
     def broadcast(self, payload: Any, messages: int) -> None:
-        self.counters.sent(len(self.net.neighbors[self.index]), messages)
+        self.counters.sent(len(self.net.neighbours[self.index]), messages)
         self.net.broadcast(self.index, payload, messages)
 
     def receive(self) -> list[Envelope]:
@@ -126,7 +126,7 @@ class MemoryRadio:
         self._position = as_point(position)
 
     def reach(self, neighbours: Collection[int]) -> None:
-        self.net.neighbors[self.index] = tuple(sorted(int(n) for n in neighbours))
+        self.net.neighbours[self.index] = tuple(sorted(int(n) for n in neighbours))
 
     def sync(self, timeout: float = 2.0) -> bool:
         return True

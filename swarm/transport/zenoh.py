@@ -15,9 +15,8 @@ radio when the clock calls a round), each subscription keeps its samples in a Ze
 channel, and `receive()` (or `wait()`) takes them off: no Python runs on Zenoh's side. With it (a realtime agent, which must wake when a packet comes), a
 callback appends each sample with its arrival time to one bounded deque and calls
 `notify`; zenoh-python runs such a callback in a Python thread of its own per
-subscription, taking the GIL for every sample, which at 170 processes on 2 cores cost the
-lockstep run a sixth of its agents' CPU (docs/results.md, "The lockstep protocol
-alone"). Either way `receive()` decodes and filters the samples (`PacketFilter`), records
+subscription, taking the GIL for every sample, which is why a lockstep agent goes without
+(its cost: docs/results.md, "The lockstep protocol alone"). Either way `receive()` decodes and filters the samples (`PacketFilter`), records
 each accepted packet (an `Envelope` from the sender's world id) and its latency, and
 orders them by (sender, seq) within that call (with `notify` each subscription's thread
 queues its own samples, so a sender heard through two cells, having moved, may have a later
@@ -306,7 +305,7 @@ class ZenohRadio:
         for the neighbours `reach` named (one when it named none)."""
         if not isinstance(payload, RadioHeader):
             raise TypeError(f"a ZenohRadio carries coalition packets (RadioHeader "
-                            f"subclasses: CoalitionPacket, GreedyPacket, ...), not {type(payload)}")
+                            f"subclasses: KsWirePacket, GneWirePacket, ...), not {type(payload)}")
         with self._lock:
             self._check_open()
             _, data = self._header.stamp(payload, self._position)

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarm.protocol.messages import TeamView, WorldState
-from swarm.tasks.kind import Places
 from swarm.tasks.kinds import kind_of
+from swarm.tasks.task_kind import Places
 
 HEADING = 2.0  # length of a heading tick, metres
 RING_POINTS = 13

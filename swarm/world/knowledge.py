@@ -21,8 +21,8 @@ import math
 import numpy as np
 
 from swarm import numerics as nm
-from swarm.assignment import linear_sum_assignment
 from swarm.config import ScenarioCfg
+from swarm.linear_assignment import linear_sum_assignment
 from swarm.world.gmm import fit_spherical_gmm
 from swarm.world.sim import Observation
 from swarm.world.targets import pairs_within

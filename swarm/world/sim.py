@@ -18,6 +18,13 @@ import numpy as np
 from swarm.config import ScenarioCfg
 from swarm.world import targets as tg
 from swarm.world.kinematics import clip_commands, unicycle_step
+from swarm.world.resources import (
+    ResourceMixture,
+    ResourcePool,
+    draw_resources,
+    due_count,
+    make_mixture,
+)
 
 CLOSE_MARGIN = 1.0  # a TARGET evades any SWAT within capture range + this, metres
 
@@ -29,13 +36,6 @@ def target_ranges(cfg: ScenarioCfg) -> tuple[float, float, float]:
     sensing = cfg.target.sensing
     return sensing, min(cfg.ranges.threat, sensing), cfg.ranges.capture + CLOSE_MARGIN
 ENTRY_CANDIDATES = 8  # a respawned TARGET enters at the best of this many boundary points
-from swarm.world.resources import (
-    ResourceMixture,
-    ResourcePool,
-    draw_resources,
-    due_count,
-    make_mixture,
-)
 
 SWAT, SCOUT, TARGET = 0, 1, 2  # team codes
 _NONE = np.empty(0, dtype=np.int64)

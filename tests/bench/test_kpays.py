@@ -16,7 +16,7 @@ def test_cut_problems_are_small_and_hold_a_capture_task():
         assert 2 <= p.n_robots <= 6 and search_size(p) <= 5_000
         assert any(task_ref(t.id)[0] == "capture" for t in p.tasks)
         assert all(r.team == "swat" for r in p.robots)
-        assert all(len(nb) == p.n_robots - 1 for nb in p.neighbors)  # complete graph
+        assert all(len(nb) == p.n_robots - 1 for nb in p.neighbours)  # complete graph
 
 
 def test_longer_chains_never_end_below_the_optimum_or_above_it():

@@ -23,7 +23,7 @@ import pytest
 
 from swarm.protocol import keys
 from swarm.protocol.codec import encode
-from swarm.protocol.messages import CoalitionPacket, Point, WorldInfo
+from swarm.protocol.messages import KsWirePacket, Point, WorldInfo
 from swarm.transport.base import Envelope, Radio
 from swarm.transport.memory import MemoryNetwork
 from tests.integration.procs import free_port
@@ -35,17 +35,17 @@ CHAINS = ((((0, 1), (3, 2)), 2, 0.5), ((), 1, 0.0))
 CAPACITY = 64
 
 
-def packet(rnd: int = 0, best: tuple[int, ...] | None = (1, -1, 2)) -> CoalitionPacket:
-    return CoalitionPacket(step=7, trigger=1, round=rnd, key=12345, utility=0.75, best=best,
+def packet(rnd: int = 0, best: tuple[int, ...] | None = (1, -1, 2)) -> KsWirePacket:
+    return KsWirePacket(step=7, trigger=1, round=rnd, key=12345, utility=0.75, best=best,
                            chains=CHAINS)
 
 
-def send(radio: Radio, pkt: CoalitionPacket) -> None:
+def send(radio: Radio, pkt: KsWirePacket) -> None:
     radio.broadcast(pkt, pkt.messages)
 
 
 def foreign(run: str, team: str, position: Point) -> bytes:
-    pkt = CoalitionPacket(run=run, team=team, step=7, trigger=1, round=0, sender=99, seq=0,
+    pkt = KsWirePacket(run=run, team=team, step=7, trigger=1, round=0, sender=99, seq=0,
                           cell=keys.cell_of(position, keys.cell_side(RANGE)), position=position, key=1,
                           utility=0.1, best=None, chains=())
     return encode(pkt)
@@ -163,7 +163,7 @@ def envelopes(fabric: Fabric, radio: Radio, n: int) -> list[Envelope]:
     return out
 
 
-def gather(fabric: Fabric, radio: Radio, n: int) -> list[CoalitionPacket]:
+def gather(fabric: Fabric, radio: Radio, n: int) -> list[KsWirePacket]:
     """The packets `radio` receives (`envelopes`)."""
     return [e.payload for e in envelopes(fabric, radio, n)]
 

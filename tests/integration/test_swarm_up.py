@@ -198,8 +198,8 @@ def test_plan_agents_execute_the_shipped_networks_choice_as_swarm_sim_does(up, t
 @pytest.mark.parametrize("algo", ["greedy_ne", "fast_max_sum"])
 def test_baseline_agents_in_lockstep_equal_swarm_sim(up, tmp_path, algo):
     """Each agent runs its own GreedyNeRobot (arbiters and relays included) or FmsRobot
-    (the factors it hosts, relays) and its packets cross Zenoh as GreedyPackets or
-    MaxSumPackets: the episode is the in-process one."""
+    (the factors it hosts, relays) and its packets cross Zenoh as GneWirePackets or
+    FmsWirePackets: the episode is the in-process one."""
     run = Up(tmp_path, *EXACT, "--steps", "15", "--clock", "lockstep", "--seed", "5",
              "--algo", algo)
     up.append(run)

@@ -19,7 +19,7 @@ chance.
 
 The package, along its seams: `records` (what robots and arbiters say, the constants they
 compare with), `plan` (where the arbiters sit, `ArbiterPlan`), `arbiter` (`Arbiter`),
-`robot` (`GreedyNeRobot`, `gne_robot`), `wire` (`GreedyPacket` and back, `GNE_WIRE`) and
+`robot` (`GreedyNeRobot`, `gne_robot`), `wire` (`GneWirePacket` and back, `GNE_WIRE`) and
 `driver` (`run_greedy_ne`, in-process over the in-memory radio).
 """
 from swarm.coalition.greedy_ne.arbiter import Arbiter

@@ -36,9 +36,9 @@ def run_greedy_ne(problem: CoalitionProblem, rounds: int = 200,
     `Arbiter`. `observer(round, robots)` is called after every round (tests, traces).
     """
     team = team or TeamUtility(problem)
-    net = network if network is not None else MemoryNetwork(problem.neighbors)
+    net = network if network is not None else MemoryNetwork(problem.neighbours)
     init = problem.initial if initial is None else np.asarray(initial, dtype=np.int64)
-    plan = ArbiterPlan(problem, Topology(problem.neighbors), mode)
+    plan = ArbiterPlan(problem, Topology(problem.neighbours), mode)
     robots = [GreedyNeRobot(i, problem, team, init, plan, max_open, disjoint)
               for i in range(problem.n_robots)]
     start = time.perf_counter()
@@ -60,7 +60,7 @@ def run_greedy_ne(problem: CoalitionProblem, rounds: int = 200,
     assign = executed(robots)
     arbiters = [rb.arbiter for rb in robots if rb.arbiter is not None]
     return SolveResult("greedy_ne", assign, team.rho(assign), net.counters.messages,
-                       net.counters.packets, done, converged, _agree(problem, robots, assign),
+                       net.counters.packets, done, converged, _views_right(problem, robots, assign),
                        time.perf_counter() - start, history,
                        {"mode": mode, "switches": sum(rb.switches for rb in robots),
                         "arbiters": len(arbiters),
@@ -68,7 +68,8 @@ def run_greedy_ne(problem: CoalitionProblem, rounds: int = 200,
                         "decisions": sum(a.decisions for a in arbiters)})
 
 
-def _agree(problem: CoalitionProblem, robots: list[GreedyNeRobot], assign: np.ndarray) -> bool:
+def _views_right(problem: CoalitionProblem, robots: list[GreedyNeRobot],
+                 assign: np.ndarray) -> bool:
     """Every robot's copy is right about the coalitions of the tasks it can join, within its
     component: all it hears about, and all its best response reads."""
     comps = problem.components

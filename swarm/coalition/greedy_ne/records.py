@@ -27,7 +27,7 @@ def _share(team: TeamUtility, m: int, before: tuple[int, ...], after: tuple[int,
     refuses an exact copy's best response for falling short of its floor, and the robot
     asks for it again forever. IEEE addition commutes, so two shares added in either order
     give the same rise."""
-    return (team.f(m, after) - team.f(m, before)) / team.m
+    return (team.f(m, after) - team.f(m, before)) / team.divisor
 
 
 

@@ -269,5 +269,5 @@ def gne_robot(problem: CoalitionProblem, index: int, team: TeamUtility | None = 
     as `run_greedy_ne` builds it (the plan from the capable sets and the radio graph, the
     same on every robot): what one agent process runs at a trigger."""
     team = team or TeamUtility(problem)
-    plan = ArbiterPlan(problem, Topology(problem.neighbors), mode)
+    plan = ArbiterPlan(problem, Topology(problem.neighbours), mode)
     return GreedyNeRobot(index, problem, team, problem.initial, plan)

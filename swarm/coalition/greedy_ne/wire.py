@@ -1,4 +1,4 @@
-"""GreedyNE's packets on the wire: a `GnePacket` as `GreedyPacket` and back."""
+"""GreedyNE's packets on the wire: a `GnePacket` as `GneWirePacket` and back."""
 from __future__ import annotations
 
 from typing import Any
@@ -15,14 +15,14 @@ from swarm.coalition.greedy_ne.records import (
 )
 from swarm.coalition.registry import Wire
 from swarm.protocol.messages import (
-    GreedyPacket,
+    GneWirePacket,
     WireConfirm,
     WireDecision,
     WireRequest,
 )
 
 
-def to_wire(pkt: GnePacket, *, step: int, trigger: int, round: int) -> GreedyPacket:
+def to_wire(pkt: GnePacket, *, step: int, trigger: int, round: int) -> GneWirePacket:
     """A GnePacket as the radio carries it between agents (the header left blank for the
     radio to stamp); `from_wire` gives it back equal."""
     kinds: list[int] = []
@@ -45,13 +45,13 @@ def to_wire(pkt: GnePacket, *, step: int, trigger: int, round: int) -> GreedyPac
                               tuple((int(a), int(b)) for a, b in rec.denied),
                               tuple((int(a), int(b), float(c)) for a, b, c in rec.granted),
                               _entries(rec.committed)))
-    return GreedyPacket(step=step, trigger=trigger, round=round, kinds=tuple(kinds),
+    return GneWirePacket(step=step, trigger=trigger, round=round, kinds=tuple(kinds),
                         requests=tuple(requests), confirms=tuple(confirms),
                         decisions=tuple(decisions), size=pkt.size)
 
 
-def from_wire(msg: GreedyPacket) -> GnePacket:
-    """The GnePacket a GreedyPacket carries (what `GreedyNeRobot.step` reads)."""
+def from_wire(msg: GneWirePacket) -> GnePacket:
+    """The GnePacket a GneWirePacket carries (what `GreedyNeRobot.step` reads)."""
     queues = ([Request(*r[:4], -np.inf if r[4] is None else r[4], *r[5:])
                for r in msg.requests],
               [Confirm(*c) for c in msg.confirms],
@@ -66,7 +66,7 @@ def from_wire(msg: GreedyPacket) -> GnePacket:
 
 
 # how GreedyNE's packets cross a process boundary (swarm.coalition.registry)
-GNE_WIRE = Wire(packet=GreedyPacket, to_wire=to_wire, from_wire=from_wire,
+GNE_WIRE = Wire(packet=GneWirePacket, to_wire=to_wire, from_wire=from_wire,
                 messages=lambda pkt: pkt.size)
 
 

@@ -1,4 +1,4 @@
-"""Robots on different processors agree: a received best is judged by `agrees`, which
+"""Robots on different processors agree: a received best is judged by `claim_agrees`, which
 accepts the last-bit differences of another processor's arithmetic and refuses a claim
 that is off by a material amount (docs/ks_coal.md, "Robots on different processors")."""
 from __future__ import annotations
@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from swarm.coalition.chains import assignment_key
 from swarm.coalition.ks_coal import KsCoalRobot, KsPacket, message_count
-from swarm.coalition.ks_consensus import AGREE, agrees
+from swarm.coalition.ks_consensus import AGREE, claim_agrees
 from swarm.coalition.ks_search import EPS
 from swarm.coalition.kss import improving_chain
 from swarm.model.problem import CoalitionProblem
@@ -35,8 +35,8 @@ def _nudged(x: float, ulps: int) -> float:
 @settings(max_examples=500, deadline=None)
 @given(st.floats(-1e3, 1e3), st.integers(-4096, 4096))
 def test_last_bit_differences_agree(rho, ulps):
-    assert agrees(rho, _nudged(rho, ulps))
-    assert agrees(_nudged(rho, ulps), rho)  # either side may be the other processor
+    assert claim_agrees(rho, _nudged(rho, ulps))
+    assert claim_agrees(_nudged(rho, ulps), rho)  # either side may be the other processor
 
 
 @settings(max_examples=500, deadline=None)
@@ -44,12 +44,12 @@ def test_last_bit_differences_agree(rho, ulps):
 def test_claims_off_by_a_quarter_of_eps_or_more_do_not(rho, off, up):
     # the rule's margin, for |rho| < 250 (a team utility is a mean of task values of order 1)
     assert AGREE * max(1.0, abs(rho)) < EPS / 4
-    assert not agrees(rho, rho + off if up else rho - off)
+    assert not claim_agrees(rho, rho + off if up else rho - off)
 
 
 def test_infinite_and_nan_claims_never_agree():
     for bad in (math.inf, -math.inf, math.nan):
-        assert not agrees(1.0, bad)
+        assert not claim_agrees(1.0, bad)
 
 
 class OtherProcessor(TeamUtility):
@@ -62,10 +62,10 @@ class OtherProcessor(TeamUtility):
 
 
 def _run(problem: CoalitionProblem, teams: list[TeamUtility]) -> list[KsCoalRobot]:
-    ks = problem.ks(2)
+    ks = problem.chain_budgets(2)
     robots = [KsCoalRobot(i, problem, teams[i], int(ks[i]), problem.initial)
               for i in range(problem.n_robots)]
-    net = MemoryNetwork(problem.neighbors)
+    net = MemoryNetwork(problem.neighbours)
     floor = {rb.i: rb.best_u for rb in robots}
     for _ in range(400):
         for rb, radio in zip(robots, net.radios()):
@@ -91,9 +91,9 @@ def test_a_team_on_two_processors_reaches_one_k_serial_stable_best(problem):
     assert len({(rb.key, rb.best_u) for rb in robots}) == 1
     best, best_u = robots[0].best, robots[0].best_u
     assert all(rb.rejected == 0 for rb in robots)  # no honest claim was refused
-    assert agrees(exact.rho(best), best_u)
+    assert claim_agrees(exact.rho(best), best_u)
     # K-serial stable by the exact rho, up to EPS and the other processor's rounding
-    assert improving_chain(problem, best, problem.ks(2), exact, eps=2 * EPS) is None
+    assert improving_chain(problem, best, problem.chain_budgets(2), exact, eps=2 * EPS) is None
 
 
 @SETTINGS

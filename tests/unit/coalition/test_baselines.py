@@ -168,7 +168,7 @@ def test_greedy_ne_switch_between_two_arbiters():
 
     by_task = run_greedy_ne(problem, mode="task", observer=watch)
     by_cluster = run_greedy_ne(problem, mode="cluster")
-    assert ArbiterPlan(problem, Topology(problem.neighbors), "task").owner == {(0, 0): 1, (1, 0): 3}
+    assert ArbiterPlan(problem, Topology(problem.neighbours), "task").owner == {(0, 0): 1, (1, 0): 3}
     assert split
     for res in (by_task, by_cluster):
         assert res.converged and res.consensus
@@ -212,7 +212,7 @@ def test_greedy_ne_a_best_response_tied_with_an_option_held_elsewhere(variant, c
     problem, rho = TIED[case]
     team = TeamUtility(problem)
     robot = GreedyNeRobot(1, problem, team, problem.initial,
-                          ArbiterPlan(problem, Topology(problem.neighbors), variant["mode"]))
+                          ArbiterPlan(problem, Topology(problem.neighbours), variant["mode"]))
     gains = dict(robot.gains())
     assert gains[0] == gains[1]  # the tie: robot 1's floor is its best rise
     res = run_greedy_ne(problem, rounds=2000, **variant)

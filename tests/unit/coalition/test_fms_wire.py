@@ -9,7 +9,7 @@ from swarm.coalition.fast_max_sum import FmsPacket, fms_robot, from_wire, run_fa
 from swarm.config import load_scenario
 from swarm.episode import snapshot_problem
 from swarm.protocol.codec import DropCounter, decode, encode
-from swarm.protocol.messages import MaxSumPacket
+from swarm.protocol.messages import FmsWirePacket
 from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
 
@@ -17,7 +17,7 @@ from swarm.transport.memory import MemoryNetwork
 def _through_the_wire(pkt: FmsPacket) -> FmsPacket:
     drops = DropCounter()
     msg = decode(encode(to_wire(pkt, step=1, trigger=0, round=1)), drops)
-    assert drops.total == 0 and isinstance(msg, MaxSumPacket)
+    assert drops.total == 0 and isinstance(msg, FmsWirePacket)
     assert msg.messages == len(pkt.messages)
     return from_wire(msg)
 
@@ -25,7 +25,7 @@ def _through_the_wire(pkt: FmsPacket) -> FmsPacket:
 def test_robots_built_alone_and_fed_through_the_wire_run_as_in_process():
     problem = snapshot_problem(load_scenario("default").scaled(60), 4, 30)
     robots = [fms_robot(problem, i, seed=7, damping=0.5) for i in range(problem.n_robots)]
-    net = MemoryNetwork(problem.neighbors)
+    net = MemoryNetwork(problem.neighbours)
     relayed = 0
     for _ in range(20):
         for rb, radio in zip(robots, net.radios()):

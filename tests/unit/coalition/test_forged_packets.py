@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from swarm.coalition.ks_coal import KsCoalRobot, KsPacket, message_count
-from swarm.coalition.ks_consensus import agrees
+from swarm.coalition.ks_consensus import claim_agrees
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.transport.memory import MemoryNetwork
@@ -44,12 +44,12 @@ def forged(draw: Any, problem: CoalitionProblem, honest: list[KsCoalRobot]) -> K
 @given(problems(max_robots=5, max_tasks=3), st.data())
 def test_forged_packets_never_lower_an_honest_robots_best(problem, data):
     team = TeamUtility(problem)
-    ks = problem.ks(2)
+    ks = problem.chain_budgets(2)
     robots = [KsCoalRobot(i, problem, team, int(ks[i]), problem.initial)
               for i in range(problem.n_robots)]
     forger = 0
     honest = [rb for rb in robots if rb.i != forger]
-    net = MemoryNetwork(problem.neighbors)
+    net = MemoryNetwork(problem.neighbours)
     floor = {rb.i: rb.best_u for rb in honest}
     forging = data.draw(st.integers(1, 12))
     for rnd in range(forging + 200):
@@ -67,7 +67,7 @@ def test_forged_packets_never_lower_an_honest_robots_best(problem, data):
             assert problem.is_valid(rb.best)
             # its own figure, or a claim that agrees with it (the last bits of another
             # processor's arithmetic): never a forged one
-            assert agrees(team.rho(rb.best), rb.best_u)
+            assert claim_agrees(team.rho(rb.best), rb.best_u)
             assert rb.best_u >= floor[rb.i]  # a best only ever rises
             floor[rb.i] = rb.best_u
         net.advance()

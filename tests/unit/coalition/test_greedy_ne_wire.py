@@ -11,7 +11,7 @@ from swarm.config import load_scenario
 from swarm.episode import snapshot_problem
 from swarm.model.team import TeamUtility
 from swarm.protocol.codec import DropCounter, decode, encode
-from swarm.protocol.messages import GreedyPacket
+from swarm.protocol.messages import GneWirePacket
 from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
 
@@ -19,7 +19,7 @@ from swarm.transport.memory import MemoryNetwork
 def _through_the_wire(pkt: GnePacket) -> GnePacket:
     drops = DropCounter()
     msg = decode(encode(to_wire(pkt, step=3, trigger=1, round=2)), drops)
-    assert drops.total == 0 and isinstance(msg, GreedyPacket)
+    assert drops.total == 0 and isinstance(msg, GneWirePacket)
     assert msg.messages == pkt.size
     return from_wire(msg)
 
@@ -29,7 +29,7 @@ def test_robots_fed_through_the_wire_run_as_in_memory(mode):
     problem = snapshot_problem(load_scenario("default").scaled(60), 2, 30)
     team = TeamUtility(problem)
     robots = [gne_robot(problem, i, team, mode) for i in range(problem.n_robots)]
-    net = MemoryNetwork(problem.neighbors)
+    net = MemoryNetwork(problem.neighbours)
     kinds: set[str] = set()
     for _ in range(60):
         for rb, radio in zip(robots, net.radios()):

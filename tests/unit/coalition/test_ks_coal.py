@@ -20,7 +20,7 @@ SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[Healt
 @SETTINGS
 @given(problems())
 def test_converged_result_is_kss_with_consensus(problem):
-    ks = problem.ks(2)
+    ks = problem.chain_budgets(2)
     res = run_ks_coal(problem, ks, rounds=500)
     assert res.converged
     assert res.consensus
@@ -56,7 +56,7 @@ def test_trap_escaped_by_k2_not_by_k1():
 def test_growing_chain_budget_converges_to_the_full_budgets_kss(problem):
     """Chains that start at one switch and grow on a quiet best (NAC's schedule) certify
     the same guarantee as the fixed budget: no improving chain of up to k_i switches."""
-    ks = problem.ks(3)
+    ks = problem.chain_budgets(3)
     res = run_ks_coal(problem, ks, rounds=2000, k_start=1)
     assert res.converged and res.consensus
     assert improving_chain(problem, res.assignment, ks) is None
@@ -103,7 +103,7 @@ def test_same_seed_same_result():
 def _run_lossy(problem, ks, seed, lossy_rounds, loss=0.2):
     """Robots over a lossy, delaying, reordering radio that heals after `lossy_rounds`."""
     team = TeamUtility(problem)
-    net = MemoryNetwork(problem.neighbors, seed=seed, loss=loss, max_delay=2, reorder=True)
+    net = MemoryNetwork(problem.neighbours, seed=seed, loss=loss, max_delay=2, reorder=True)
     refresh = int(ks.max()) + 2
     robots = [KsCoalRobot(i, problem, team, int(ks[i]), problem.initial, refresh)
               for i in range(problem.n_robots)]
@@ -124,7 +124,7 @@ def _run_lossy(problem, ks, seed, lossy_rounds, loss=0.2):
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problems(max_robots=5))
 def test_loss_and_reordering_then_heal_gives_kss(problem):
-    ks = problem.ks(2)
+    ks = problem.chain_budgets(2)
     robots, trace, start, _ = _run_lossy(problem, ks, seed=1, lossy_rounds=15)
     assert np.all(np.diff(trace, axis=0) >= -1e-12), "a robot's best went down"
     assert trace[0].min() >= start - 1e-12
@@ -135,7 +135,7 @@ def test_loss_and_reordering_then_heal_gives_kss(problem):
 
 def test_loss_is_actually_injected():
     problem = trap_problem()
-    robots, _, _, net = _run_lossy(problem, problem.ks(2), seed=0, lossy_rounds=40, loss=0.5)
+    robots, _, _, net = _run_lossy(problem, problem.chain_budgets(2), seed=0, lossy_rounds=40, loss=0.5)
     assert net.counters.dropped > 0
     assert robots[0].best_u == 5.0
 
@@ -156,7 +156,7 @@ def test_bounded_work_per_round_still_converges_to_kss(problem):
     run still ends in a K-serial stable consensus. (Not always in more rounds than an
     unbounded run: the budget changes the order chains are explored in, and the unbounded
     run may spend rounds passing on chains the bounded one never made.)"""
-    ks = problem.ks(2)
+    ks = problem.chain_budgets(2)
     slow = run_ks_coal(problem, ks, rounds=2000, budget=2)
     assert slow.converged and slow.consensus
     assert is_kss(problem, slow.assignment, ks)
@@ -170,8 +170,8 @@ def test_gains_carried_in_chains_are_exact(problem):
     from swarm.coalition.chains import apply
 
     team = TeamUtility(problem)
-    ks = problem.ks(3)
-    net = MemoryNetwork(problem.neighbors)
+    ks = problem.chain_budgets(3)
+    net = MemoryNetwork(problem.neighbours)
     robots = [KsCoalRobot(i, problem, team, int(ks[i]), problem.initial)
               for i in range(problem.n_robots)]
     checked = 0

@@ -48,7 +48,7 @@ def test_comm_absent_means_complete_graph():
     d = copy.deepcopy(EXAMPLE)
     del d["comm"]
     p = problem_from_json(d)
-    assert p.complete and p.neighbors == ((1,), (0,))
+    assert p.complete and p.neighbours == ((1,), (0,))
 
 
 def _broken(edit):

@@ -17,10 +17,10 @@ from swarm.protocol import keys
 from swarm.protocol.codec import DROPS, MAX_SIZE, SCHEMA, DropCounter, decode, encode
 from swarm.protocol.messages import (
     MESSAGE_TYPES,
-    CoalitionPacket,
     EpisodeEnd,
-    GreedyPacket,
-    MaxSumPacket,
+    FmsWirePacket,
+    GneWirePacket,
+    KsWirePacket,
     RoundDone,
     RoundGo,
     TargetCommand,
@@ -66,7 +66,7 @@ states = st.builds(lambda s, t, c, k, p, sc, a, b, c2, r, u, dt: WorldState(
     placed(points), reals, placed(st.integers(-1, 2000)))
 deltas = st.lists(st.tuples(ids, st.integers(-1, 50)), max_size=4).map(tuple)
 chains = st.lists(st.tuples(deltas, st.integers(0, 4), reals), max_size=5).map(tuple)
-packets = st.builds(CoalitionPacket, run=names, team=names, step=ids, trigger=ids, round=ids,
+packets = st.builds(KsWirePacket, run=names, team=names, step=ids, trigger=ids, round=ids,
                     sender=ids, seq=ids, sent_at=reals, cell=st.tuples(ints, ints),
                     position=points, key=st.integers(0, 2**63 - 1), utility=reals,
                     best=st.none() | st.lists(st.integers(-1, 50), max_size=8).map(tuple),
@@ -115,7 +115,7 @@ def sample(tag: str):
                             scout_pose=(), target_ids=(), target_pose=(), resource_ids=(9,),
                             resource_pos=((5.0, 5.0),), utility=2.5, defender_ids=(0,),
                             defender_task=(1002,)),
-        "coal": CoalitionPacket(**HEADER, key=2**62, utility=0.4, best=(1, -1),
+        "coal": KsWirePacket(**HEADER, key=2**62, utility=0.4, best=(1, -1),
                                 chains=((((0, 1),), 2, 0.25),)),
         "view": _view(3, 2, 2, 1),
         "go": RoundGo(step=3, trigger=0, round=2, stop=False, tasks=(), senders=(4, 7)),
@@ -126,12 +126,12 @@ def sample(tag: str):
                               waypoint=(60.0, 70.0), resources=((4.5, 5.5),),
                               swat_pose=((9.0, 9.0, 3.1),), swat_speed=(1.2,)),
         "tcmd": TargetCommand(step=3, robot=120, goal=(5.0, 6.0), waypoint=(60.0, 70.0)),
-        "gne": GreedyPacket(**HEADER, kinds=(0, 2, 1),
+        "gne": GneWirePacket(**HEADER, kinds=(0, 2, 1),
                             requests=((1, -1, 4, 0.5, None, 0, 1, 7, 7),),
                             confirms=((1, 1, -1, 4, 9, True, 7, 3),),
                             decisions=((7, 2, ((1, -1, 4, 3),), ((2, 5),), ((3, 1, 0.25),), ()),),
                             size=3),
-        "fms": MaxSumPacket(**HEADER, values=((3, 7, 2, 1, -0.125, True),
+        "fms": FmsWirePacket(**HEADER, values=((3, 7, 2, 1, -0.125, True),
                                               (1, 1, 2, 1, 0.5, False))),
     }[tag]
 
@@ -165,10 +165,10 @@ def test_payload_carries_the_schema_version_and_the_tag():
 
 def test_coalition_packet_wraps_a_ks_packet():
     ks = KsPacket(11, 0.5, (0, 2, -1), ((((1, 2),), 1, 0.1),))
-    pkt = CoalitionPacket.from_ks(ks, step=4, trigger=0, round=3)
+    pkt = KsWirePacket.from_ks(ks, step=4, trigger=0, round=3)
     assert decode(encode(pkt)).ks() == ks
     assert pkt.messages == message_count(ks) == 1
-    assert CoalitionPacket.from_ks(KsPacket(1, 0.0, (0,), ()), step=0, trigger=0,
+    assert KsWirePacket.from_ks(KsPacket(1, 0.0, (0,), ()), step=0, trigger=0,
                                    round=0).messages == 1
 
 

@@ -17,7 +17,7 @@ from swarm.rl.policy import RlPolicy, fingerprint
 torch = pytest.importorskip("torch")
 pytest.importorskip("pettingzoo")
 
-from swarm.learn.rl import QUICK, ActorCritic, RlConfig, gae, masked_logits, train_policy
+from swarm.learn.ppo import QUICK, ActorCritic, RlConfig, gae, masked_logits, train_policy
 
 
 def test_the_numpy_policy_is_the_torch_actor():

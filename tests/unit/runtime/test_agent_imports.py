@@ -1,6 +1,6 @@
 """An agent process stays light (docs/runtime.md: 170 of them share one machine's memory and
 start together): no torch, no rerun, no matplotlib, and no scipy until a large team needs
-its k-d tree (0.7 s of CPU at start-up): planning a motion (`swarm.assignment`) needs
+its k-d tree (0.7 s of CPU at start-up): planning a motion (`swarm.linear_assignment`) needs
 none."""
 from __future__ import annotations
 

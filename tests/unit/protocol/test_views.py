@@ -52,7 +52,7 @@ def test_the_problem_built_from_a_received_view_is_the_same():
         a = problem_from_view(view, cfg, prev)
         b = problem_from_view(from_wire(decode(encode(to_wire(view, np.full(len(view.ids), -1),
                                                               -1)))), cfg, prev)
-        assert np.array_equal(a.capable, b.capable) and a.neighbors == b.neighbors
+        assert np.array_equal(a.capable, b.capable) and a.neighbours == b.neighbours
         assert [t.id for t in a.tasks] == [t.id for t in b.tasks]
         ta, tb = TeamUtility(a), TeamUtility(b)
         rng = np.random.default_rng(0)

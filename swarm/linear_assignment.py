@@ -3,9 +3,8 @@
 `linear_sum_assignment(cost)` returns what scipy 1.17's `linear_sum_assignment` returns:
 the same pairs, ties included, in the same order, whatever scipy is installed. The ring
 slots, the scouts' cells and the GMM's relabelling (`swarm.tasks`, `swarm.world.knowledge`)
-assign at most a few dozen rows a step, and importing scipy.optimize for them cost every
-process that plans a motion (the world server, and each agent on its first command) 0.7 s
-of CPU.
+assign at most a few dozen rows a step, too few to pay for importing scipy.optimize in
+every process that plans a motion.
 
 The method is the shortest augmenting path one (D. F. Crouse, "On implementing 2D
 rectangular assignment algorithms", IEEE TAES 52(4), 2016), in the order scipy's solver
@@ -15,7 +14,7 @@ computed as `((min + c) - u_i) - v_j`, columns scanned from the last to the firs
 removed column's place taken by the last one left, and among the columns at the least
 path cost the last one still unassigned, else the first. Every comparison is then between
 the same doubles as scipy's, so the answer is scipy 1.17's bit for bit (tests/unit/
-test_assignment.py checks it against the installed scipy where the optimum is one, and on
+test_linear_assignment.py checks it against the installed scipy where the optimum is one, and on
 600 tied matrices against the pairs scipy 1.17.1 gave).
 """
 from __future__ import annotations

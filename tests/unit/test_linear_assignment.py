@@ -1,11 +1,11 @@
-"""`swarm.assignment.linear_sum_assignment`: scipy's answer, ties included, without scipy.
+"""`swarm.linear_assignment.linear_sum_assignment`: scipy's answer, ties included, without scipy.
 
 The episodes, benches and tables were made with scipy 1.17's assignments, and the same
 pairs keep them what they were. Where a matrix has one optimum, any scipy must agree, and
 the tests compare with the installed one. Where costs tie, scipy's pick is a detail of its
 release (a later one breaks some ties the other way), so tied matrices are compared with
-the pairs scipy 1.17.1 gave, frozen in `assignment_ties.json` beside this file
-(`python -m tests.unit.test_assignment` wrote it, and rewrites it from the installed
+the pairs scipy 1.17.1 gave, frozen in `linear_assignment_ties.json` beside this file
+(`python -m tests.unit.test_linear_assignment` wrote it, and rewrites it from the installed
 scipy)."""
 from __future__ import annotations
 
@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarm.assignment import linear_sum_assignment
+from swarm.linear_assignment import linear_sum_assignment
 
-TIES = Path(__file__).with_name("assignment_ties.json")
+TIES = Path(__file__).with_name("linear_assignment_ties.json")
 
 
 def _tied(rng: np.random.Generator, n: int) -> list[np.ndarray]:
