@@ -49,11 +49,12 @@ from swarm.bench.harness import (
 from swarm.coalition.algorithms import algorithm, names, solve
 from swarm.coalition.klabel import LABELS, k_labels
 from swarm.coalition.result import SolveResult
-from swarm.coalition.runner import NAC, NACK, better_start, nac_start, run_ks_coal
+from swarm.coalition.runner import run_ks_coal
 from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import Coordination, Episode, InProcess
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
+from swarm.nac.algorithms import NAC, NACK, better_start, nac_start
 from swarm.schedule import trigger_seed
 
 SEEDS = (20, 21, 22)  # held out: training uses 100-109, tuning 30, the tables 0-9

@@ -1,5 +1,6 @@
 """The built-in coalition algorithms, one registry entry each, and `solve`, the one call
-that runs any registered algorithm in-process (swarm.coalition.registry).
+that runs any registered algorithm in-process (swarm.coalition.registry). The NAC family
+and RL register themselves (`swarm.nac.algorithms`, `swarm.rl.algorithm`).
 
 Baselines: docs/baselines.md; KS-COAL: docs/ks_coal.md; NAC: docs/nac.md; RL: docs/rl.md.
 """
@@ -18,20 +19,9 @@ from swarm.coalition.registry import Algorithm, Options, entries, register
 from swarm.coalition.result import SolveResult
 from swarm.coalition.runner import (
     FMS_DAMPING,
-    HGAN,
-    NAC,
-    NAC_K,
-    NAC_K_START,
-    NACINIT,
-    NACK,
     RANDOM_K,
     ChainBudgets,
-    NacVariant,
     ks_family_robot,
-    nac_robot,
-    nac_start,
-    rl_plan,
-    rl_robot,
     run_ks_coal,
 )
 from swarm.errors import SwarmError
@@ -47,39 +37,6 @@ def _ks_solve(algo: str, budgets: ChainBudgets):  # type: ignore[no-untyped-def]
         return run_ks_coal(problem, ks, o.rounds, o.initial, o.network, team, o.refresh,
                            algo=algo, budget=o.budget)
     return run
-
-
-def _nac_solve(algo: str, variant: NacVariant):  # type: ignore[no-untyped-def]
-    def run(problem: CoalitionProblem, team: TeamUtility, o: Options) -> SolveResult:
-        """The network's start, then KS-COAL from it (HGAN: none). The JSON adds `k`
-        (robot id -> k_i used; none for HGAN, which runs no chain) and `initial` (robot id
-        -> task of the start)."""
-        ks, start, nu0, think = nac_start(problem, variant, o.k, o.seed, team, o.model,
-                                          o.initial)
-        if variant.one_shot:
-            res = SolveResult(algo, nu0, team.rho(nu0), 0, 0, 0, True, True, think)
-            start = nu0
-        else:
-            res = run_ks_coal(problem, ks, o.rounds, start, o.network, team, o.refresh,
-                              algo=algo, budget=o.budget, k_start=variant.k_start(ks))
-            res.wall_s += think
-        ids = [r.id for r in problem.robots]
-        if not variant.one_shot:
-            res.extra["k"] = {str(i): int(v) for i, v in zip(ids, ks)}
-        res.extra["initial"] = {str(i): int(t)
-                                for i, t in problem.assignment_to_ids(start).items()}
-        res.extra["inference_s"] = think
-        return res
-    return run
-
-
-def _rl_solve(problem: CoalitionProblem, team: TeamUtility, o: Options) -> SolveResult:
-    """Each robot's task chosen by the shared policy from its own observation; no exchange,
-    no rounds (like HGAN, it needs no message). The JSON adds `inference_s`."""
-    assign, think = rl_plan(problem, team, o.policy)
-    res = SolveResult("rl", assign, team.rho(assign), 0, 0, 0, True, True, think)
-    res.extra["inference_s"] = think
-    return res
 
 
 def _idle_solve(problem: CoalitionProblem, team: TeamUtility, o: Options) -> SolveResult:
@@ -135,22 +92,6 @@ register(Algorithm(name="exact", help="the optimum by exhaustive search (small p
                    "in-process only)", solve=_exact_solve, family="floor"))
 register(Algorithm(name="idle", help="every robot idle, nothing said (the floor)",
                    solve=_idle_solve, family="floor", benched=True))
-_NAC = (("nac", (f"NAC: KS-COAL from the better of the network's initial assignment and the "
-                f"previous solution, chains growing from {NAC_K_START} to k = {NAC_K} "
-                "switches on a quiet best"), NAC),
-        ("nack", ("NACK: the network's K head's k_i, KS-COAL from the previous solution "
-                 "(ablation)"), NACK),
-        ("nacinit", "NACInit: the network's initial assignment, random k_i, then KS-COAL",
-         NACINIT),
-        ("hgan", "HGAN: the network's initial assignment as it is, no exchange", HGAN))
-for _name, _help, _variant in _NAC:
-    register(Algorithm(name=_name, help=_help, solve=_nac_solve(_name, _variant),
-                       robot=nac_robot(_variant), wire=None if _variant.one_shot else KS_WIRE,
-                       family="nac", needs="model", exchanges=not _variant.one_shot,
-                       takes_k=_variant.takes_k))
-register(Algorithm(name="rl", help="RL baseline: each robot's task from a shared policy on "
-                   "its own observation, no exchange", solve=_rl_solve, robot=rl_robot,
-                   family="learned", needs="policy", exchanges=False))
 
 
 def names(*, agents: bool = False, family: str | None = None,

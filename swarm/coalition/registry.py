@@ -34,6 +34,9 @@ from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
 
 PLUGINS_ENV = "SWARM_PLUGINS"
+# the modules that register the shipped algorithms, loaded (by name: they import this
+# module, which never imports them) before any plugin
+BUILTIN = ("swarm.coalition.algorithms", "swarm.nac.algorithms", "swarm.rl.algorithm")
 
 
 class Robot(Protocol):
@@ -177,10 +180,14 @@ def _takes_k() -> list[str]:
 
 
 def entries() -> dict[str, Algorithm]:
-    """Every registered algorithm, by name, in registration order (plugins loaded)."""
+    """Every registered algorithm, by name, in registration order (the shipped ones, then
+    the plugins)."""
+    for module in BUILTIN:
+        if module not in sys.modules:
+            importlib.import_module(module)
     load_plugins()
     return dict(_REGISTRY)
 
 
-__all__ = ["PLUGINS_ENV", "Algorithm", "Options", "Robot", "Wire", "entries", "load_plugins",
+__all__ = ["BUILTIN", "PLUGINS_ENV", "Algorithm", "Options", "Robot", "Wire", "entries", "load_plugins",
            "register"]

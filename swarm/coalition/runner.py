@@ -1,23 +1,21 @@
 """Drives the KS-COAL robots round by round over the in-memory network.
 
 The same robots run in-process here (benches, tests, `swarm solve`, `swarm sim`) and one
-per process over Zenoh (agent/); only the radio differs. The robot factories
-(`ks_family_robot`, `nac_robot`, `rl_robot`) build one robot as this driver does, for an
-agent process; `swarm.coalition.algorithms` registers them.
+per process over Zenoh (agent/); only the radio differs. `ks_family_robot` builds one robot
+as this driver does, for an agent process; `swarm.coalition.algorithms` registers it, and
+the NAC family (`swarm.nac.algorithms`) and RL (`swarm.rl.algorithm`) register their own.
 """
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from swarm.coalition.chains import BaseCache, assignment_key
 from swarm.coalition.ks_coal import KsCoalRobot, message_count
-from swarm.coalition.registry import Options, Robot
+from swarm.coalition.registry import Options
 from swarm.coalition.result import SolveResult
 from swarm.coalition.rounds import exchange_round, islands_agree, settled
 from swarm.errors import SwarmError
@@ -27,17 +25,8 @@ from swarm.transport.base import Envelope
 from swarm.transport.memory import MemoryNetwork
 
 DEFAULT_K = 2
-# NAC's chain budget, the same for every robot (the K head's k_i did not beat it from the
-# same start, docs/nac.md, "The chain budget", so NAC does not run the head): chains start
-# at NAC_K_START switches on each new best and grow by one each round the robot ends quiet,
-# up to NAC_K, the k that the converged result is serial stable for (KsCoalRobot's k_start)
-NAC_K = 2
-NAC_K_START = 1
 # max-sum's message damping as `solve` runs it: its best of 0, 0.5, 0.9 (docs/baselines.md)
 FMS_DAMPING = 0.5
-# where a NAC agent finds its model when none is given: every agent must hold the same file
-MODEL_ENV = "SWARM_NAC_MODEL"
-POLICY_ENV = "SWARM_RL_POLICY"  # the same for the RL policy
 
 
 @dataclass(frozen=True)
@@ -66,94 +55,6 @@ class ChainBudgets:
 
 
 RANDOM_K = ChainBudgets(drawn=True)
-
-
-@dataclass(frozen=True)
-class NacVariant:
-    """What a NAC-family method takes from the network (docs/nac.md):
-
-    - `start`: "better" (the better of the network's nu_0 and the previous solution),
-      "previous" (the previous solution) or "network" (nu_0);
-    - `budgets`: "nac" (`NAC_K` for every robot), "head" (the K head's k_i) or "random"
-      (Random-K's);
-    - `grows`: chains start at `NAC_K_START` switches on each new best and grow to k_i;
-    - `one_shot`: nu_0 is executed as it is, with no exchange (HGAN).
-    """
-
-    start: str
-    budgets: str
-    grows: bool = False
-    one_shot: bool = False
-
-    @property
-    def takes_k(self) -> bool:
-        """Whether `--k` means something here: the budgets of NAC and NACK."""
-        return self.budgets in ("nac", "head") and not self.one_shot
-
-    def k_start(self, ks: np.ndarray) -> int | None:
-        """The budget chains start at on each new best (None: the full k_i at once)."""
-        return min(NAC_K_START, int(ks.min(initial=NAC_K_START))) if self.grows else None
-
-
-NAC = NacVariant(start="better", budgets="nac", grows=True)
-NACK = NacVariant(start="previous", budgets="head")
-NACINIT = NacVariant(start="network", budgets="random")
-HGAN = NacVariant(start="network", budgets="nac", one_shot=True)
-
-
-def nac_start(problem: CoalitionProblem, variant: NacVariant, k: int | None, seed: int,
-              team: TeamUtility, model: str | Path | None = None,
-              initial: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                           float]:
-    """(k_i, start, the network's nu_0, inference seconds) of a NAC-family run (`variant`);
-    `initial` is the previous solution (default the problem's), `k` (--k) overrides the
-    budgets of the variants that take it. The same on every robot that holds the problem:
-    the choice of start compares two utilities every robot computes alike
-    (docs/determinism.md), so it needs no message."""
-    from swarm.nac.infer import load_model, plan, plan_with_outputs
-
-    t0 = time.perf_counter()
-    try:
-        net = load_model(model if model is not None else os.environ.get(MODEL_ENV) or None)
-    except (OSError, ValueError, KeyError) as e:
-        raise SwarmError(f"cannot load the NAC model: {e}") from None
-    if variant.budgets == "head":  # the only one that runs the K head
-        ks, nu0, _ = plan_with_outputs(problem, net, team)
-    else:
-        nu0 = plan(problem, net, team)
-        ks = RANDOM_K.of(problem, None, seed) if variant.budgets == "random" else \
-            np.full(problem.n_robots, NAC_K, dtype=np.int64)
-    think = time.perf_counter() - t0
-    if k is not None and variant.takes_k:
-        ks = np.full(problem.n_robots, k, dtype=np.int64)
-    prev = problem.initial if initial is None else np.asarray(initial, dtype=np.int64)
-    if variant.start == "previous":
-        start = prev
-    elif variant.start == "better":
-        start = better_start(team, prev, nu0)
-    else:
-        start = nu0
-    return ks, start, nu0, think
-
-
-def better_start(team: TeamUtility, previous: np.ndarray, nu0: np.ndarray) -> np.ndarray:
-    """NAC's start: the better of the previous solution and the network's nu_0 (ties: the
-    previous, which moves no robot)."""
-    return previous if team.rho(previous) >= team.rho(nu0) else nu0
-
-
-def rl_plan(problem: CoalitionProblem, team: TeamUtility,
-            policy: str | Path | None = None) -> tuple[np.ndarray, float]:
-    """(every robot's task as the RL policy chooses it, inference seconds); the policy file
-    is `policy`, else $SWARM_RL_POLICY, else the shipped one."""
-    from swarm.rl.policy import load_policy, plan
-
-    t0 = time.perf_counter()
-    try:
-        net = load_policy(policy if policy is not None else os.environ.get(POLICY_ENV) or None)
-    except (OSError, ValueError, KeyError) as e:
-        raise SwarmError(f"cannot load the RL policy: {e}") from None
-    return plan(problem, net, team), time.perf_counter() - t0
 
 
 def run_ks_coal(problem: CoalitionProblem, ks: np.ndarray, rounds: int = 200,
@@ -229,26 +130,6 @@ def ks_family_robot(budgets: ChainBudgets) -> Callable[
         return KsCoalRobot(index, problem, team, int(ks[index]), problem.initial, 0,
                            BaseCache(team), o.budget)
     return build
-
-
-def nac_robot(variant: NacVariant) -> Callable[[CoalitionProblem, int, TeamUtility, Options],
-                                              Robot]:
-    """The robot factory of a NAC-family algorithm: the network runs on the team graph of
-    the robot's own problem (every robot that holds the problem computes the same plan);
-    NAC, NACK and NACInit then run KS-COAL from it, HGAN executes its nu_0 (`PlanRobot`)."""
-    def build(problem: CoalitionProblem, index: int, team: TeamUtility, o: Options) -> Robot:
-        ks, start, nu0, _ = nac_start(problem, variant, o.k, o.seed, team, o.model)
-        if variant.one_shot:
-            return PlanRobot(index, nu0)
-        return KsCoalRobot(index, problem, team, int(ks[index]), start, 0, BaseCache(team),
-                           o.budget, variant.k_start(ks))
-    return build
-
-
-def rl_robot(problem: CoalitionProblem, index: int, team: TeamUtility, o: Options) -> PlanRobot:
-    """An RL robot: the policy's choices (each robot needs only its own, from its own
-    observation), executed with no exchange."""
-    return PlanRobot(index, rl_plan(problem, team, o.policy)[0])
 
 
 def _islands_agree(problem: CoalitionProblem, robots: list[KsCoalRobot]) -> bool:

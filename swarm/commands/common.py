@@ -20,10 +20,10 @@ POLICY_HELP = ("the RL policy file (`swarm rl train`; default: $SWARM_RL_POLICY,
 
 def use_policy(path: str | None) -> None:
     """--policy: every process of the run (this one, bench workers, agents) loads this RL
-    policy (swarm.coalition.runner.rl_plan reads $SWARM_RL_POLICY)."""
+    policy (swarm.rl.algorithm.rl_plan reads $SWARM_RL_POLICY)."""
     if path is None:
         return
-    from swarm.coalition.runner import POLICY_ENV
+    from swarm.rl.algorithm import POLICY_ENV
 
     p = Path(path).resolve()
     if not p.is_file():

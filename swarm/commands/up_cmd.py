@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Any
 
 from swarm.coalition.algorithms import algorithm
-from swarm.coalition.runner import MODEL_ENV
 from swarm.commands import add_parser, capacity
 from swarm.commands.common import POLICY_HELP, positive, print_episode, use_policy
 from swarm.commands.fleet_cmd import TRAJECTORY
@@ -31,6 +30,7 @@ from swarm.commands.supervisor import RunPlan, Supervisor
 from swarm.config import load_inventory, load_scenario
 from swarm.episode import EpisodeResult
 from swarm.errors import SwarmError
+from swarm.nac.algorithms import MODEL_ENV
 from swarm.viz import cli as viz_cli
 from swarm.viz.cli import VIEWERS
 from world_server.options import ServerOptions, add_arguments
@@ -112,8 +112,8 @@ def plan_run(args: argparse.Namespace, default_run: str) -> RunPlan:
         model = Path(args.model).resolve()
         if not model.is_file():
             raise SwarmError(f"no NAC model file {args.model}")
-        os.environ[MODEL_ENV] = str(model)  # the agents' (swarm.coalition.runner.nac_start)
-    use_policy(args.policy)  # the agents' too (swarm.coalition.runner.rl_plan)
+        os.environ[MODEL_ENV] = str(model)  # the agents' (swarm.nac.algorithms.nac_start)
+    use_policy(args.policy)  # the agents' too (swarm.rl.algorithm.rl_plan)
     return RunPlan(cfg, robots, defenders, targets, run, run_dir, rrd,
                 args.steps or cfg.world.steps, run_dir / "summary.json")
 

@@ -19,9 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from swarm.coalition.runner import better_start, run_ks_coal
+from swarm.coalition.runner import run_ks_coal
 from swarm.config import ScenarioCfg
 from swarm.model.team import TeamUtility
+from swarm.nac.algorithms import better_start
 from swarm.nac.infer import NacModel, plan_with_outputs
 
 SEEDS = (30,)  # held out: training 100-109, accel 20-23, the label choice 31, the tables 0-9

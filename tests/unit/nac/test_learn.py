@@ -13,10 +13,10 @@ from swarm.cli import main
 from swarm.coalition.algorithms import names, solve
 from swarm.coalition.klabel import quantise_k
 from swarm.coalition.kss import is_kss
-from swarm.coalition.runner import NAC_K
 from swarm.learn.data import fingerprint, load_dir
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
+from swarm.nac.algorithms import NAC_K
 from swarm.nac.graph import team_graph
 from swarm.nac.infer import SHIPPED, NacModel, plan, plan_with_outputs
 from tests.unit.coalition.problems import problems
