@@ -10,7 +10,7 @@ second, dropped and late packets, and the agents' CPU time. The run is its own p
 group, killed at the end.
 
     python benchmarks/bench_up.py [--robots 170] [--steps 50] [--seed 0]
-        [--clock lockstep|realtime] [-o FILE]
+        [--clock lockstep|realtime] [--defender-nice N] [-o FILE]
 
 With `--clock realtime` it also reports the agents' rounds per trigger, the rounds started on
 their wait's timeout, the views skipped as overtaken, and the accumulated utility against
@@ -91,6 +91,8 @@ def main() -> int:
     ap.add_argument("--algo", default="ks2")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    ap.add_argument("--defender-nice", type=int, default=None,
+                    help="swarm up's --defender-nice (default: its own)")
     ap.add_argument("-o", "--output", default=None)
     args = ap.parse_args()
     if args.output is None:
@@ -101,7 +103,8 @@ def main() -> int:
             "--density", args.density, "--steps",
             str(args.steps), "--clock", args.clock, "--seed", str(args.seed), "--viewer",
             "none", "--algo", args.algo,
-            "--port", str(_free_port()), "--run-dir", str(run_dir), "--json"]
+            "--port", str(_free_port()), "--run-dir", str(run_dir), "--json",
+            *(() if args.defender_nice is None else ("--defender-nice", str(args.defender_nice)))]
     t0 = time.monotonic()
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)

@@ -34,7 +34,7 @@ from typing import Any
 
 from swarm.bench.aarch64 import Aarch64, Unavailable, default_cache, prepare
 from swarm.bench.harness import machine
-from swarm.bench.processors import CLOCKED
+from swarm.bench.processors import without_clocks
 from swarm.errors import SwarmError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,15 +44,6 @@ EPISODES = (("ks2", 0, 12), ("nac", 3, 15), ("greedy_ne", 3, 15))
 SNAPSHOT = ("--seed", "2", "--step", "20")
 SOLVERS = ("ks2", "nac")
 MIXED = {"robots": 40, "steps": 30, "seed": 3}  # its algorithm: the world server's default
-
-
-def without_clocks(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: without_clocks(v) for k, v in obj.items()
-                if k not in CLOCKED and not k.endswith("wall_s")}
-    if isinstance(obj, list):
-        return [without_clocks(v) for v in obj]
-    return obj
 
 
 class Sides:

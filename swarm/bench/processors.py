@@ -37,6 +37,16 @@ def episode_figures(episode: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in episode.items() if k not in CLOCKED}
 
 
+def without_clocks(obj: Any) -> Any:
+    """A command's JSON output without the fields a clock measures, at any depth."""
+    if isinstance(obj, dict):
+        return {k: without_clocks(v) for k, v in obj.items()
+                if k not in CLOCKED and not k.endswith("wall_s")}
+    if isinstance(obj, list):
+        return [without_clocks(v) for v in obj]
+    return obj
+
+
 def digest(figures: object) -> str:
     """16 hex digits of figures (JSON, keys sorted): two machines that print the same digest
     computed the same figures."""
@@ -59,4 +69,4 @@ def reference_episode(quick: bool = False) -> dict[str, Any]:
 
 
 __all__ = ["CLOCKED", "EMULATED", "QUICK_REFERENCE", "REFERENCE", "digest", "episode_figures",
-           "reference_episode"]
+           "reference_episode", "without_clocks"]

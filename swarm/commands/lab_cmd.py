@@ -21,6 +21,7 @@ from swarm.commands import lab as labnet
 from swarm.commands.common import POLICY_HELP, positive
 from swarm.commands.supervisor import Supervisor
 from swarm.commands.up_cmd import (
+    add_nice_argument,
     bridge_argv,
     plan_run,
     report,
@@ -52,6 +53,7 @@ def register(sub: Any) -> dict[str, Any]:
                    help="the lab's id in its namespace names (4 hex digits; default random)")
     p.add_argument("--run-dir", default=None, help="logs, stats, summary (default: a temp dir)")
     p.add_argument("--rrd", default=None, help="the recording (default: RUN_DIR/swarm.rrd)")
+    add_nice_argument(p)
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--force", action="store_true", help="start past the capacity estimate")
     p.add_argument("--secure", action="store_true",
@@ -128,7 +130,8 @@ def lab_up(args: argparse.Namespace) -> int:
         bridge = swarm.spawn("viz", bridge_argv(plan, lab.hub_endpoint(1), "none", 9090),
                              envs.get("viewer"), prefix=hub)
         swarm.start_robots(plan, lambda r: lab.host_endpoint(placement[r]), envs,
-                           netns_of=lambda r: lab.host(placement[r]))
+                           netns_of=lambda r: lab.host(placement[r]),
+                           defender_nice=args.defender_nice)
         print(f"swarm lab up: {n} agents started over {args.hosts} hosts after "
               f"{time.monotonic() - t0:.1f} s", file=sys.stderr)
         _wait_world(world, plan.steps, t0)

@@ -100,16 +100,18 @@ class Supervisor:
 
     def start_robots(self, plan: RunPlan, endpoint: str | Callable[[int], str],
                      envs: dict[str, dict[str, str]],
-                     netns_of: Callable[[int], str] | None = None, nice: int = 0) -> None:
-        """Every robot of `plan`: the defenders' agents, then the TARGETs', each with its
-        team's entry of `envs` (user -> credentials; empty: none), at `nice`."""
+                     netns_of: Callable[[int], str] | None = None,
+                     defender_nice: int = 0) -> None:
+        """Every robot of `plan`: the defenders' agents, at `defender_nice` (os.nice: that
+        much lower a CPU priority than the world's side), then the TARGETs', each with its
+        team's entry of `envs` (user -> credentials; empty: none)."""
         n_swat = plan.cfg.swat.count
         self.start_agents(plan.defenders, endpoint, plan.run,
                           env_of=(lambda r: envs["swat" if r < n_swat else "scout"])
-                          if envs else None, netns_of=netns_of, nice=nice)
+                          if envs else None, netns_of=netns_of, nice=defender_nice)
         self.start_agents(plan.targets, endpoint, plan.run, TARGET_AGENT,
                           env_of=(lambda r: envs["target"]) if envs else None,
-                          netns_of=netns_of, nice=nice)
+                          netns_of=netns_of)
 
     def close(self, grace: float = 5.0) -> None:
         """Stop every process started here: SIGTERM, then SIGKILL after `grace` seconds."""

@@ -23,7 +23,7 @@ from typing import Any
 
 from swarm.coalition.algorithms import algorithm
 from swarm.commands import add_parser, capacity
-from swarm.commands.common import POLICY_HELP, positive, print_episode, use_policy
+from swarm.commands.common import POLICY_HELP, nonneg, positive, print_episode, use_policy
 from swarm.commands.fleet_cmd import TRAJECTORY
 from swarm.commands.progress import follow
 from swarm.commands.supervisor import RunPlan, Supervisor
@@ -35,10 +35,19 @@ from swarm.viz import cli as viz_cli
 from swarm.viz.cli import VIEWERS
 from world_server.options import ServerOptions, add_arguments
 
-# with a live viewer the robot processes run this much nicer than the rest, so that the
-# viewer (a browser, on the same cores) keeps up with the run (docs/runtime.md, "The live
-# viewer")
-VIEWER_NICENESS = 10
+# the defenders' agents run this much nicer (os.nice) than the world's side -- the world
+# server, the routers, the viewer bridge and viewer, the TARGET processes -- so that on a
+# loaded machine the world keeps its clock and the viewer keeps up (docs/runtime.md, "The
+# world keeps time"); --defender-nice 0 runs everything at one priority
+DEFENDER_NICENESS = 10
+
+
+def add_nice_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--defender-nice", type=nonneg, default=DEFENDER_NICENESS,
+                   help="how much lower the defenders' agents' CPU priority is than the "
+                        "world's side (world server, routers, viewer, TARGETs), so that the "
+                        "world keeps its clock on a loaded machine; 0: all alike "
+                        "(default %(default)s)")
 
 DEFAULT_ROBOTS = 170
 # the world server's options that `swarm up` offers (world_server.options); it sets the rest
@@ -60,6 +69,7 @@ def register(sub: Any) -> dict[str, Any]:
                    help="spawn a native viewer, serve the web viewer on localhost, or none "
                         "(default: spawn where there is a display, else none)")
     p.add_argument("--rrd", default=None, help="the recording (default: RUN_DIR/swarm.rrd)")
+    add_nice_argument(p)
     p.add_argument("--web-port", type=positive, default=9090,
                    help="the web viewer's port with --viewer web (on 127.0.0.1)")
     p.add_argument("--port", type=positive, default=7447, help="the router's TCP port")
@@ -222,8 +232,7 @@ def cmd_up(args: argparse.Namespace) -> int:
                             envs.get("world"))
         bridge = swarm.spawn("viz", bridge_argv(plan, endpoint, viewer, args.web_port),
                              envs.get("viewer"))
-        swarm.start_robots(plan, endpoint, envs,
-                           nice=VIEWER_NICENESS if viewer in ("spawn", "web") else 0)
+        swarm.start_robots(plan, endpoint, envs, defender_nice=args.defender_nice)
         follow(router, run, {"swat": cfg.swat.count, "scout": cfg.scout.count,
                               "target": cfg.target.count}, plan.steps, world, t0)
         if world.returncode != 0:

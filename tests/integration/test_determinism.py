@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from swarm.bench.processors import CLOCKED, EMULATED, episode_figures
+from swarm.bench.processors import EMULATED, episode_figures, without_clocks
 from swarm.config import load_scenario
 from swarm.episode import run_episode
 
@@ -52,20 +52,11 @@ def _each_setting(*args: str) -> dict[str, str]:
         return dict(zip(SETTINGS, outs))
 
 
-def _without_clocks(obj: object) -> object:
-    if isinstance(obj, dict):
-        return {k: _without_clocks(v) for k, v in obj.items()
-                if k not in CLOCKED and not k.endswith("wall_s")}
-    if isinstance(obj, list):
-        return [_without_clocks(v) for v in obj]
-    return obj
-
-
 @pytest.mark.timeout(600)
 @pytest.mark.parametrize("algo", ["ks2", "nac", "greedy_ne"])
 def test_swarm_sim_gives_one_episode_on_every_processor(algo):
     outs = _each_setting("sim", "--algo", algo, "--seeds", "1", "--steps", "25", "--json")
-    figures = {s: _without_clocks(json.loads(o)) for s, o in outs.items()}
+    figures = {s: without_clocks(json.loads(o)) for s, o in outs.items()}
     assert all(f == figures["native"] for f in figures.values()), figures
     episode = figures["native"]["episodes"][0]
     assert episode["triggers"] > 0 and episode["utility"] > 0  # something was decided
@@ -81,7 +72,7 @@ def test_swarm_snapshot_and_solve_give_one_answer_on_every_processor(tmp_path):
     for algo in ("ks2", "nac", "rl"):
         outs = _each_setting("solve", str(files["native"]), "--algo", algo, "--rounds", "10",
                              "--json")
-        answers = {s: _without_clocks(json.loads(o)) for s, o in outs.items()}
+        answers = {s: without_clocks(json.loads(o)) for s, o in outs.items()}
         assert all(a == answers["native"] for a in answers.values()), (algo, answers)
 
 

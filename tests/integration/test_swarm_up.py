@@ -245,6 +245,12 @@ def test_a_killed_target_process_stops_its_robot_and_the_episode_goes_on(up, tmp
     while not victim.exists() and time.monotonic() < end:
         time.sleep(0.1)
     assert victim.exists(), "TARGET robot never started"
+    # the defenders run --defender-nice (default 10) nicer than the world's side, of which
+    # the TARGET processes are part (docs/runtime.md, "The world keeps time")
+    defender = int((run.dir / "stats" / "agent-0.pid").read_text())
+    here = os.getpriority(os.PRIO_PROCESS, 0)
+    assert os.getpriority(os.PRIO_PROCESS, defender) == min(here + 10, 19)
+    assert os.getpriority(os.PRIO_PROCESS, int(victim.read_text())) == here
     time.sleep(0.5)  # (as the defender's test: the episode is under way, far from its end)
     os.kill(int(victim.read_text()), signal.SIGKILL)
     got = run.finish()
