@@ -41,6 +41,9 @@ from swarm.config import DENSITIES
 PSS_EVERY = 5.0
 
 
+STATS_WAIT_S = 30.0  # how long the agents' stats files may take to appear after the run
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -128,6 +131,12 @@ def main() -> int:
         return 1
     data = json.loads(out.strip().splitlines()[-1])
     live = re.search(r"(\d+)/(\d+) agents live after ([\d.]+) s", err)
+    # the agents write their stats as they leave, after the world server's end: a niced
+    # agent may still be leaving when `swarm up` returns
+    want = int(data.get("swat", 0)) + int(data.get("scout", 0))
+    end = time.monotonic() + STATS_WAIT_S
+    while len(list((run_dir / "stats").glob("agent-*.json"))) < want and time.monotonic() < end:
+        time.sleep(0.2)
     agents = [json.loads(p.read_text()) for p in (run_dir / "stats").glob("agent-*.json")]
     targets = [json.loads(p.read_text()) for p in (run_dir / "stats").glob("target-*.json")]
     lat = [x for a in agents for x in a["latency_s"]]
