@@ -4,7 +4,8 @@ An `Algorithm` holds its name and one-line help, its in-process solve, the facto
 robot (what an agent process runs at a trigger), the wire codec of its packets (`Wire`),
 what it needs (a model file every robot must hold) and whether its robots talk at all.
 `swarm solve/sim/up`, the agents, the world server, the benches and the CLI's choices all
-read the registry (`swarm.coalition.algorithms` fills it with the built-in algorithms);
+read the registry (the modules of `BUILTIN` fill it with the shipped algorithms: the
+KS family and the baselines, the NAC family, RL);
 nothing else dispatches on an algorithm's name.
 
 An algorithm of one's own is one module that defines its robot, its packet and an entry,
