@@ -41,7 +41,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SKIPPED = 77
 # (algorithm, seed, steps): short episodes that coordinate, capture and send messages
 EPISODES = (("ks2", 0, 12), ("nac", 3, 15), ("greedy_ne", 3, 15))
-SNAPSHOT = ("--seed", "2", "--step", "20")
+# the snapshot's episode driven by GreedyNE up to its step, the cheapest driver: the file and
+# the solves on it are what is checked
+SNAPSHOT = ("--seed", "2", "--step", "20", "--algo", "greedy_ne")
 SOLVERS = ("ks2", "nac")
 MIXED = {"robots": 40, "steps": 30, "seed": 3}  # its algorithm: the world server's default
 
@@ -144,9 +146,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"aarch64: {line}")
         print(f"aarch64: ready in {prepared_s:.1f} s", flush=True)
         sides = Sides(arm, work)
+        # the longest first, so that the two workers end together
         jobs: list[Callable[[], dict[str, Any]]] = [
-            *(lambda e=e: check_episode(sides, *e) for e in EPISODES),
-            lambda: check_snapshot_and_solve(sides)]
+            lambda: check_snapshot_and_solve(sides),
+            *(lambda e=e: check_episode(sides, *e) for e in EPISODES)]
         results: list[dict[str, Any]] = []
         failed: list[str] = []
 
