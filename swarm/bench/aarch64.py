@@ -175,19 +175,27 @@ def _platform_args() -> list[str]:
             "--only-binary=:all:"]
 
 
-def _dependencies(cache: Path, pins: list[str], log: list[str]) -> Path:
+@dataclass(frozen=True)
+class _Dependencies:
+    wheels: Path  # the aarch64 wheels, as downloaded
+    site: Path  # installed from them
+    constraints: Path  # the pins, as pip's -c file
+
+
+def _dependencies(cache: Path, pins: list[str], log: list[str]) -> _Dependencies:
     """The core install's dependencies for aarch64: their wheels downloaded, then installed
     from those wheels into a folder kept in `cache`, their bytecode compiled here (it is the
     same on every processor, and 7 times slower to make under qemu)."""
     key = hashlib.sha256("\n".join([*pins, *PLATFORMS, PYTHON_VERSION]).encode()).hexdigest()
     house, deps = cache / f"wheels-{key[:12]}", cache / f"deps-{key[:12]}"
-    if (deps / COMPLETE).is_file():
-        log.append(f"dependencies: cached {deps}")
-        return deps
-    for path in (house, deps):
-        shutil.rmtree(path, ignore_errors=True)
     constraints = cache / f"pins-{key[:12]}.txt"
     constraints.write_text("\n".join(pins) + "\n")
+    found = _Dependencies(house, deps, constraints)
+    if (deps / COMPLETE).is_file():
+        log.append(f"dependencies: cached {deps}")
+        return found
+    for path in (house, deps):
+        shutil.rmtree(path, ignore_errors=True)
     _run(_pip("download", "-d", str(house), *_platform_args(), "-c", str(constraints),
               *pins), "pip download (aarch64 wheels)")
     _run(_pip("install", "--target", str(deps), *_platform_args(), "--no-index",
@@ -196,7 +204,7 @@ def _dependencies(cache: Path, pins: list[str], log: list[str]) -> Path:
     _run([sys.executable, "-m", "compileall", "-q", "-j", "0", str(deps)], "compileall")
     (deps / COMPLETE).write_text("\n".join(pins) + "\n")
     log.append(f"dependencies: {', '.join(pins)} from aarch64 wheels into {deps}")
-    return deps
+    return found
 
 
 def _project_wheel(work: Path) -> Path:
@@ -232,7 +240,7 @@ def _source_key() -> str:
     return h.hexdigest()[:16]
 
 
-def _core_install(cache: Path, deps: Path, pins: list[str],
+def _core_install(cache: Path, deps: _Dependencies, pins: list[str],
                   log: list[str]) -> tuple[Path, tuple[str, ...]]:
     """`pip install swarm-kscoal` for aarch64: pip resolves the project's wheel with its
     declared dependencies, offline, against the wheels behind `deps` alone; the project goes
@@ -246,13 +254,10 @@ def _core_install(cache: Path, deps: Path, pins: list[str],
     with tempfile.TemporaryDirectory(dir=cache) as tmp:
         work = Path(tmp)
         wheel = _project_wheel(work)
-        house = deps.parent / deps.name.replace("deps-", "wheels-", 1)
-        constraints = work / "pins.txt"
-        constraints.write_text("\n".join(pins) + "\n")
         report = work / "resolution.json"
         _run(_pip("install", "--dry-run", "--ignore-installed", "--report", str(report),
                   "--target", str(work / "unused"), *_platform_args(), "--no-index",
-                  "--find-links", str(house), "-c", str(constraints), str(wheel)),
+                  "--find-links", str(deps.wheels), "-c", str(deps.constraints), str(wheel)),
              "pip install (the core install, aarch64)")
         resolved = tuple(sorted(f"{r['metadata']['name']}=={r['metadata']['version']}"
                                 for r in json.loads(report.read_text())["install"]))
@@ -283,7 +288,7 @@ def prepare(cache: Path, log: list[str] | None = None) -> Aarch64:
     deps = _dependencies(cache, pins, log)
     site, packages = _core_install(cache, deps, pins, log)
     log.append(f"core install: {', '.join(packages)}")
-    return Aarch64(qemu, sysroot, site, deps, packages)
+    return Aarch64(qemu, sysroot, site, deps.site, packages)
 
 
 __all__ = ["NOT_ONBOARD", "Aarch64", "Unavailable", "core_pins", "default_cache", "find_qemu",

@@ -15,6 +15,8 @@ docs/ks_coal.md.
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from swarm.coalition.chains import BaseCache, apply, assignment_key
@@ -215,8 +217,7 @@ class KsCoalRobot:
         verdict = consensus(inbox, self.current, self.bases, self.problem)
         self._rejected += verdict.rejected
         if verdict.utility is not None:
-            self.current = Best(self.current.assign, self.current.key, self.current.evaluator,
-                                verdict.utility, self.current.round)
+            self.current = replace(self.current, utility=verdict.utility)
             self.announce = True
         if verdict.adopt is not None:
             self.changes += 1

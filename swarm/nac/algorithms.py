@@ -144,7 +144,6 @@ def _nac_solve(algo: str, variant: NacVariant):  # type: ignore[no-untyped-def]
     return run
 
 
-
 _NAC = (("nac", (f"NAC: KS-COAL from the better of the network's initial assignment and the "
                 f"previous solution, chains growing from {NAC_K_START} to k = {NAC_K} "
                 "switches on a quiet best"), NAC),
