@@ -12,7 +12,9 @@ which `swarm bench accel`'s oracles read too):
 - both K labels of `swarm.coalition.klabel.LABELS` per robot: `chain` (the longest
   improving chain it took part in) and `counterfactual` (those capped where a shorter
   budget loses no utility); training picks one (`--label`);
-- the task the k = 4 solve gave it (nu*), or -1 for idle.
+- the task it has in the best assignment known for the trigger (nu*), or -1 for idle: of
+  the two k = 4 solves, the one with the higher team utility (`best_known`). KS4 is the
+  deepest search the family has, and the two starts are where NAC is asked to begin.
 
 One `.npz` per episode (`episode_SEED.npz`) holds its samples; `data.json` says how they
 were made, with the fingerprint of the code that defines the features (`fingerprint`).
@@ -30,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from swarm.coalition.klabel import CHAIN_K, DEFAULT_LABEL, K_LEVELS, LABELS, k_labels
+from swarm.coalition.result import SolveResult
 from swarm.config import ScenarioCfg, load_scenario
 from swarm.episode import Coordination, Episode, InProcess
 from swarm.errors import SwarmError
@@ -39,7 +42,7 @@ from swarm.model.team import TeamUtility
 from swarm.nac.graph import NacGraph, team_graph
 
 ALGO = f"ks{CHAIN_K}"  # the episodes' driver: the labelling solve from the real start
-FORMAT = "nac-data/2"  # 2: both K labels, each start labelled from its own solve
+FORMAT = "nac-data/3"  # 3: both K labels per start, the Init label the best of both solves
 STARTS = ("previous", "idle")
 FIELDS = ("robots", "tasks", "robot_type", "task_kind", "edge_robot", "edge_task", "edge_attr",
           "robot_init", "task_init", "robot_k")
@@ -87,17 +90,26 @@ class Labelling(InProcess):
                    team: TeamUtility) -> Coordination:
         c = self.cfg.coordination
         idle = np.full(problem.n_robots, IDLE, dtype=np.int64)
-        solves = []
+        graphs, solves = [], []
         for start, assign in (("previous", problem.initial), ("idle", idle)):
             lab = k_labels(problem, team, assign, rounds=c.rounds, budget=c.chains_per_round)
             # the team graph's task vertices are the problem's tasks, in order
-            self.samples.append(Sample(team_graph(problem, assign, team),
-                                       {"chain": lab.chain, "counterfactual": lab.counterfactual},
-                                       lab.solve.assignment.copy(), self.seed, step, start))
+            graphs.append((start, team_graph(problem, assign, team),
+                           {"chain": lab.chain, "counterfactual": lab.counterfactual}))
             solves.append(lab.solve)
+        best = best_known(solves)
+        for start, graph, labels in graphs:
+            self.samples.append(Sample(graph, labels, best.copy(), self.seed, step, start))
         real = solves[0]  # the episode goes on as `swarm sim --algo ks4` does
         return Coordination(real.assignment, real.messages, real.packets, real.rounds,
                             real.converged, real.wall_s)
+
+
+def best_known(solves: Sequence[SolveResult]) -> np.ndarray:
+    """The Init label of a trigger: the assignment of the KS4 solve with the highest team
+    utility among its starts (the first on a tie, the real start), so both graphs of a
+    trigger learn the best assignment known for it, whichever start they are built on."""
+    return max(solves, key=lambda r: r.utility).assignment
 
 
 def episode_samples(cfg: ScenarioCfg, seed: int, steps: int | None = None) -> list[Sample]:
@@ -201,5 +213,5 @@ def _meta(data_dir: Path) -> dict[str, Any]:
 
 
 __all__ = ["ALGO", "FIELDS", "FORMAT", "K_LEVELS", "LABELS", "STARTS", "Labelling", "Sample",
-           "data_scenario", "episode_samples", "fingerprint", "load_dir", "load_samples", "make_data",
+           "best_known", "data_scenario", "episode_samples", "fingerprint", "load_dir", "load_samples", "make_data",
            "save_samples", "scenario"]

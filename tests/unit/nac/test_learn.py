@@ -13,7 +13,8 @@ from swarm.cli import main
 from swarm.coalition.algorithms import names, solve
 from swarm.coalition.klabel import quantise_k
 from swarm.coalition.kss import is_kss
-from swarm.learn.data import fingerprint, load_dir
+from swarm.coalition.result import SolveResult
+from swarm.learn.data import best_known, fingerprint, load_dir
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.nac.algorithms import NAC_K
@@ -82,6 +83,12 @@ def test_quick_pipeline_data_train_eval_solve(tmp_path, capsys):
     for s in samples:  # the task label is an edge of that robot, or idle
         pairs = set(zip(s.graph.edge_robot.tolist(), s.graph.edge_task.tolist()))
         assert all(t == -1 or (r, int(t)) in pairs for r, t in enumerate(s.task))
+    # both graphs of a trigger learn one assignment: the best known for it
+    by_trigger: dict[tuple[int, int], list] = {}
+    for s in samples:
+        by_trigger.setdefault((s.seed, s.step), []).append(s)
+    assert all(sorted(x.start for x in v) == ["idle", "previous"] for v in by_trigger.values())
+    assert all(np.array_equal(v[0].task, v[1].task) for v in by_trigger.values())
     model = tmp_path / "m.npz"
     assert main(["nac", "train", str(data), "-o", str(model), "--epochs", "3", "--hidden", "8",
                  "--threads", "1", "--tune-triggers", "4"]) == 0
@@ -111,6 +118,14 @@ def test_quick_pipeline_data_train_eval_solve(tmp_path, capsys):
         # every robot's chain budget; HGAN runs no chain and has none
         assert set(out.get("k", out["assignment"] if algo == "hgan" else ())) == \
             set(out["assignment"]) and ("k" in out) == (algo != "hgan")
+
+
+def test_the_init_label_is_the_solve_with_the_higher_utility_the_real_start_on_a_tie():
+    def res(u: float, task: int) -> SolveResult:
+        return SolveResult("ks4", np.array([task]), u, 0, 0, 1, True, True, 0.0)
+    assert best_known([res(1.0, 0), res(2.0, 1)]).tolist() == [1]
+    assert best_known([res(2.0, 0), res(1.0, 1)]).tolist() == [0]
+    assert best_known([res(2.0, 0), res(2.0, 1)]).tolist() == [0]
 
 
 def test_the_same_training_twice_gives_the_same_model(tmp_path):
