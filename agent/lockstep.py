@@ -91,7 +91,10 @@ class LockstepAgent(Agent):
         self.stats.cpu_coalition_s += c2 - c1
         before = self.radio.counters.as_dict()
         if pkt is not None:
-            self.radio.broadcast(*self._wire(pkt, go.step, go.trigger, go.round))
+            # the last round's packets are counted but not sent: a stop follows
+            send = self.radio.broadcast if go.round < self.cfg.coordination.rounds \
+                else self.radio.withhold
+            send(*self._wire(pkt, go.step, go.trigger, go.round))
         packets = self.radio.counters.packets - before["packets"]
         messages = self.radio.counters.messages - before["messages"]
         self.stats.rounds += 1

@@ -209,7 +209,10 @@ class RealtimeAgent(Agent):
             pkt = self.wire.heartbeat(tr.robot)
         if pkt is not None:
             sent = self.radio.counters.packets
-            self.radio.broadcast(*self._wire(pkt, tr.view.step, tr.view.trigger, tr.round))
+            # the last round's packet is counted but not sent: no neighbour runs a round after
+            send = self.radio.broadcast if tr.round < self.cfg.coordination.rounds \
+                else self.radio.withhold
+            send(*self._wire(pkt, tr.view.step, tr.view.trigger, tr.round))
             self.stats.packets_sent += self.radio.counters.packets - sent
         self.stats.cpu_send_s += time.thread_time() - c2
         tr.quiet_rounds = tr.quiet_rounds + 1 if tr.robot.idle and not news else 0

@@ -23,7 +23,7 @@ from typing import Annotated, Any, Union, get_args, get_origin, get_type_hints
 import msgpack
 import numpy as np
 
-from swarm.protocol.messages import CONSUMER_CHECKED, MESSAGE_TYPES, Message
+from swarm.protocol.messages import CONSUMER_CHECKED, MESSAGE_TYPES, Message, RadioHeader
 
 SCHEMA = 2
 MAX_SIZE = 1 << 20  # bytes; a coalition packet of 100 robots is a few kB
@@ -189,17 +189,24 @@ def _fixed(v: Any, items: tuple[Check, ...]) -> tuple[Any, ...]:
     return tuple([check(x) for check, x in zip(items, v)])
 
 
+# the header every coalition packet's wire fields start with (`radio_head` reads them)
+_HEAD = tuple(f.name for f in fields(RadioHeader))
+_SENDER, _POSITION = _HEAD.index("sender"), _HEAD.index("position")
+
+
 @dataclass(frozen=True)
 class _Schema:
     cls: type[Any]
     names: tuple[str, ...]
     checks: tuple[Check, ...]
+    radio: bool  # a coalition packet: its fields start with RadioHeader's (`radio_head`)
 
 
 def _schema(cls: type[Any]) -> _Schema:
     hints = get_type_hints(cls, include_extras=True)
     names = tuple(f.name for f in fields(cls))
-    return _Schema(cls, names, tuple(_checker(hints[n]) for n in names))
+    return _Schema(cls, names, tuple(_checker(hints[n]) for n in names),
+                   issubclass(cls, RadioHeader) and names[:len(_HEAD)] == _HEAD)
 
 
 _BY_TAG: dict[str, _Schema] = {cls.TAG: _schema(cls) for cls in MESSAGE_TYPES}
@@ -259,36 +266,19 @@ def _unpack(data: bytes) -> Any:
 
 def decode(data: Any, drops: DropCounter | None = None) -> Message | None:
     """The message in `data`, or None with one drop counted (in `drops`, else `DROPS`)."""
-    reason_or_msg = _decode(data)
+    env = unpack(data)
+    reason_or_msg = env if isinstance(env, str) else decode_envelope(env)
     if isinstance(reason_or_msg, str):
         (DROPS if drops is None else drops).add(reason_or_msg)
         return None
     return reason_or_msg
 
 
-def coal_header(data: Any) -> tuple[str, str, int, float, float] | None:
-    """(run, team, sender, x, y) of a coalition packet, read without checking the rest (its
-    chains are the costly part), or None if `data` is not plainly one. For a receiver's
-    cheap range test before `decode`; `decode` still checks everything it accepts."""
-    if not isinstance(data, (bytes, bytearray, memoryview)) or len(data) > MAX_SIZE:
-        return None
-    try:
-        obj = _unpack(bytes(data))
-        version, tag, values = obj
-        if version != SCHEMA or tag != "coal":
-            return None
-        run, team, sender, (x, y) = values[0], values[1], values[5], values[9]
-    except (ValueError, TypeError, IndexError, msgpack.UnpackException):
-        return None
-    if not (isinstance(run, str) and isinstance(team, str) and type(sender) is int):
-        return None
-    try:
-        return run, team, sender, float(x), float(y)
-    except (TypeError, ValueError):
-        return None
-
-
-def _decode(data: Any) -> Message | str:
+def unpack(data: Any) -> tuple[Any, ...] | str:
+    """The msgpack envelope `(version, tag, values)` in `data`, its fields not yet checked,
+    or the reason it is refused (as `decode` counts it). Unpacking is done once: a receiver
+    reads the header (`radio_head`) and then checks the fields (`decode_envelope`) of one
+    envelope."""
     if not isinstance(data, (bytes, bytearray, memoryview)):
         return "not_bytes"
     if len(data) > MAX_SIZE:
@@ -301,7 +291,34 @@ def _decode(data: Any) -> Message | str:
         return "malformed"
     if not (isinstance(obj, tuple) and len(obj) == 3):
         return "envelope"
-    version, tag, values = obj
+    return obj
+
+
+def radio_head(env: tuple[Any, ...]) -> tuple[str, str, int, float, float] | None:
+    """(run, team, sender, x, y) of an unpacked coalition packet (any registered
+    `RadioHeader` type: the wire lists the header's fields first), read without checking the
+    rest (its chains are the costly part), or None if `env` is not plainly one. For a
+    receiver's cheap tests (echo, neighbour, range) before `decode_envelope`, which still
+    checks everything it accepts."""
+    version, tag, values = env
+    schema = _BY_TAG.get(tag) if isinstance(tag, str) else None
+    if version != SCHEMA or schema is None or not schema.radio or not isinstance(values, tuple) \
+            or len(values) != len(schema.names):
+        return None
+    run, team, sender, xy = values[0], values[1], values[_SENDER], values[_POSITION]
+    if not (type(run) is str and type(team) is str and type(sender) is int
+            and type(xy) is tuple and len(xy) == 2):
+        return None
+    x, y = xy
+    if type(x) not in (float, int) or type(y) not in (float, int):
+        return None
+    return run, team, sender, float(x), float(y)
+
+
+def decode_envelope(env: tuple[Any, ...]) -> Message | str:
+    """The message of an unpacked envelope (`unpack`), every field checked, or the reason
+    it is refused."""
+    version, tag, values = env
     if type(version) is not int or version != SCHEMA:
         return "version"
     schema = _BY_TAG.get(tag) if isinstance(tag, str) else None

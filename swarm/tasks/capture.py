@@ -72,8 +72,7 @@ class CaptureUtility:
         """(len(members), n): the members' rows, those not yet known computed now."""
         m = np.asarray(members, dtype=np.int64)
         todo = m[~self._known[m]]
-        if len(todo):
-            todo = np.unique(todo)
+        if len(todo):  # (a robot listed twice gets its row twice: rows are elementwise)
             self._rows[todo] = self._row_values(todo)
             self._known[todo] = True
         return self._rows[m]

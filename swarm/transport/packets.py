@@ -12,7 +12,7 @@ import time
 from collections.abc import Iterable
 
 from swarm.protocol import keys
-from swarm.protocol.codec import DropCounter, coal_header, decode, encode
+from swarm.protocol.codec import DropCounter, decode_envelope, encode, radio_head, unpack
 from swarm.protocol.messages import Cell, Point, RadioHeader, RadioPacket
 from swarm.transport.base import Counters
 
@@ -48,19 +48,28 @@ class PacketFilter:
     def one(self, data: object, here: Point) -> RadioPacket | None:
         """The packet in `data` if it is accepted, else None (counted).
 
-        With a range, the sender's position is read first (`coal_header`): most of what
-        the cell keys deliver is out of range, and its chains need not be checked."""
-        if self.radio_range is not None:
-            head = coal_header(data)
-            if head is not None and head[0] == self.run and head[1] == self.team \
-                    and head[2] != self.robot \
-                    and not math.dist(head[3:], here) <= self.radio_range:
-                self.drops.add("out_of_range")
-                self.counters.dropped += 1
+        Unpacked once; the header is read first (`radio_head`): an own echo, (with a range)
+        a sender out of range, or a robot the radio graph does not link is dropped before
+        its fields are checked. Most of what the cell keys deliver is out of range, and
+        its chains need not be checked."""
+        env = unpack(data)
+        if isinstance(env, str):
+            self._drop(env)
+            return None
+        head = radio_head(env)
+        if head is not None and head[0] == self.run and head[1] == self.team:
+            if head[2] == self.robot:
+                self.echoes += 1
                 return None
-        msg = decode(data, self.drops)
-        if msg is None:
-            self.counters.dropped += 1
+            if self.radio_range is not None and not math.dist(head[3:], here) <= self.radio_range:
+                self._drop("out_of_range")
+                return None
+            if self.neighbours is not None and head[2] not in self.neighbours:
+                self._drop("not_neighbour")
+                return None
+        msg = decode_envelope(env)
+        if isinstance(msg, str):
+            self._drop(msg)
             return None
         if isinstance(msg, RadioHeader) and msg.sender == self.robot \
                 and msg.run == self.run and msg.team == self.team:
@@ -70,9 +79,12 @@ class PacketFilter:
         if reason is None:
             assert isinstance(msg, RadioHeader)
             return msg
+        self._drop(reason)
+        return None
+
+    def _drop(self, reason: str) -> None:
         self.drops.add(reason)
         self.counters.dropped += 1
-        return None
 
     def _refusal(self, msg: object, here: Point) -> str | None:
         if not isinstance(msg, RadioHeader):

@@ -312,6 +312,16 @@ class ZenohRadio:
             self._pub.put(data)
             self.counters.sent(self._recipients, messages)
 
+    def withhold(self, payload: RadioPacket, messages: int) -> None:
+        """Count `payload` as `broadcast` would, without putting it on the air: a packet of
+        a trigger's last round, which no one reads (its stop, or the rounds' end, follows).
+        The figures stay those of `swarm sim`, which counts every packet a robot emits."""
+        if not isinstance(payload, RadioHeader):
+            raise TypeError(f"a ZenohRadio carries coalition packets, not {type(payload)}")
+        with self._lock:
+            self._check_open()
+            self.counters.sent(self._recipients, messages)
+
     def receive(self) -> list[Envelope]:
         with self._lock:
             self._check_open()

@@ -446,7 +446,7 @@ def test_what_the_cells_a_robot_leaves_delivered_is_still_read(zenoh_fabric):
     fabric.move(rx, (50.0, 12.0))  # cell (1, 0) is left: no point of it within 20 m
     fabric.settle()
     assert rx.receive() == []
-    assert rx.drops["out_of_range"] == 1  # read and dropped as out of range, not lost
+    assert rx.drops["out_of_range"] == 1, rx.drops.as_dict()  # read and dropped as out of range, not lost
 
 
 @pytest.fixture

@@ -14,13 +14,24 @@ from hypothesis import strategies as st
 
 from swarm.coalition.ks_coal import KsPacket, message_count
 from swarm.protocol import keys
-from swarm.protocol.codec import DROPS, MAX_SIZE, SCHEMA, DropCounter, decode, encode
+from swarm.protocol.codec import (
+    DROPS,
+    MAX_SIZE,
+    SCHEMA,
+    DropCounter,
+    decode,
+    decode_envelope,
+    encode,
+    radio_head,
+    unpack,
+)
 from swarm.protocol.messages import (
     MESSAGE_TYPES,
     EpisodeEnd,
     FmsWirePacket,
     GneWirePacket,
     KsWirePacket,
+    RadioHeader,
     RoundDone,
     RoundGo,
     TargetCommand,
@@ -33,6 +44,8 @@ from swarm.protocol.messages import (
     as_points,
     as_poses,
 )
+from swarm.transport.base import Counters
+from swarm.transport.packets import PacketFilter
 
 SETTINGS = settings(max_examples=40, deadline=None)
 ints = st.integers(-(2**63), 2**63 - 1)
@@ -471,3 +484,49 @@ def test_invalid_robot_ids_and_cells_raise():
 def test_the_error_names_the_bad_character():
     with pytest.raises(ValueError, match=r"contains '/'"):
         keys.run_all("run/1")
+
+
+# ---------------------------------------------------------------- the receiver's header
+@pytest.mark.parametrize("tag", [cls.TAG for cls in MESSAGE_TYPES])
+def test_a_receiver_reads_a_coalition_packets_header_before_its_fields(tag):
+    msg = sample(tag)
+    env = unpack(encode(msg))
+    assert decode_envelope(env) == msg  # one unpack, then every field checked
+    head = radio_head(env)
+    if isinstance(msg, RadioHeader):
+        assert head == (msg.run, msg.team, msg.sender, *msg.position)
+    else:
+        assert head is None
+
+
+def test_a_header_is_read_without_the_rest_and_the_rest_still_checked():
+    version, tag, values = unpack(encode(sample("coal")))
+    broken = list(values)
+    broken[-1] = "not chains"  # the chains are the receiver's to check
+    env = (version, tag, tuple(broken))
+    assert radio_head(env) == (HEADER["run"], HEADER["team"], HEADER["sender"],
+                               *HEADER["position"])
+    assert decode_envelope(env) == "types"
+    for i, bad in ((0, 5), (5, "7"), (9, ("x", 1.0)), (9, (1.0,))):  # run, sender, position
+        wrong = list(values)
+        wrong[i] = bad
+        assert radio_head((version, tag, tuple(wrong))) is None
+    assert unpack(b"\x93\x01") == "malformed" and unpack("text") == "not_bytes"
+
+
+def test_a_filter_drops_what_is_out_of_range_or_unlinked_before_checking_it():
+    counters, drops = Counters(), DropCounter()
+    f = PacketFilter(HEADER["run"], HEADER["team"], robot=50, radio_range=20.0,
+                     counters=counters, drops=drops)
+    version, tag, values = unpack(encode(sample("coal")))
+    garbled = list(values)
+    garbled[-1] = "not chains"
+    data = msgpack.packb([version, tag, garbled])
+    x, y = HEADER["position"]
+    assert f.one(data, (x + 30.0, y)) is None and drops.as_dict() == {"out_of_range": 1}
+    assert f.one(data, (x + 1.0, y)) is None and drops["types"] == 1  # in range: checked
+    f.neighbours = frozenset({HEADER["sender"] + 1})
+    assert f.one(encode(sample("coal")), (x + 1.0, y)) is None and drops["not_neighbour"] == 1
+    f.neighbours = frozenset({HEADER["sender"]})
+    assert f.one(encode(sample("coal")), (x + 1.0, y)) == sample("coal")
+    assert counters.dropped == 3
