@@ -113,6 +113,15 @@ class Supervisor:
                           env_of=(lambda r: envs["target"]) if envs else None,
                           netns_of=netns_of)
 
+    def wait_agents(self, timeout: float) -> int:
+        """Wait up to `timeout` seconds for the robots' agents to leave on their own (after
+        the episode's end they write their stats and profiles, and go); the number still
+        running, for `close` to stop."""
+        end = time.monotonic() + timeout
+        for a in self.agents:
+            a.join(timeout=max(0.0, end - time.monotonic()))
+        return sum(a.is_alive() for a in self.agents)
+
     def close(self, grace: float = 5.0) -> None:
         """Stop every process started here: SIGTERM, then SIGKILL after `grace` seconds."""
         alive = [p for p in self.procs if p.poll() is None]

@@ -50,6 +50,7 @@ def add_nice_argument(p: argparse.ArgumentParser) -> None:
                         "(default %(default)s)")
 
 DEFAULT_ROBOTS = 170
+AGENTS_LEAVE_S = 30.0  # how long the agents have to leave after the episode's end
 # the world server's options that `swarm up` offers (world_server.options); it sets the rest
 UP_OPTIONS = ("scenario", "robots", "density", "steps", "seed", "clock", "radio", "algo", "k", "run",
               "deadline", "pace", "plant", "inventory", "mcap")
@@ -239,6 +240,10 @@ def cmd_up(args: argparse.Namespace) -> int:
             raise SwarmError(f"the world server failed (exit {world.returncode}); see "
                              f"{run_dir / 'world_server.log'}")
         wait_bridge(bridge)
+        left = swarm.wait_agents(AGENTS_LEAVE_S)
+        if left:
+            print(f"swarm up: {left} agents still running {AGENTS_LEAVE_S:.0f} s after the "
+                  f"episode's end; stopping them (their stats are lost)", file=sys.stderr)
     except KeyboardInterrupt:
         print("\nswarm up: interrupted; stopping every process", file=sys.stderr)
         return 130
