@@ -69,6 +69,15 @@ def _world_table(data: dict[str, Any]) -> str:
     return markdown_table(["section", "what", "n", "median us", "p90 us"], rows)
 
 
+def _span(seeds: list[int]) -> str:
+    """Seeds as a range where they are one (100-129), else listed; "none" for none."""
+    if not seeds:
+        return "none"
+    if seeds == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 2:
+        return f"{seeds[0]}-{seeds[-1]}"
+    return ",".join(map(str, seeds))
+
+
 def _nac_table(data: dict[str, Any]) -> str:
     from swarm.bench.harness import markdown_table
 
@@ -77,8 +86,16 @@ def _nac_table(data: dict[str, Any]) -> str:
              ", ".join(f"{k}: {'-' if v is None else f'{v:.2f}'}"
                        for k, v in m["k_accuracy_by_level"].items()),
              f"{m['init_top1']:.3f}"] for split, m in data["metrics"].items()]
-    head = (f"Data: {d['scenario']}, training seeds {d['train_seeds']}, validation seeds "
-            f"{d['val_seeds']} (`{d.get('data_command', '')}`). Training: "
+    rows += [[f"validation, {name}", m["samples"], m["robots"], f"{m['k_accuracy']:.3f}",
+              f"{m['k_mse']:.3f}", ", ".join(f"{k}: {'-' if v is None else f'{v:.2f}'}"
+                                            for k, v in m["k_accuracy_by_level"].items()),
+              f"{m['init_top1']:.3f}"]
+             for name, m in data.get("validation_by_scenario", {}).items()]
+    folders = d.get("folders", [d])
+    head = ("Data: " + "; ".join(
+        f"{f['scenario']} ({f.get('steps') or 'all'} steps), training seeds "
+        f"{_span(f['train_seeds'])}, validation seeds {_span(f['val_seeds'])} "
+        f"(`{f.get('data_command', '')}`)" for f in folders) + ". Training: "
             f"{t['epochs_run']} epochs, best {t['best_epoch']}, {t['wall_s']:.0f} s on "
             f"{t['threads']} threads; hidden {t['hidden']}, {t['heads']} heads; feature "
             f"fingerprint {data['fingerprint']}.")

@@ -35,8 +35,10 @@ def register(sub: Any) -> dict[str, Any]:
                    help=f"worker processes (default: one per CPU, {os.cpu_count() or 1} here)")
     d.add_argument("--quick", action="store_true", help="the scenario scaled down (tests)")
     d.add_argument("--out", required=True, help="output folder")
-    t = kinds.add_parser("train", help="train HGAN-K and HGAN-Init on a data folder")
-    t.add_argument("data", help="a folder `swarm nac data` wrote")
+    t = kinds.add_parser("train", help="train HGAN-K and HGAN-Init on data folders")
+    t.add_argument("data", nargs="+",
+                   help="folders `swarm nac data` wrote (the first one's scenario tunes the "
+                        "K thresholds), e.g. the default scene and the novel cases")
     t.add_argument("-o", "--output", required=True, help="the model file (.npz)")
     t.add_argument("--epochs", type=positive, default=60, help="at most this many")
     t.add_argument("--patience", type=positive, default=8,
@@ -81,8 +83,8 @@ def cmd_nac(args: argparse.Namespace) -> int:
                                    threads=args.threads, label=args.label,
                                    tune_seeds=args.tune_seeds, tune_triggers=args.tune_triggers,
                                    command=command)
-        report = train.train_model(Path(args.data), Path(args.output), config,
-                                   data_scenario(Path(args.data)))
+        dirs = [Path(d) for d in args.data]
+        report = train.train_model(dirs, Path(args.output), config, data_scenario(dirs[0]))
         print(f"wrote {args.output} and {report['curve_png']}: "
               + _metrics_line(report["metrics"]["validation"]))
         return 0

@@ -1,8 +1,10 @@
 """`swarm nac train`: HGAN-K and HGAN-Init trained together, supervised (paper section III.C).
 
-- Split by episode seed: the last `val_share` of the data folder's seeds (at least one) are
-  held out, so no trigger of a validation episode is seen in training (consecutive triggers
-  of one episode are nearly the same problem).
+- Data: one or more folders `swarm nac data` wrote (the default scene's first: its
+  scenario picks the K thresholds), e.g. the default scene and the novel cases.
+- Split by episode seed, in each folder: the last `val_share` of its seeds (at least one)
+  are held out, so no trigger of a validation episode is seen in training (consecutive
+  triggers of one episode are nearly the same problem); a folder of one episode trains only.
 - Labels: the K label `label` of `swarm.coalition.klabel.LABELS` (default `chain`,
   `swarm.coalition.klabel.DEFAULT_LABEL`), and nu*'s task.
 - Losses: HGAN-K an ordinal loss on its one real output k: the all-threshold logistic loss
@@ -146,26 +148,41 @@ class TrainConfig:
                              f"({self.heads})")
 
 
-def train_model(data_dir: Path, out: Path, config: TrainConfig = TrainConfig(),
+def train_model(data_dirs: Path | Sequence[Path], out: Path, config: TrainConfig = TrainConfig(),
                 tune_cfg: ScenarioCfg | None = None) -> dict[str, Any]:
-    """Train, pick the K thresholds on `tune_cfg`'s held-out triggers (None, or
-    `config.tune_triggers` 0: rounding), export the best epoch to `out` (.npz), with its
-    curves (.png) and its report (.json: what the .npz's metadata holds) beside it."""
+    """Train on the data folders, pick the K thresholds on `tune_cfg`'s held-out triggers
+    (None, or `config.tune_triggers` 0: rounding), export the best epoch to `out` (.npz),
+    with its curves (.png) and its report (.json: what the .npz's metadata holds) beside it.
+    The report's metrics are over all validation episodes and per folder's scenario."""
     c = config
     epochs, patience, hidden, heads, batch, lr = c.epochs, c.patience, c.hidden, c.heads, \
         c.batch, c.lr
     label, seed = c.label, c.seed
     if c.threads:
         torch.set_num_threads(c.threads)
-    meta, by_seed = load_dir(data_dir, label)
-    if meta.get("fingerprint") != fingerprint():
-        raise SwarmError(f"{data_dir} was made by other feature code (fingerprint "
-                         f"{meta.get('fingerprint')}, now {fingerprint()}): run swarm nac data again")
-    train_seeds, val_seeds = split_seeds(sorted(by_seed), c.val_share)
-    train_s = [s for sd in train_seeds for s in by_seed[sd]]
-    val_s = [s for sd in val_seeds for s in by_seed[sd]]
+    dirs = [Path(data_dirs)] if isinstance(data_dirs, (str, Path)) else [Path(d) for d in data_dirs]
+    folders, train_s, val_s = [], [], []
+    for d in dirs:
+        meta, by_seed = load_dir(d, label)
+        if meta.get("fingerprint") != fingerprint():
+            raise SwarmError(f"{d} was made by other feature code (fingerprint "
+                             f"{meta.get('fingerprint')}, now {fingerprint()}): run swarm nac "
+                             f"data again")
+        if len(dirs) > 1 and len(by_seed) == 1:
+            train_seeds, val_seeds = sorted(by_seed), list[int]()
+        else:
+            train_seeds, val_seeds = split_seeds(sorted(by_seed), c.val_share)
+        tr_d = [s for sd in train_seeds for s in by_seed[sd]]
+        va_d = [s for sd in val_seeds for s in by_seed[sd]]
+        train_s += tr_d
+        val_s += va_d
+        folders.append({"dir": str(d), "scenario": meta["scenario"], "steps": meta.get("steps"),
+                        "train_seeds": train_seeds, "val_seeds": val_seeds,
+                        "train_graphs": len(tr_d), "val_graphs": len(va_d),
+                        "data_command": meta.get("command", ""), "k_label": label})
     if not train_s or not val_s:
-        raise SwarmError(f"{data_dir}: no samples in the training or validation episodes")
+        raise SwarmError(f"{', '.join(map(str, dirs))}: no samples in the training or "
+                         f"validation episodes")
     counts = np.bincount(np.concatenate([s.k for s in train_s]) - K_LEVELS[0],
                          minlength=len(K_LEVELS)).astype(float)
     weights = torch.as_tensor(counts.sum() / (len(K_LEVELS) * np.maximum(counts, 1.0)),
@@ -201,10 +218,9 @@ def train_model(data_dir: Path, out: Path, config: TrainConfig = TrainConfig(),
     net.load_state_dict(best_state)
     wall = time.perf_counter() - start
     report: dict[str, Any] = {
-        "data": {"dir": str(data_dir), "scenario": meta["scenario"], "train_seeds": train_seeds,
-                 "val_seeds": val_seeds, "train_graphs": len(train_s),
-                 "val_graphs": len(val_s), "data_command": meta.get("command", ""),
-                 "k_label": label},
+        # the first folder's figures (the scene the thresholds are tuned on), then all of them
+        "data": {**folders[0], "train_graphs_all": len(train_s), "val_graphs_all": len(val_s),
+                 "folders": folders},
         "training": {"epochs_run": len(curve), "best_epoch": best_epoch, "seed": seed,
                      "hidden": hidden, "heads": heads, "batch": batch, "lr": lr,
                      "patience": patience, "k_weights": weights.tolist(), "wall_s": wall,
@@ -218,6 +234,14 @@ def train_model(data_dir: Path, out: Path, config: TrainConfig = TrainConfig(),
         report["tuning"] = tuned
         report["k_thresholds"] = tuned["k_thresholds"]
     report["metrics"] = {"train": metrics(model, train_s), "validation": metrics(model, val_s)}
+    if len(folders) > 1:  # each validation episode is of one folder's scenario
+        by_scene: dict[str, list[Sample]] = {}
+        for f, d in zip(folders, dirs, strict=True):
+            _, by_seed = load_dir(d, label)
+            by_scene.setdefault(f["scenario"], []).extend(
+                s for sd in f["val_seeds"] for s in by_seed[sd])
+        report["validation_by_scenario"] = {
+            name: metrics(model, samples) for name, samples in by_scene.items() if samples}
     export_npz(net, out, report)
     report["curve_png"] = str(_plot(curve, best_epoch, out.with_suffix(".png")))
     out.with_suffix(".json").write_text(json.dumps(report, indent=1) + "\n")

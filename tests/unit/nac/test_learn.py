@@ -128,6 +128,22 @@ def test_the_init_label_is_the_solve_with_the_higher_utility_the_real_start_on_a
     assert best_known([res(2.0, 0), res(2.0, 1)]).tolist() == [0]
 
 
+def test_training_on_several_folders_holds_out_episodes_of_each(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    for out, seeds in ((a, "0-1"), (b, "5")):
+        assert main(["nac", "data", "--quick", "--seeds", seeds, "--steps", "12", "--jobs", "1",
+                     "--out", str(out)]) == 0
+    model = tmp_path / "m.npz"
+    assert main(["nac", "train", str(a), str(b), "-o", str(model), "--epochs", "1",
+                 "--hidden", "8", "--threads", "1", "--tune-triggers", "0"]) == 0
+    data = NacModel.load(model).meta["data"]
+    assert [(f["train_seeds"], f["val_seeds"]) for f in data["folders"]] == [([0], [1]), ([5], [])]
+    _, by_a = load_dir(a)
+    _, by_b = load_dir(b)
+    assert data["val_graphs_all"] == len(by_a[1])  # a folder of one episode trains only
+    assert data["train_graphs_all"] == len(by_a[0]) + len(by_b[5])
+
+
 def test_the_same_training_twice_gives_the_same_model(tmp_path):
     data = tmp_path / "data"
     assert main(["nac", "data", "--quick", "--episodes", "2", "--steps", "15", "--jobs", "1",
