@@ -2,6 +2,7 @@
 (the four novel cases, paper Table I): whole episodes per algorithm, mean and std."""
 from __future__ import annotations
 
+import dataclasses
 import gc
 import os
 import re
@@ -216,12 +217,23 @@ def summarise(episodes: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def with_rounds(cfg: ScenarioCfg, rounds: int | None) -> ScenarioCfg:
+    """`cfg` with `rounds` communication rounds per trigger (None: its own)."""
+    if rounds is None:
+        return cfg
+    return dataclasses.replace(cfg, coordination=dataclasses.replace(cfg.coordination,
+                                                                     rounds=rounds))
+
+
 def run_dynamic(algos: Sequence[str], seeds: Sequence[int], steps: int | None, jobs: int,
                 quick: bool = False, out_dir: Path = Path("results"),
-                scheduler: str | None = None, model: str | None = None) -> dict[str, Any]:
+                scheduler: str | None = None, model: str | None = None,
+                rounds: int | None = None) -> dict[str, Any]:
+    """The default scene's episodes of each method and seed; `rounds` overrides the rounds
+    a trigger has (the round budget: where a better start matters)."""
     if scheduler:
         check_scheduler(scheduler)
-    cfg = load_scenario("default")
+    cfg = with_rounds(load_scenario("default"), rounds)
     if quick:
         cfg = cfg.scaled(24)
     cluster: dict[str, Any] = {}
@@ -233,8 +245,8 @@ def run_dynamic(algos: Sequence[str], seeds: Sequence[int], steps: int | None, j
             "scenario": cfg.name,
             "robots": {"swat": cfg.swat.count, "scout": cfg.scout.count,
                        "target": cfg.target.count},
-            "seeds": list(seeds), "steps": steps or cfg.world.steps, "summary": summary,
-            "episodes": eps}
+            "seeds": list(seeds), "steps": steps or cfg.world.steps,
+            "rounds": cfg.coordination.rounds, "summary": summary, "episodes": eps}
     write_dynamic(data, out_dir)
     return data
 
@@ -320,12 +332,12 @@ def _figure(episodes: dict[str, list[dict[str, Any]]], summary: dict[str, Any]) 
 def run_novel(algos: Sequence[str], seeds: Sequence[int], steps: int | None, jobs: int,
               quick: bool = False, out_dir: Path = Path("results"),
               scheduler: str | None = None, model: str | None = None,
-              names: Sequence[str] = NOVEL_CASES) -> dict[str, Any]:
+              names: Sequence[str] = NOVEL_CASES, rounds: int | None = None) -> dict[str, Any]:
     """The novel cases `names` (default all four); a part of them makes a partial table,
-    which `merge_novel` completes with the other cases' runs."""
+    which `merge_novel` completes with the other cases' runs. `rounds`: as `run_dynamic`."""
     if scheduler:
         check_scheduler(scheduler)
-    cases = [load_scenario(name) for name in names]
+    cases = [with_rounds(load_scenario(name), rounds) for name in names]
     if quick:
         cases = [c.with_counts(max(4, c.swat.count // 10), 2, max(2, c.target.count // 10))
                  for c in cases]
@@ -335,7 +347,7 @@ def run_novel(algos: Sequence[str], seeds: Sequence[int], steps: int | None, job
     info["wall_s"] = time.perf_counter() - t0
     summary = {case: {a: summarise(e) for a, e in by_algo.items()} for case, by_algo in eps.items()}
     data = {"kind": "novel", "machine": info, **_where(cluster), "seeds": list(seeds),
-            "steps": steps or cases[0].world.steps,
+            "steps": steps or cases[0].world.steps, "rounds": cases[0].coordination.rounds,
             "cases": {c.name: {"swat": c.swat.count, "scout": c.scout.count,
                                "target": c.target.count} for c in cases},
             "summary": summary, "episodes": eps}
@@ -416,8 +428,10 @@ def merge_runs(runs: Sequence[dict[str, Any]], replace: bool = False) -> dict[st
         raise SwarmError("nothing to merge")
     kind = runs[0]["kind"]
     for r in runs:
-        if r["kind"] != kind or r["seeds"] != runs[0]["seeds"] or r["steps"] != runs[0]["steps"]:
-            raise SwarmError("runs to merge must be of one kind with the same seeds and steps")
+        if r["kind"] != kind or r["seeds"] != runs[0]["seeds"] or r["steps"] != runs[0]["steps"] \
+                or r.get("rounds", 20) != runs[0].get("rounds", 20):
+            raise SwarmError("runs to merge must be of one kind with the same seeds, steps and "
+                             "rounds per trigger")
     if kind not in ("dynamic", "novel"):
         raise SwarmError(f"cannot merge {kind} runs")
     if kind == "dynamic" and any(r["scenario"] != runs[0]["scenario"] for r in runs):

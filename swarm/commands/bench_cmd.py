@@ -99,6 +99,9 @@ def register(sub: Any) -> dict[str, Any]:
             p.add_argument("--seeds", type=parse_seeds, default=None, help="default 0-9")
             p.add_argument("--steps", type=positive, default=None,
                            help="steps per episode (default: the scenario's, 200)")
+            p.add_argument("--rounds", type=positive, default=None,
+                           help="communication rounds per trigger (default: the scenario's, "
+                                "20): the round budget")
             if kind == "novel":
                 p.add_argument("--cases", type=_cases, default=None,
                                help="some of case1,case2,case3,case4 (default: all four)")
@@ -218,10 +221,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         if args.bench == "novel":
             data = dynamic.run_novel(args.algos, seeds, steps, jobs, args.quick, out,
                                      args.scheduler, args.model,
-                                     args.cases or dynamic.NOVEL_CASES)
+                                     args.cases or dynamic.NOVEL_CASES, args.rounds)
         else:
             data = dynamic.run_dynamic(args.algos, seeds, steps, jobs, args.quick, out,
-                                       args.scheduler, args.model)
+                                       args.scheduler, args.model, args.rounds)
     data["command"] = command
     js = out / f"{args.bench}.json"
     js.write_text(json.dumps(data, indent=1) + "\n")

@@ -163,3 +163,14 @@ def test_a_quick_run_carries_the_quick_reference_and_never_merges_with_a_full_on
     assert "robots" not in full["machine"]["reference"]
     with pytest.raises(SwarmError, match="reference episodes differ"):
         merge_owners([quick, full], lambda run: [], replace=True)
+
+
+def test_the_round_budget_changes_the_episodes_and_runs_of_two_budgets_never_merge(tmp_path):
+    few = _run(tmp_path, "r1", "dynamic", "--algos", "ks2", "--rounds", "1")
+    many = _run(tmp_path, "r20", "dynamic", "--algos", "ks2")
+    assert (few["rounds"], many["rounds"]) == (1, 20)
+    # one round a trigger: a trigger's solve stops after its first round
+    assert all(ep["rounds"] <= ep["triggers"] for ep in few["episodes"]["ks2"])
+    assert dynamic.timeless(few["episodes"]) != dynamic.timeless(many["episodes"])
+    with pytest.raises(SwarmError, match="rounds per trigger"):
+        dynamic.merge_runs([few, many])
