@@ -11,6 +11,7 @@ import numpy as np
 
 from agent.base import Agent, Trigger
 from agent.link import messages
+from swarm.coalition.rounds import quiet
 from swarm.errors import SwarmError
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.protocol.codec import encode
@@ -27,6 +28,9 @@ class LockstepAgent(Agent):
     def __init__(self, *args: Any, **kw: Any) -> None:
         super().__init__(*args, **kw)
         self._goes: list[RoundGo] = []  # a RoundGo that overtook its view
+        # the world server does not wait for a quiet robot's answer (world_server.clocks)
+        self._quiet_rounds = self.algorithm.quiet_when_idle and self.info.radio == "sim"
+        self._idle = False  # how the last round left the robot
 
     def run_forever(self) -> str:
         """Follow the episode until the world server ends it; the reason it ended."""
@@ -83,7 +87,10 @@ class LockstepAgent(Agent):
         tr = self.trigger
         assert tr is not None
         c0 = time.thread_time()
-        inbox = self._inbox(tr, go.round, set(go.senders))
+        senders = set(go.senders)
+        still = self._quiet_rounds and go.round > 1 and quiet(self._idle, tr.neighbour_ids,
+                                                               senders)
+        inbox = self._inbox(tr, go.round, senders)
         c1 = time.thread_time()
         pkt = tr.robot.step(inbox)
         c2 = time.thread_time()
@@ -99,7 +106,14 @@ class LockstepAgent(Agent):
         messages = self.radio.counters.messages - before["messages"]
         self.stats.rounds += 1
         self.stats.packets_sent += packets
-        self._answer(go, packets, messages, heard=len(inbox), sent=pkt is not None)
+        self._idle = tr.robot.idle
+        if still and pkt is None and not inbox:
+            self.stats.quiet_rounds += 1  # the world server takes our last answer again
+        else:
+            if still:  # not the no-op `quiet` promised: say so, and answer after all
+                log.warning("step %d round %d: robot %d was quiet and yet had work",
+                            go.step, go.round, self.robot)
+            self._answer(go, packets, messages, heard=len(inbox), sent=pkt is not None)
         self.stats.cpu_send_s += time.thread_time() - c2
 
     def _inbox(self, tr: Trigger, rnd: int, senders: set[int]) -> list[Envelope]:

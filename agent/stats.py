@@ -19,6 +19,7 @@ class AgentStats:
     steps: int = 0
     triggers: int = 0
     rounds: int = 0
+    quiet_rounds: int = 0  # lockstep: rounds it stepped but did not answer (nothing to say)
     packets_sent: int = 0
     packets_heard: int = 0
     stale_packets: int = 0  # of a finished round or trigger: arrived too late to be read

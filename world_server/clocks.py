@@ -1,6 +1,8 @@
 """The world server's coordinators of `swarm.episode.Episode`: its two clocks.
 
-- `LockstepClock`: at a trigger the server calls every coalition round (`RoundGo`) and
+- `LockstepClock`: at a trigger the server calls every coalition round (`RoundGo`),
+  waiting for the answers (`RoundDone`) of all but the quiet robots (an idle robot none of
+  whose neighbours spoke: its round is a no-op, `swarm.coalition.rounds.quiet`), and
   stops as soon as the agents' answers (`RoundDone`) pass the in-process driver's own stop
   test (`swarm.coalition.rounds.settled`), or after `coordination.rounds`; then it waits
   for every live agent's `VelocityCommand`. Reproducible: one seed gives the episode of
@@ -14,12 +16,13 @@ it, so the two modules do not import each other.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any, Protocol
 
 import numpy as np
 
-from swarm.coalition.rounds import settled
+from swarm.coalition.rounds import quiet, settled
 from swarm.config import ScenarioCfg
 from swarm.episode import Coordination, Episode
 from swarm.model.problem import IDLE, CoalitionProblem
@@ -34,6 +37,8 @@ class ClockHost(Protocol):
     cfg: ScenarioCfg
     ids: np.ndarray  # the defenders' world ids, in order
     pace: float  # lockstep: steps per wall second at most (0: no limit)
+    # lockstep: whether a quiet robot's round is skipped (`swarm.coalition.rounds.quiet`)
+    quiet_rounds: bool
     # lockstep: (step, trigger, problem, executed assignment) of the last converged trigger
     last_converged: tuple[int, int, CoalitionProblem, np.ndarray] | None
 
@@ -111,10 +116,21 @@ class LockstepClock(_Clock):
         s.wait_for(members, done(0), "radio ready")
         rounds, converged, messages, packets = 0, False, 0, 0
         senders: tuple[int, ...] = ()
+        near = {r.id: [problem.robots[j].id for j in problem.neighbours[i]]
+                for i, r in enumerate(problem.robots)} if s.quiet_rounds else {}
+        last: dict[int, RoundDone] = {}  # each robot's answer to the previous round
         for rnd in range(1, s.cfg.coordination.rounds + 1):
             s.go(RoundGo(step=step, trigger=trigger, round=rnd, stop=False, tasks=(),
                          senders=senders))
-            got = s.wait_for(members, done(rnd), f"round {rnd}")
+            # a quiet robot does not answer: its answer would repeat its last, silent
+            heard = set(senders)
+            still = {r for r, m in last.items() if quiet(m.idle, near[r], heard)} \
+                if s.quiet_rounds else set()
+            got = s.wait_for(members - still, done(rnd), f"round {rnd}")
+            for r in still & s.live:
+                got[r] = dataclasses.replace(last[r], round=rnd, sent=False, packets=0,
+                                             messages=0, heard=0)
+            last = got
             rounds = rnd
             senders = tuple(sorted(r for r, m in got.items() if m.sent))
             sent = 0

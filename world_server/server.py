@@ -131,6 +131,8 @@ class WorldServer:
         self.steps = cfg.world.steps if opts.steps is None else opts.steps
         self.deadline = opts.deadline
         self.pace = opts.pace  # lockstep: steps per wall second at most (0: no limit)
+        # lockstep: a quiet robot's round is not waited for (the agents skip the same answers)
+        self.quiet_rounds = algorithm(opts.algo).quiet_when_idle and opts.radio == "sim"
         clock_of = LockstepClock if opts.clock == "lockstep" else RealtimeClock
         self.episode = Episode(cfg, opts.seed, clock_of(self), algo=opts.algo, steps=self.steps)
         self.world, self.result = self.episode.world, self.episode.result

@@ -81,7 +81,8 @@ _KS = (("ks", "KS-COAL with the problem file's k_i (default 2; --k sets every ro
 for _name, _help, _budgets, _benched in _KS:
     register(Algorithm(name=_name, help=_help, solve=_ks_solve(_name, _budgets),
                        robot=ks_family_robot(_budgets), wire=KS_WIRE, family="ks",
-                       takes_k=_budgets.takes_k, fixed_k=_budgets.fixed, benched=_benched))
+                       takes_k=_budgets.takes_k, fixed_k=_budgets.fixed, benched=_benched,
+                       quiet_when_idle=True))
 register(Algorithm(name="greedy_ne", help="distributed GreedyNE, arbitrated best responses "
                    "to a Nash-stable assignment (baseline)", solve=_gne_solve,
                    robot=_gne_robot, wire=gne.GNE_WIRE, family="baseline", benched=True))

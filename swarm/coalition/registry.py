@@ -110,6 +110,10 @@ class Algorithm:
     takes_k: bool = False  # whether --k (every robot's chain budget) means something
     fixed_k: int | None = None  # the chain budget every robot has, where it is fixed
     benched: bool = False  # in the benches' default set of methods (the non-learned ones)
+    # an idle robot whose radio neighbours all kept silent in a round does nothing in the
+    # next (its step returns None and changes nothing but its round count), so a lockstep
+    # clock need not call it (`swarm.coalition.rounds.quiet`)
+    quiet_when_idle: bool = False
 
     def __post_init__(self) -> None:
         if not self.name or not self.name.replace("_", "").isalnum():

@@ -7,7 +7,7 @@ the agents' answers. docs/ks_coal.md says why the test certifies K-serial stabil
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from typing import Any
 
 from swarm.model.problem import CoalitionProblem
@@ -26,6 +26,15 @@ def exchange_round(robots: Sequence[Any], net: MemoryNetwork,
             radio.broadcast(pkt, count(pkt))
     net.advance()
     return sent
+
+
+def quiet(idle: bool, neighbours: Collection[int], senders: Collection[int]) -> bool:
+    """Whether a robot's next round is a no-op: it ended the last one idle (nothing to send
+    or extend) and none of its radio neighbours sent in it, so its inbox is empty. For an
+    algorithm whose entry says `quiet_when_idle` (KS-COAL: `KsCoalRobot.idle`), its step
+    then returns None and changes nothing but its round count; the lockstep clock does not
+    wait for its answer, which would repeat its last (docs/runtime.md)."""
+    return idle and not any(n in senders for n in neighbours)
 
 
 def islands_agree(problem: CoalitionProblem, keys: Mapping[int, int]) -> bool:

@@ -156,4 +156,4 @@ for _name, _help, _variant in _NAC:
     register(Algorithm(name=_name, help=_help, solve=_nac_solve(_name, _variant),
                        robot=nac_robot(_variant), wire=None if _variant.one_shot else KS_WIRE,
                        family="nac", needs="model", exchanges=not _variant.one_shot,
-                       takes_k=_variant.takes_k))
+                       takes_k=_variant.takes_k, quiet_when_idle=not _variant.one_shot))

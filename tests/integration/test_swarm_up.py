@@ -135,9 +135,13 @@ def test_lockstep_run_equals_swarm_sim_with_one_process_per_robot(up, tmp_path):
         assert all("/target/" in k or k.endswith(("/world/info", "/end"))
                    for k in t["keys_read"]), t["keys_read"]
     assert got["server"]["lost"] == [] and got["server"]["late"] == {}
+    quiet = 0
     for stats in (run.dir / "stats").glob("agent-*.json"):
         s = json.loads(stats.read_text())
         assert s["steps"] == 20 and s["missing_packets"] == 0 and s["control_drops"] == 0
+        quiet += s["quiet_rounds"]
+    # the same episode while robots with nothing to do kept quiet (no answer to the clock)
+    assert quiet > 0
 
     assert run.rrd.stat().st_size > 0
     verify = subprocess.run([str(RERUN), "rrd", "verify", str(run.rrd)], capture_output=True, check=False,

@@ -4,11 +4,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from swarm.coalition.algorithms import solve
 from swarm.coalition.exact import solve_exact
 from swarm.coalition.ks_coal import KsCoalRobot, message_count
 from swarm.coalition.kss import improving_chain, is_kss
+from swarm.coalition.rounds import quiet
 from swarm.coalition.runner import run_ks_coal
 from swarm.model.team import TeamUtility
 from swarm.transport.memory import MemoryNetwork
@@ -188,3 +190,39 @@ def test_gains_carried_in_chains_are_exact(problem):
         net.advance()
     assert checked > 0 or all(len(problem.options(i)) == 1 for i in range(problem.n_robots)) \
         or all(k == 1 for k in ks)
+
+
+@SETTINGS
+@given(problems(max_robots=5), st.sampled_from([0, 1]), st.booleans())
+def test_an_idle_robot_whose_neighbours_kept_silent_does_nothing_next_round(problem, budget, grow):
+    """What the lockstep clock relies on to skip a quiet robot (swarm.coalition.rounds.quiet):
+    its step returns None and changes nothing but its round count."""
+    team = TeamUtility(problem)
+    ks = problem.chain_budgets(2)
+    net = MemoryNetwork(problem.neighbours)
+    robots = [KsCoalRobot(i, problem, team, int(ks[i]), problem.initial, budget=budget,
+                          k_start=1 if grow else None) for i in range(problem.n_robots)]
+    senders: set[int] = set()
+    idle = [False] * problem.n_robots
+    seen_quiet = 0
+    for _ in range(60):
+        spoke = set()
+        for i, rb in enumerate(robots):
+            still = quiet(idle[i], problem.neighbours[i], senders)
+            before = (rb.best.copy(), rb.key, rb.best_u, rb.k, list(rb.pending),
+                      len(rb.search.queue))
+            inbox = net.inbox(i)
+            pkt = rb.step(inbox)
+            if still:
+                seen_quiet += 1
+                assert inbox == [] and pkt is None
+                after = (rb.best, rb.key, rb.best_u, rb.k, list(rb.pending), len(rb.search.queue))
+                assert np.array_equal(before[0], after[0]) and before[1:] == after[1:]
+                assert rb.idle
+            if pkt is not None:
+                spoke.add(i)
+                net.broadcast(i, pkt, message_count(pkt))
+            idle[i] = rb.idle
+        net.advance()
+        senders = spoke
+    assert seen_quiet > 0 or problem.n_robots == 0
