@@ -22,6 +22,7 @@ from swarm.commands.common import POLICY_HELP, positive
 from swarm.commands.supervisor import Supervisor
 from swarm.commands.up_cmd import (
     add_nice_argument,
+    agents_leave,
     bridge_argv,
     plan_run,
     report,
@@ -139,6 +140,7 @@ def lab_up(args: argparse.Namespace) -> int:
             raise SwarmError(f"the world server failed (exit {world.returncode}); see "
                              f"{run_dir / 'world_server.log'}")
         wait_bridge(bridge)
+        agents_leave(swarm, "swarm lab up")
     except KeyboardInterrupt:
         print("\nswarm lab up: interrupted; stopping every process, removing the hosts",
               file=sys.stderr)

@@ -159,6 +159,15 @@ def bridge_argv(plan: RunPlan, endpoint: str, viewer: str, web_port: int) -> lis
             "--rrd", str(plan.rrd), "--web-port", str(web_port)]
 
 
+def agents_leave(swarm: Supervisor, prog: str) -> None:
+    """After the episode's end: the agents' time to leave on their own (writing their stats
+    and profiles) before the supervisor stops what is left."""
+    left = swarm.wait_agents(AGENTS_LEAVE_S)
+    if left:
+        print(f"{prog}: {left} agents still running {AGENTS_LEAVE_S:.0f} s after the "
+              f"episode's end; stopping them (their stats are lost)", file=sys.stderr)
+
+
 def wait_bridge(bridge: subprocess.Popen[bytes]) -> None:
     try:
         bridge.wait(timeout=60)
@@ -240,10 +249,7 @@ def cmd_up(args: argparse.Namespace) -> int:
             raise SwarmError(f"the world server failed (exit {world.returncode}); see "
                              f"{run_dir / 'world_server.log'}")
         wait_bridge(bridge)
-        left = swarm.wait_agents(AGENTS_LEAVE_S)
-        if left:
-            print(f"swarm up: {left} agents still running {AGENTS_LEAVE_S:.0f} s after the "
-                  f"episode's end; stopping them (their stats are lost)", file=sys.stderr)
+        agents_leave(swarm, "swarm up")
     except KeyboardInterrupt:
         print("\nswarm up: interrupted; stopping every process", file=sys.stderr)
         return 130
