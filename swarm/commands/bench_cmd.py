@@ -144,6 +144,10 @@ def register(sub: Any) -> dict[str, Any]:
     a.add_argument("--quick", action="store_true", help="reduced size (the test suite's)")
     a.add_argument("--model", default=None, help=MODEL_HELP)
     a.add_argument("--out", default="results", help="output folder")
+    bu = kinds.add_parser("budget", help="the round budget: `bench dynamic --rounds R` runs "
+                                          "of several R, NAC against each method")
+    bu.add_argument("runs", nargs="+", help="the dynamic.json of one run per round budget")
+    bu.add_argument("--out", default="results", help="output folder")
     m = kinds.add_parser("merge", help="one static, dynamic, novel or accel table from runs "
                                        "that hold different methods or cases")
     m.add_argument("runs", nargs="+",
@@ -167,6 +171,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
         if not d.is_dir():
             raise SwarmError(f"no results folder {d} (run swarm bench static|dynamic|novel)")
         print(f"wrote {report.build_report(d, Path(args.output))}")
+        return 0
+    if args.bench == "budget":
+        from swarm.bench import budget
+
+        runs = []
+        for path in args.runs:
+            try:
+                runs.append(json.loads(Path(path).read_text()))
+            except (OSError, ValueError) as e:
+                raise SwarmError(f"cannot read {path}: {e}") from None
+        md = budget.write_budget(budget.budget_table(runs), Path(args.out))
+        print(md.read_text())
+        print(f"wrote {md.with_suffix('.json')} and its .md/.png beside it")
         return 0
     if args.bench == "merge":
         runs = []

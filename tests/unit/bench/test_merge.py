@@ -174,3 +174,23 @@ def test_the_round_budget_changes_the_episodes_and_runs_of_two_budgets_never_mer
     assert dynamic.timeless(few["episodes"]) != dynamic.timeless(many["episodes"])
     with pytest.raises(SwarmError, match="rounds per trigger"):
         dynamic.merge_runs([few, many])
+
+
+def test_the_round_budget_table_pairs_nac_with_each_method_per_budget(tmp_path, capsys):
+    for r in ("1", "3"):
+        _run(tmp_path, f"r{r}", "dynamic", "--algos", "nac,ks2", "--rounds", r)
+    runs = [str(tmp_path / f"r{r}" / "dynamic.json") for r in ("3", "1")]
+    assert main(["bench", "budget", *runs, "--out", str(tmp_path / "b")]) == 0
+    data = json.loads((tmp_path / "b" / "budget.json").read_text())
+    assert list(data["budgets"]) == ["1", "3"]  # ordered by budget
+    for r in ("1", "3"):
+        run = json.loads((tmp_path / f"r{r}" / "dynamic.json").read_text())
+        eps = {a: {e["seed"]: e for e in es} for a, es in run["episodes"].items()}
+        diff = [eps["nac"][s]["utility"] - eps["ks2"][s]["utility"] for s in (0, 1)]
+        assert data["budgets"][r]["paired"]["ks2"]["utility"][0] == pytest.approx(sum(diff) / 2)
+        assert set(data["budgets"][r]["means"]) == {"nac", "ks2"}
+    assert (tmp_path / "b" / "budget.png").stat().st_size > 0
+    assert "R = 1 rounds" in (tmp_path / "b" / "budget.md").read_text()
+    capsys.readouterr()
+    assert main(["bench", "budget", runs[0], runs[0], "--out", str(tmp_path / "c")]) != 0
+    assert "two runs of one round budget" in capsys.readouterr().err
