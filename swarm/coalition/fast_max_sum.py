@@ -24,7 +24,7 @@ import numpy as np
 from swarm.coalition.fms_factor import EXACT_SCOPE, TaskFactor
 from swarm.coalition.registry import Wire
 from swarm.coalition.result import SolveResult
-from swarm.coalition.rounds import exchange_round
+from swarm.coalition.rounds import exchange_round, island_facts
 from swarm.coalition.routing import Topology
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
@@ -258,7 +258,8 @@ def run_fast_max_sum(problem: CoalitionProblem, rounds: int = 20, seed: int = 0,
     factors = [h.factor for rb in robots for h in rb.factors.values()]
     extra = {"transmissions": sum(rb.transmissions for rb in robots),
              "factor_evaluations": sum(f.evaluations for f in factors),
-             "approximate_factors": sum(not f.exact for f in factors), "damping": damping}
+             "approximate_factors": sum(not f.exact for f in factors), "damping": damping,
+             **island_facts(problem, problem.initial, assign, team)}
     return SolveResult("fast_max_sum", assign, team.rho(assign), net.counters.messages,
                        net.counters.packets, done, converged, converged,
                        time.perf_counter() - start, history, extra)

@@ -10,8 +10,14 @@ from __future__ import annotations
 from collections.abc import Callable, Collection, Mapping, Sequence
 from typing import Any
 
+import numpy as np
+
 from swarm.model.problem import CoalitionProblem
+from swarm.model.team import TeamUtility
 from swarm.transport.memory import MemoryNetwork
+
+# below the start: lower by more than this share of |rho(start)| (at least 1)
+BELOW = 1e-12
 
 
 def exchange_round(robots: Sequence[Any], net: MemoryNetwork,
@@ -48,6 +54,44 @@ def islands_agree(problem: CoalitionProblem, keys: Mapping[int, int]) -> bool:
         if seen.setdefault(int(comps[i]), key) != key:
             return False
     return True
+
+
+def island_facts(problem: CoalitionProblem, start: np.ndarray, assign: np.ndarray,
+                 team: TeamUtility, converged: Sequence[bool] | None = None) -> dict[str, Any]:
+    """What a result says of its radio islands (components of the radio graph):
+
+    - `islands`: how many there are;
+    - `islands_share_tasks`: whether robots of two islands can do one task; each island's
+      best then holds the other's robots where it last knew them, and the guarantee holds
+      within an island against that view only (docs/ks_coal.md);
+    - `below_start`: whether the executed assignment's rho is below the start's (what
+      islands sharing a task can do, each leaving a task to the other);
+    - `island_converged`: where given, per island (ordered by its lowest robot index),
+      whether it settled on its own (KS-COAL's runner)."""
+    comps = problem.components.tolist()
+    order = list(dict.fromkeys(comps))  # islands by their lowest robot index
+    tasks: dict[int, set[int]] = {c: set() for c in order}
+    for i, c in enumerate(comps):
+        tasks[c].update(problem.robots[i].tasks)
+    seen: set[int] = set()
+    shares = False
+    for c in order:
+        shares = shares or bool(tasks[c] & seen)
+        seen |= tasks[c]
+    before, after = team.rho(start), team.rho(assign)
+    out: dict[str, Any] = {"islands": len(order), "islands_share_tasks": shares,
+                           "below_start": after < before - BELOW * max(1.0, abs(before))}
+    if converged is not None:
+        out["island_converged"] = [bool(x) for x in converged]
+    return out
+
+
+def island_groups(problem: CoalitionProblem) -> list[list[int]]:
+    """The robots of each radio island, islands by their lowest robot index."""
+    groups: dict[int, list[int]] = {}
+    for i, c in enumerate(problem.components.tolist()):
+        groups.setdefault(c, []).append(i)
+    return list(groups.values())
 
 
 def settled(problem: CoalitionProblem, keys: Mapping[int, int], all_idle: bool,

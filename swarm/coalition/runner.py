@@ -17,7 +17,13 @@ from swarm.coalition.chains import BaseCache, assignment_key
 from swarm.coalition.ks_coal import KsCoalRobot, message_count
 from swarm.coalition.registry import Options
 from swarm.coalition.result import SolveResult
-from swarm.coalition.rounds import exchange_round, islands_agree, settled
+from swarm.coalition.rounds import (
+    exchange_round,
+    island_facts,
+    island_groups,
+    islands_agree,
+    settled,
+)
 from swarm.errors import SwarmError
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
@@ -95,8 +101,13 @@ def run_ks_coal(problem: CoalitionProblem, ks: np.ndarray, rounds: int = 200,
                                 all(rb.idle for rb in robots), net.in_flight())
         if converged:
             break
-    return _result(algo, problem, robots, team, net, done, converged,
-                   time.perf_counter() - start, history)
+    res = _result(algo, problem, robots, team, net, done, converged,
+                  time.perf_counter() - start, history)
+    res.extra.update(island_facts(problem, init, res.assignment, team, [
+        converged or (all(robots[i].idle for i in group) and net.in_flight_to(group) == 0
+                      and len({robots[i].key for i in group}) == 1)
+        for group in island_groups(problem)]))
+    return res
 
 
 class PlanRobot:

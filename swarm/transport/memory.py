@@ -87,6 +87,12 @@ class MemoryNetwork:
     def pending(self, receiver: int) -> bool:
         return bool(self._due.get(self.round, {}).get(receiver))
 
+    def in_flight_to(self, receivers: Collection[int]) -> int:
+        """Packets queued for any of `receivers` and not yet delivered."""
+        want = set(receivers)
+        return sum(nb in want for nb, _ in self._outgoing) + sum(
+            len(box) for due in self._due.values() for nb, box in due.items() if nb in want)
+
     def in_flight(self) -> int:
         """Packets queued and not yet delivered."""
         return len(self._outgoing) + sum(len(b) for r in self._due.values() for b in r.values())

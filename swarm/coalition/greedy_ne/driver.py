@@ -12,7 +12,7 @@ from swarm.coalition.greedy_ne.records import (
 )
 from swarm.coalition.greedy_ne.robot import GreedyNeRobot
 from swarm.coalition.result import SolveResult
-from swarm.coalition.rounds import exchange_round
+from swarm.coalition.rounds import exchange_round, island_facts
 from swarm.coalition.routing import Topology
 from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
@@ -65,7 +65,8 @@ def run_greedy_ne(problem: CoalitionProblem, rounds: int = 200,
                        {"mode": mode, "switches": sum(rb.switches for rb in robots),
                         "arbiters": len(arbiters),
                         "max_reach": max(plan.reach.values(), default=0),
-                        "decisions": sum(a.decisions for a in arbiters)})
+                        "decisions": sum(a.decisions for a in arbiters),
+                        **island_facts(problem, init, assign, team)})
 
 
 def _views_right(problem: CoalitionProblem, robots: list[GreedyNeRobot],

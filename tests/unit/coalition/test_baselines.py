@@ -264,17 +264,17 @@ def test_greedy_ne_per_radio_component(mode):
     assert run_greedy_ne(apart, mode=mode).assignment[:2].tolist() == [0, 0]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "LIMITATION (docs/baselines.md, GreedyNE, 'Limits'; as for KS-COAL): radio islands that "
-    "share a task each count the other's robots where they started, and the executed "
-    "assignment ends below the start (1.0 -> 0.5) while the result says converged"))
 @pytest.mark.parametrize("mode", MODES)
-def test_greedy_ne_islands_sharing_a_task_do_not_end_below_the_start(mode):
+def test_greedy_ne_islands_sharing_a_task_can_end_below_the_start_and_the_result_says_so(mode):
+    """As for KS-COAL (docs/baselines.md, GreedyNE, "Limits"): radio islands that share a
+    task each count the other's robots where they started, and the executed assignment
+    ends below the start (1.0 -> 0.5) while the result says converged; it says why too."""
     problem = _problem([[0, 1], [0, 1]], [[0.0, 2.0], [0.0, 1.0]], [],
                        initial={"0": 0, "1": 0})
     res = run_greedy_ne(problem, rounds=20, mode=mode)
-    assert res.converged
-    assert res.utility >= TeamUtility(problem).rho(problem.initial)
+    assert res.converged and res.utility < TeamUtility(problem).rho(problem.initial)
+    assert res.extra["below_start"] and res.extra["islands_share_tasks"]
+    assert res.extra["islands"] == 2
 
 
 @pytest.fixture(scope="module")

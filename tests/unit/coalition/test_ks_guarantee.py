@@ -4,6 +4,8 @@ K-serial checker agrees with a naive enumeration.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -45,12 +47,10 @@ def test_lossless_converged_is_kss_per_component(problem, budget):
         assert res.utility >= TeamUtility(problem).rho(problem.initial) - 1e-12
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "LIMITATION (docs/ks_coal.md says only that KSS of the executed assignment is 'only "
-    "guaranteed within an island'): radio islands that share a task each improve against "
-    "a stale view of the other, and the executed assignment ends BELOW the initial one "
-    "while the result says converged=True, consensus=True"))
-def test_islands_sharing_a_task_do_not_end_below_the_start():
+def test_islands_sharing_a_task_can_end_below_the_start_and_the_result_says_so():
+    """The limit of the guarantee (docs/ks_coal.md, "Radio islands"): two islands that share
+    a task each improve against a stale view of the other, and the executed assignment ends
+    below the start while each island converged. The result says all of it."""
     problem = problem_from_json({
         "format": "coalition-problem/1",
         "robots": [{"id": 0, "tasks": [0, 1]}, {"id": 1, "tasks": [0, 1]}],
@@ -60,7 +60,13 @@ def test_islands_sharing_a_task_do_not_end_below_the_start():
     res = run_ks_coal(problem, np.ones(2, dtype=int), rounds=20)
     assert res.converged and res.consensus
     # each robot alone moves to task 1 "because the other still covers task 0": 1.0 -> 0.5
-    assert res.utility >= TeamUtility(problem).rho(problem.initial)
+    assert res.utility < TeamUtility(problem).rho(problem.initial)
+    assert res.extra["islands"] == 2 and res.extra["islands_share_tasks"]
+    assert res.extra["below_start"] and res.extra["island_converged"] == [True, True]
+    joined = dataclasses.replace(problem, neighbours=((1,), (0,)))
+    one = run_ks_coal(joined, np.ones(2, dtype=int), rounds=20)  # one island: no such fall
+    assert one.extra["islands"] == 1 and not one.extra["below_start"]
+    assert not one.extra["islands_share_tasks"] and one.extra["island_converged"] == [True]
 
 
 @FAST
