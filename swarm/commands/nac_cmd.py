@@ -47,6 +47,9 @@ def register(sub: Any) -> dict[str, Any]:
     t.add_argument("--heads", type=positive, default=2, help="attention heads (divides --hidden)")
     t.add_argument("--batch", type=positive, default=16, help="graphs per batch")
     t.add_argument("--lr", type=float, default=3e-3, help="Adam's learning rate")
+    t.add_argument("--lr-patience", type=nonneg, default=3,
+                   help="epochs without a better validation loss before the learning rate is "
+                        "halved (0: never; default %(default)s)")
     t.add_argument("--val", type=float, default=0.2, help="share of episode seeds held out")
     t.add_argument("--seed", type=int, default=0,
                    help="the initial weights and the batch order")
@@ -79,7 +82,8 @@ def cmd_nac(args: argparse.Namespace) -> int:
 
         config = train.TrainConfig(epochs=args.epochs, patience=args.patience,
                                    hidden=args.hidden, heads=args.heads, batch=args.batch,
-                                   lr=args.lr, val_share=args.val, seed=args.seed,
+                                   lr=args.lr, lr_patience=args.lr_patience, val_share=args.val,
+                                   seed=args.seed,
                                    threads=args.threads, label=args.label,
                                    tune_seeds=args.tune_seeds, tune_triggers=args.tune_triggers,
                                    command=command)

@@ -14,7 +14,8 @@
   their sum; the curves show both.
 - Thresholds: after training, the cut of the head's output into k = 1, 2, 3 is picked on
   the cost of the solves it leads to (`swarm.learn.tune`) and stored in the model.
-- Adam, mini-batches of graphs, early stopping on the validation total with `patience`; the
+- Adam, mini-batches of graphs, the learning rate halved after `lr_patience` epochs without
+  a better validation total, early stopping on it after `patience`; the
   best epoch's weights are exported (`swarm.nac.model.export_npz`) with the metadata the
   shipped model carries (data seeds, metrics, the feature fingerprint, the command).
 - Reproducible from `seed` (torch and the batch order), single process.
@@ -134,6 +135,7 @@ class TrainConfig:
     heads: int = 2  # attention heads (divides `hidden`)
     batch: int = 16  # graphs per batch
     lr: float = 3e-3  # Adam's learning rate
+    lr_patience: int = 3  # epochs without a better validation loss before halving it (0: never)
     val_share: float = 0.2  # share of episode seeds held out
     seed: int = 0  # the initial weights and the batch order
     threads: int | None = None  # torch threads (None: torch's own)
@@ -191,6 +193,9 @@ def train_model(data_dirs: Path | Sequence[Path], out: Path, config: TrainConfig
     rng = np.random.default_rng(seed)
     net = NacNet(hidden=hidden, heads=heads, seed=seed)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
+    plateau = torch.optim.lr_scheduler.ReduceLROnPlateau(
+        opt, factor=0.5, patience=max(c.lr_patience - 1, 0), threshold=1e-6,
+        threshold_mode="abs") if c.lr_patience else None
     train_d, val_d = _tensors(train_s), _tensors(val_s)
     curve: list[dict[str, float]] = []
     best, best_state, best_epoch, since = float("inf"), copy.deepcopy(net.state_dict()), 0, 0
@@ -201,11 +206,14 @@ def train_model(data_dirs: Path | Sequence[Path], out: Path, config: TrainConfig
             tr = _epoch(net, train_d, weights, batch, opt, rng)
             va = _epoch(net, val_d, weights, batch, None, None)
             curve.append({"epoch": epoch, "train_k": tr["k"], "train_init": tr["init"],
-                          "val_k": va["k"], "val_init": va["init"]})
+                          "val_k": va["k"], "val_init": va["init"],
+                          "lr": opt.param_groups[0]["lr"]})
             if bar is not None:
                 bar.set_postfix(val_k=f"{va['k']:.3f}", val_init=f"{va['init']:.3f}")
                 bar.update(1)
             total = va["k"] + va["init"]
+            if plateau is not None:
+                plateau.step(total)
             if total < best - 1e-6:
                 best, best_state, best_epoch, since = total, copy.deepcopy(net.state_dict()), epoch, 0
             else:
@@ -223,6 +231,7 @@ def train_model(data_dirs: Path | Sequence[Path], out: Path, config: TrainConfig
                  "folders": folders},
         "training": {"epochs_run": len(curve), "best_epoch": best_epoch, "seed": seed,
                      "hidden": hidden, "heads": heads, "batch": batch, "lr": lr,
+                     "lr_patience": c.lr_patience,
                      "patience": patience, "k_weights": weights.tolist(), "wall_s": wall,
                      "threads": torch.get_num_threads(), "command": c.command},
         "fingerprint": fingerprint(), "machine": machine(), "curve": curve,
