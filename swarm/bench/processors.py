@@ -25,7 +25,11 @@ EMULATED: dict[str, dict[str, str]] = {
 # the episode fields a clock measures: they differ from run to run
 CLOCKED = ("coord_wall_s", "wall_s", "inference_s")
 
-REFERENCE: dict[str, Any] = {"scenario": "default", "algo": "ks2", "seed": 0, "steps": 12}
+# one short episode per algorithm whose numbers the tables report: KS-COAL (ks2), the
+# network (nac: a new model or feature code changes it) and the baseline (greedy_ne), so
+# a table whose method's reference differs from the code's is of other code
+REFERENCE: dict[str, Any] = {"scenario": "default", "algos": ["ks2", "nac", "greedy_ne"],
+                             "seed": 0, "steps": 12}
 # what a `--quick` run (the test suite's size) carries instead: the same episode on the
 # scene scaled to 24 robots, a few hundred milliseconds; its digest differs from the full
 # one, so a quick run never merges with a full-size one
@@ -54,8 +58,9 @@ def digest(figures: object) -> str:
 
 
 def reference_episode(quick: bool = False) -> dict[str, Any]:
-    """The figures of the REFERENCE episode (a few seconds; QUICK_REFERENCE's with `quick`),
-    and a 16-hex digest of them."""
+    """The figures of the REFERENCE episodes (seconds; QUICK_REFERENCE's with `quick`): per
+    algorithm its figures and a 16-hex digest of them (`digests`), and one digest of all
+    (`digest`: two runs are comparable when it agrees)."""
     from swarm.config import load_scenario
     from swarm.episode import run_episode
 
@@ -63,10 +68,21 @@ def reference_episode(quick: bool = False) -> dict[str, Any]:
     cfg = load_scenario(r["scenario"])
     if "robots" in r:
         cfg = cfg.scaled(r["robots"])
-    result = run_episode(cfg, r["algo"], r["seed"], r["steps"])
-    figures = episode_figures(result.as_dict())
-    return {**r, "figures": figures, "digest": digest(figures)}
+    figures = {a: episode_figures(run_episode(cfg, a, r["seed"], r["steps"]).as_dict())
+               for a in r["algos"]}
+    return {**r, "figures": figures, "digests": {a: digest(f) for a, f in figures.items()},
+            "digest": digest(figures)}
+
+
+def stale_methods(reference: dict[str, Any], now: dict[str, Any]) -> list[str] | None:
+    """The algorithms whose reference episode in `reference` (a results file's) differs from
+    `now` (this code's, of the same size); None when `reference` is of an older kind (one
+    episode, or none), whose figures cannot be told apart by method."""
+    digests = reference.get("digests") if isinstance(reference, dict) else None
+    if not isinstance(digests, dict):
+        return None
+    return [a for a in now["digests"] if digests.get(a) != now["digests"][a]]
 
 
 __all__ = ["CLOCKED", "EMULATED", "QUICK_REFERENCE", "REFERENCE", "digest", "episode_figures",
-           "reference_episode", "without_clocks"]
+           "reference_episode", "stale_methods", "without_clocks"]

@@ -6,6 +6,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from swarm.bench.processors import reference_episode, stale_methods
+
 TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "accel": "Acceleration on held-out triggers (paper Fig. 5, from the real start)",
           "accel_labels": "Which K label: the labels as a perfect K head on held-out triggers",
@@ -24,9 +26,22 @@ TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
 
 
 # a run without a reference episode ran the processor-dependent numerics of its time
-STALE = ("**Stale:** this run carries no reference episode, so it was made before the "
-         "decisions became processor-independent (docs/determinism.md): its figures are of "
-         "older code and may not be reproduced at HEAD. Run it again.")
+STALE = ("**Stale:** this run carries no reference episode of each method (ks2, nac, "
+         "greedy_ne), so it was made by older code: its figures may not be reproduced at "
+         "HEAD. Run it again.")
+STALE_FOR = ("**Stale for {0}:** the reference episode of {0} that this run carries differs "
+             "from the code's now (a change to the method, or to its model), so its figures "
+             "of {0} are of other code. Run it again.")
+_NOW: dict[bool, dict[str, Any]] = {}
+
+
+def _now(quick: bool) -> dict[str, Any]:
+    """This code's reference episodes (full size, or `quick`), computed once."""
+    if quick not in _NOW:
+        _NOW[quick] = reference_episode(quick)
+    return _NOW[quick]
+
+
 COMMANDS = {"bench_ks_coal": "python benchmarks/bench_ks_coal.py --ks 1,2,3,4 --timeout 300",
             "bench_nac": "python benchmarks/bench_nac.py --repeats 200 --out docs/results/bench_nac.json",
             "bench_world": "python benchmarks/bench_world.py",
@@ -251,8 +266,12 @@ def build_report(results: Path, out: Path) -> Path:
                   f"Command: `{command}`  ",
                   f"Machine: {_machine(data.get('machine', {}))}", ""]
         m = data.get("machine", {})
-        if not (isinstance(m, dict) and isinstance(m.get("reference"), dict)):
+        ref = m.get("reference") if isinstance(m, dict) else None
+        stale = None if not isinstance(ref, dict) else stale_methods(ref, _now("robots" in ref))
+        if stale is None:
             parts += [STALE, ""]
+        elif stale:
+            parts += [STALE_FOR.format(", ".join(stale)), ""]
         md = results / f"{name}.md"
         if md.exists():
             parts.append(md.read_text().rstrip())

@@ -112,7 +112,7 @@ def test_merged_static_runs_equal_one_run_and_the_ratio_is_to_the_best_of_all(tm
                  "--out", str(tmp_path / "y")]) == 2
     # runs from two kinds of processor whose reference episodes agree: one table
     mine = json.loads((tmp_path / "a" / "static.json").read_text())
-    assert mine["machine"]["reference"]["figures"]["triggers"] > 0
+    assert all(f["triggers"] > 0 for f in mine["machine"]["reference"]["figures"].values())
     other = json.loads((tmp_path / "b" / "static.json").read_text())
     other["machine"]["cpu"] = "another processor"
     (tmp_path / "d.json").write_text(json.dumps(other))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+from swarm.bench.processors import reference_episode
 from swarm.bench.report import build_report
 
 
@@ -25,17 +26,24 @@ def test_a_determinism_run_is_one_row_per_algorithm_and_seed(tmp_path):
     assert "prescott (OPENBLAS_CORETYPE=Prescott)" in text and "Identical everywhere: NO" in text
 
 
-def test_a_run_without_a_reference_episode_is_marked_stale(tmp_path):
+def test_a_run_whose_reference_differs_from_the_codes_is_marked_stale_for_that_method(tmp_path):
     table = "| a | b |\n|---|---|\n| 1 | 2 |"
+    now = reference_episode(quick=True)
+    other_nac = {**now, "digests": {**now["digests"], "nac": "0" * 16}}
     for name, machine in (("kpays", {"cpu": "old"}),
-                          ("static", {"cpu": "new", "reference": {"digest": "abc"}})):
+                          ("static", {"cpu": "new", "reference": now}),
+                          ("dynamic", {"cpu": "new", "reference": other_nac}),
+                          ("novel", {"cpu": "older", "reference": {"digest": "abc"}})):
         (tmp_path / f"{name}.json").write_text(json.dumps({"machine": machine,
                                                            "command": name}))
         (tmp_path / f"{name}.md").write_text(table)
     text = build_report(tmp_path, tmp_path / "results.md").read_text()
-    static, kpays = text.split("## ")[1:]
-    assert static.startswith("Convergence") and "Stale" not in static
-    assert kpays.startswith("Where k pays") and "**Stale:**" in kpays
+    sections = {part.split("\n")[0]: part for part in text.split("## ")[1:]}
+    static, dynamic, novel, kpays = (next(v for k, v in sections.items() if k.startswith(t))
+                                     for t in ("Convergence", "Long-term", "Novel", "Where k pays"))
+    assert "Stale" not in static
+    assert "**Stale for nac:**" in dynamic and "ks2" not in dynamic.split("Run it again")[0]
+    assert "**Stale:**" in novel and "**Stale:**" in kpays  # one episode, or none: older code
 
 
 def test_a_scaling_run_is_one_row_per_density_and_size_with_its_fits(tmp_path):
