@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -234,7 +235,7 @@ def train_model(data_dirs: Path | Sequence[Path], out: Path, config: TrainConfig
                      "lr_patience": c.lr_patience,
                      "patience": patience, "k_weights": weights.tolist(), "wall_s": wall,
                      "threads": torch.get_num_threads(), "command": c.command},
-        "fingerprint": fingerprint(), "machine": machine(), "curve": curve,
+        "fingerprint": fingerprint(), "curve": curve,
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     model = NacModel(*to_numpy(net), report)  # the numpy forward pass the agents run
@@ -252,9 +253,28 @@ def train_model(data_dirs: Path | Sequence[Path], out: Path, config: TrainConfig
         report["validation_by_scenario"] = {
             name: metrics(model, samples) for name, samples in by_scene.items() if samples}
     export_npz(net, out, report)
+    # the reference episodes (swarm.bench.processors) with this model as NAC's: the figures
+    # a results file made with it carries, so a table is stale exactly when its model is not
+    report["machine"] = _machine_with(out)
+    export_npz(net, out, report)
     report["curve_png"] = str(_plot(curve, best_epoch, out.with_suffix(".png")))
     out.with_suffix(".json").write_text(json.dumps(report, indent=1) + "\n")
     return report
+
+
+def _machine_with(model: Path) -> dict[str, Any]:
+    """`machine()` with the model at `model` as the one NAC's reference episode runs."""
+    from swarm.nac.algorithms import MODEL_ENV
+
+    before = os.environ.get(MODEL_ENV)
+    os.environ[MODEL_ENV] = str(model)
+    try:
+        return machine()
+    finally:
+        if before is None:
+            del os.environ[MODEL_ENV]
+        else:
+            os.environ[MODEL_ENV] = before
 
 
 def _plot(curve: list[dict[str, float]], best_epoch: int, path: Path) -> Path:
