@@ -313,25 +313,50 @@ def write_accel(data: dict[str, Any], out_dir: Path) -> dict[str, Any]:
 
 
 def _plot(data: dict[str, Any]) -> Any:
+    """Executed utility over the best known against rounds and against messages, mean over
+    the triggers, and beside them what the curves cannot show apart: the reference method
+    minus each, paired over the triggers, at 2, 5 and 10 rounds, with 95% bootstrap
+    intervals (a point whose bar crosses zero is level with the reference)."""
     per = data["triggers"]
     plt = pyplot()
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.2))
+    fig, ax = plt.subplots(1, 3, figsize=(19, 4.6), gridspec_kw={"width_ratios": [1, 1, 1.2]})
     if not per:
         return fig
     known = best_known(per)
-    for j, m in enumerate(per[0]["runs"]):
+    methods = list(per[0]["runs"])
+    for j, m in enumerate(methods):
         e = np.mean([np.asarray(t["runs"][m]["executed"]) / k for t, k in zip(per, known)],
                     axis=0)
         mm = np.mean([t["runs"][m]["messages"] for t in per], axis=0)
         style = {"color": method_colour(j), "label": m,
                  "linewidth": 2.2 if m == REFERENCE else 1.2}
         ax[0].plot(np.arange(len(e)), e, **style)
-        ax[1].plot(np.maximum(mm, 1.0), e, **style)
+        # messages are positive from the first round on: round 0 (none sent) is left out
+        ax[1].plot(mm[1:], e[1:], **style)
     ax[0].set(xlabel="communication round", ylabel="executed utility / best known",
               title=f"utility vs rounds ({len(per)} held-out triggers)")
-    ax[1].set(xlabel="messages so far (mean)", ylabel="executed utility / best known",
+    ax[1].set(xlabel="messages so far (mean, log)", ylabel="executed utility / best known",
               title="utility vs messages", xscale="log")
-    ax[0].legend(fontsize=7, ncol=2)
+    summary = data.get("summary") or summarise(data)
+    at = [r for r in (2, 5, 10) if r <= data["rounds"]]
+    others = [m for m in methods if f"{REFERENCE}_minus_executed@{at[0]}" in
+              summary["methods"].get(m, {})] if at else []
+    for k, r in enumerate(at):
+        mean, lo, hi = np.array([summary["methods"][m][f"{REFERENCE}_minus_executed@{r}"]
+                                 for m in others]).T if others else (np.zeros(0),) * 3
+        y = np.arange(len(others)) + (k - (len(at) - 1) / 2) * 0.25
+        ax[2].errorbar(mean, y, xerr=[mean - lo, hi - mean], fmt="o", capsize=2,
+                       label=f"after {r} rounds")
+    ax[2].axvline(0.0, color="grey", linewidth=1)
+    ax[2].set_yticks(np.arange(len(others)), others)
+    ax[2].invert_yaxis()
+    # linear within +-0.005 of zero, where most differences are, logarithmic beyond
+    ax[2].set_xscale("symlog", linthresh=0.005)
+    ax[2].set(xlabel=f"{REFERENCE} minus each: executed utility / best known (symlog)",
+              title="paired differences, 95% bootstrap intervals")
+    ax[2].legend(fontsize=8, loc="lower right")
+    fig.legend(*ax[0].get_legend_handles_labels(), loc="center left",
+               bbox_to_anchor=(1.0, 0.5), fontsize=8)
     fig.tight_layout()
     return fig
 

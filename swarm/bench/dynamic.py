@@ -322,10 +322,12 @@ def _figure(episodes: dict[str, list[dict[str, Any]]], summary: dict[str, Any]) 
                  "color": method_colour(j)}
         ax[2].plot(steps, u.mean(axis=0), **style)
         ax[3].plot(steps, np.mean([by_seed[s]["captures"] for s in seeds], axis=0), **style)
-    ax[2].set(title="utility so far" + (", less GreedyNE's" if base is not None else ""),
-              xlabel="step", ylabel="utility")
-    ax[3].set(title="captures so far", xlabel="step", ylabel="captures")
-    ax[2].legend(fontsize=7, ncol=2)
+    ax[2].set(title="utility so far, mean over seeds" + (
+        ", less GreedyNE's" if base is not None else ""), xlabel="step", ylabel="utility")
+    ax[3].set(title="captures so far, mean over seeds", xlabel="step", ylabel="captures")
+    # one legend for both curve panels, outside the data
+    fig.legend(*ax[2].get_legend_handles_labels(), loc="center left",
+               bbox_to_anchor=(1.0, 0.5), fontsize=8)
     fig.tight_layout()
     return fig
 
@@ -409,12 +411,15 @@ def _bars(summary: dict[str, Any], title: str) -> Any:
 
 
 def _bar_axes(axes: Any, summary: dict[str, Any], title: str) -> None:
-    """Utility and score per method, mean and std, on two axes."""
+    """Utility and score per method: bars the mean over seeds, error bars one standard
+    deviation over seeds (the spread of the episodes; the paired intervals are in the
+    table), on two axes."""
     names = list(summary)
     for axis, metric in zip(axes, ("utility", "score")):
         axis.bar(names, [summary[a][metric]["mean"] for a in names],
                  yerr=[summary[a][metric]["std"] for a in names], capsize=4)
-        axis.set(title=f"{metric} ({title})", ylabel=metric)
+        axis.set(title=f"{metric}, {title}\nbar: mean, error bar: ±1 std over seeds",
+                 ylabel=metric)
         slanted_labels(axis)
 
 

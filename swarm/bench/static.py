@@ -206,11 +206,23 @@ def _plot(per: list[dict[str, Any]], algos: Sequence[str]) -> Any:
               title="utility vs time")
     ax[1].set_xscale("symlog", linthresh=0.01)
     ax[1].set_xlim(left=0.0)
+    # a method that sends nothing (idle, hgan) has no bar on the log axis, and says so
     names = list(algos)
-    msgs = [max(float(np.mean([p["runs"][a]["messages"] for p in per])), 1.0) for a in names]
-    ax[2].bar(names, msgs)
-    ax[2].set(yscale="log", ylabel="messages (mean)", title="messages per method")
+    msgs = [float(np.mean([p["runs"][a]["messages"] for p in per])) for a in names]
+    sent = [m for m in msgs if m > 0]
+    ax[2].bar(names, [m if m > 0 else np.nan for m in msgs])
+    floor = min(sent) if sent else 1.0
+    for x, m in enumerate(msgs):
+        if m <= 0:
+            ax[2].annotate("none sent", (x, floor), rotation=90, ha="center", va="bottom",
+                           fontsize=7)
+    ax[2].set_xticks(range(len(names)), names)
+    ax[2].set_xlim(-0.5, len(names) - 0.5)  # a method with no bar keeps its place
+    ax[2].set(yscale="log" if sent else "linear",
+              ylabel="messages (mean over the problems" + (", log)" if sent else ")"),
+              title="messages per method")
     slanted_labels(ax[2])
-    ax[0].legend(fontsize=8)
+    fig.legend(*ax[0].get_legend_handles_labels(), loc="center left",
+               bbox_to_anchor=(1.0, 0.5), fontsize=8)
     fig.tight_layout()
     return fig
