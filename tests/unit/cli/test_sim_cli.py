@@ -84,11 +84,13 @@ def test_sim_digest_is_the_reference_episodes_and_changes_with_the_episode(capsy
     from swarm.bench.processors import QUICK_REFERENCE, reference_episode
 
     r = QUICK_REFERENCE
-    args = ["sim", "--algo", r["algo"], "--seeds", str(r["seed"]), "--steps", str(r["steps"]),
-            "--robots", str(r["robots"]), "--digest"]
-    assert main(args) == 0
-    line = capsys.readouterr().out.strip()
-    assert line.split()[0] == reference_episode(quick=True)["digest"]
+    ref = reference_episode(quick=True)
+    for algo in r["algos"]:  # one digest per method, as a results file carries them
+        args = ["sim", "--algo", algo, "--seeds", str(r["seed"]), "--steps", str(r["steps"]),
+                "--robots", str(r["robots"]), "--digest"]
+        assert main(args) == 0
+        line = capsys.readouterr().out.strip()
+        assert line.split()[0] == ref["digests"][algo]
     assert main([*args[:4], str(r["seed"] + 1), *args[5:]]) == 0  # another seed
     assert capsys.readouterr().out.split()[0] != line.split()[0]
 
