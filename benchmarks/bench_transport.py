@@ -24,7 +24,7 @@ radio neighbour (a robot with nothing to send sends an empty one, a mark) and an
 after the trigger's last round. Prints and writes (default
 docs/results/bench_transport.json, bench_transport_control.json,
 bench_transport_notify.json or bench_transport_neighbour.json): rounds per wall second and the steps per second they would
-allow at the rounds per step of the 50-step lockstep bench (docs/results/bench_up.json),
+allow at the rounds per step of the lockstep bench (docs/results/bench_up.json),
 the CPU of the robot processes (every thread) and of this one (router and clock) over the
 rounds, packet latency p50/p99, and the packets heard against those the recorded trigger
 sends to radio neighbours.
