@@ -23,7 +23,14 @@ from typing import Any
 import numpy as np
 
 from swarm.bench.dynamic import PAIRED, REFERENCE, paired_differences
-from swarm.bench.harness import bootstrap, format_ci, markdown_table, method_colour, pyplot
+from swarm.bench.harness import (
+    bootstrap,
+    format_ci,
+    markdown_table,
+    method_colour,
+    pyplot,
+    seed_span,
+)
 from swarm.errors import SwarmError
 
 
@@ -64,7 +71,7 @@ def write_budget(data: dict[str, Any], out: Path) -> Path:
     (out / "budget.json").write_text(json.dumps(data, indent=1) + "\n")
     ref = data["reference"]
     parts = [(f"Round budget per trigger: {data['scenario']}, seeds "
-             f"{data['seeds'][0]}-{data['seeds'][-1]}, {data['steps']} steps, commit "
+             f"{seed_span(data['seeds'])}, {data['steps']} steps, commit "
              f"{data['machine'].get('commit')}. Means over the seeds with a 95% bootstrap "
              f"interval; {ref} minus each, paired by seed (an interval that excludes zero "
              "is a difference; one that contains it is level).")]

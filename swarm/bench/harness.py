@@ -172,6 +172,16 @@ def bootstrap(diff: np.ndarray, stat: Any = np.mean, reps: int = BOOTSTRAP,
     return [float(stat(diff)), float(lo), float(hi)]
 
 
+def seed_span(seeds: Sequence[int]) -> str:
+    """Seeds as a range where they are one (100-129), else listed; "none" for none."""
+    seeds = list(seeds)
+    if not seeds:
+        return "none"
+    if seeds == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 2:
+        return f"{seeds[0]}-{seeds[-1]}"
+    return ",".join(map(str, seeds))
+
+
 def format_ci(v: Sequence[float], fmt: str = ".1f") -> str:
     """`bootstrap`'s [statistic, low, high] as "+s [+low, +high]"."""
     s, lo, hi = v

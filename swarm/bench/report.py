@@ -6,6 +6,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from swarm.bench.harness import seed_span
 from swarm.bench.processors import reference_episode, stale_methods
 
 TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
@@ -85,15 +86,6 @@ def _world_table(data: dict[str, Any]) -> str:
     return markdown_table(["section", "what", "n", "median us", "p90 us"], rows)
 
 
-def _span(seeds: list[int]) -> str:
-    """Seeds as a range where they are one (100-129), else listed; "none" for none."""
-    if not seeds:
-        return "none"
-    if seeds == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 2:
-        return f"{seeds[0]}-{seeds[-1]}"
-    return ",".join(map(str, seeds))
-
-
 def _nac_table(data: dict[str, Any]) -> str:
     from swarm.bench.harness import markdown_table
 
@@ -110,7 +102,7 @@ def _nac_table(data: dict[str, Any]) -> str:
     folders = d.get("folders", [d])
     head = ("Data: " + "; ".join(
         f"{f['scenario']} ({f.get('steps') or 'all'} steps), training seeds "
-        f"{_span(f['train_seeds'])}, validation seeds {_span(f['val_seeds'])} "
+        f"{seed_span(f['train_seeds'])}, validation seeds {seed_span(f['val_seeds'])} "
         f"(`{f.get('data_command', '')}`)" for f in folders) + ". Training: "
             f"{t['epochs_run']} epochs, best {t['best_epoch']}, {t['wall_s']:.0f} s on "
             f"{t['threads']} threads; hidden {t['hidden']}, {t['heads']} heads; feature "

@@ -68,18 +68,15 @@ def island_facts(problem: CoalitionProblem, start: np.ndarray, assign: np.ndarra
       islands sharing a task can do, each leaving a task to the other);
     - `island_converged`: where given, per island (ordered by its lowest robot index),
       whether it settled on its own (KS-COAL's runner)."""
-    comps = problem.components.tolist()
-    order = list(dict.fromkeys(comps))  # islands by their lowest robot index
-    tasks: dict[int, set[int]] = {c: set() for c in order}
-    for i, c in enumerate(comps):
-        tasks[c].update(problem.robots[i].tasks)
+    groups = island_groups(problem)
     seen: set[int] = set()
     shares = False
-    for c in order:
-        shares = shares or bool(tasks[c] & seen)
-        seen |= tasks[c]
+    for group in groups:
+        tasks = {m for i in group for m in problem.robots[i].tasks}
+        shares = shares or bool(tasks & seen)
+        seen |= tasks
     before, after = team.rho(start), team.rho(assign)
-    out: dict[str, Any] = {"islands": len(order), "islands_share_tasks": shares,
+    out: dict[str, Any] = {"islands": len(groups), "islands_share_tasks": shares,
                            "below_start": after < before - BELOW * max(1.0, abs(before))}
     if converged is not None:
         out["island_converged"] = [bool(x) for x in converged]

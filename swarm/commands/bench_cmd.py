@@ -71,6 +71,17 @@ def _snapshots(text: str) -> list[tuple[int, int]]:
     return [(p[0], p[1]) for p in pairs]
 
 
+def _read_runs(paths: Sequence[str]) -> list[dict[str, Any]]:
+    """The bench runs' JSON files, a one-line error for one that cannot be read."""
+    runs = []
+    for path in paths:
+        try:
+            runs.append(json.loads(Path(path).read_text()))
+        except (OSError, ValueError) as e:
+            raise SwarmError(f"cannot read {path}: {e}") from None
+    return runs
+
+
 def register(sub: Any) -> dict[str, Any]:
     b = add_parser(sub, "bench")
     kinds = b.add_subparsers(dest="bench", metavar="KIND", required=True)
@@ -175,23 +186,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.bench == "budget":
         from swarm.bench import budget
 
-        runs = []
-        for path in args.runs:
-            try:
-                runs.append(json.loads(Path(path).read_text()))
-            except (OSError, ValueError) as e:
-                raise SwarmError(f"cannot read {path}: {e}") from None
-        md = budget.write_budget(budget.budget_table(runs), Path(args.out))
+        md = budget.write_budget(budget.budget_table(_read_runs(args.runs)), Path(args.out))
         print(md.read_text())
         print(f"wrote {md.with_suffix('.json')} and its .md/.png beside it")
         return 0
     if args.bench == "merge":
-        runs = []
-        for path in args.runs:
-            try:
-                runs.append(json.loads(Path(path).read_text()))
-            except (OSError, ValueError) as e:
-                raise SwarmError(f"cannot read {path}: {e}") from None
+        runs = _read_runs(args.runs)
         out = Path(args.out)
         if runs and runs[0].get("kind") == "static":
             data = static.merge_static(runs, args.replace)

@@ -165,6 +165,7 @@ def train_model(data_dirs: Path | Sequence[Path], out: Path, config: TrainConfig
         torch.set_num_threads(c.threads)
     dirs = [Path(data_dirs)] if isinstance(data_dirs, (str, Path)) else [Path(d) for d in data_dirs]
     folders, train_s, val_s = [], [], []
+    val_by_scene: dict[str, list[Sample]] = {}  # each validation episode is of one scenario
     for d in dirs:
         meta, by_seed = load_dir(d, label)
         if meta.get("fingerprint") != fingerprint():
@@ -179,6 +180,7 @@ def train_model(data_dirs: Path | Sequence[Path], out: Path, config: TrainConfig
         va_d = [s for sd in val_seeds for s in by_seed[sd]]
         train_s += tr_d
         val_s += va_d
+        val_by_scene.setdefault(meta["scenario"], []).extend(va_d)
         folders.append({"dir": str(d), "scenario": meta["scenario"], "steps": meta.get("steps"),
                         "train_seeds": train_seeds, "val_seeds": val_seeds,
                         "train_graphs": len(tr_d), "val_graphs": len(va_d),
@@ -244,14 +246,9 @@ def train_model(data_dirs: Path | Sequence[Path], out: Path, config: TrainConfig
         report["tuning"] = tuned
         report["k_thresholds"] = tuned["k_thresholds"]
     report["metrics"] = {"train": metrics(model, train_s), "validation": metrics(model, val_s)}
-    if len(folders) > 1:  # each validation episode is of one folder's scenario
-        by_scene: dict[str, list[Sample]] = {}
-        for f, d in zip(folders, dirs, strict=True):
-            _, by_seed = load_dir(d, label)
-            by_scene.setdefault(f["scenario"], []).extend(
-                s for sd in f["val_seeds"] for s in by_seed[sd])
+    if len(folders) > 1:
         report["validation_by_scenario"] = {
-            name: metrics(model, samples) for name, samples in by_scene.items() if samples}
+            name: metrics(model, samples) for name, samples in val_by_scene.items() if samples}
     export_npz(net, out, report)
     # the reference episodes (swarm.bench.processors) with this model as NAC's: the figures
     # a results file made with it carries, so a table is stale exactly when its model is not

@@ -61,6 +61,7 @@ class PacketFilter:
             if head[2] == self.robot:
                 self.echoes += 1
                 return None
+            # written so that a NaN distance is refused too
             if self.radio_range is not None and not math.dist(head[3:], here) <= self.radio_range:
                 self._drop("out_of_range")
                 return None
@@ -71,11 +72,9 @@ class PacketFilter:
         if isinstance(msg, str):
             self._drop(msg)
             return None
-        if isinstance(msg, RadioHeader) and msg.sender == self.robot \
-                and msg.run == self.run and msg.team == self.team:
-            self.echoes += 1
-            return None
-        reason = self._refusal(msg, here)
+        # a decoded RadioHeader had a header (`radio_head` reads what `decode_envelope`
+        # accepts), so an echo, a sender out of range or one not linked is dropped above
+        reason = self._refusal(msg)
         if reason is None:
             assert isinstance(msg, RadioHeader)
             return msg
@@ -86,17 +85,13 @@ class PacketFilter:
         self.drops.add(reason)
         self.counters.dropped += 1
 
-    def _refusal(self, msg: object, here: Point) -> str | None:
+    def _refusal(self, msg: object) -> str | None:
         if not isinstance(msg, RadioHeader):
             return "not_coalition"
         if msg.run != self.run:
             return "foreign_run"
         if msg.team != self.team:
             return "foreign_team"
-        if self.neighbours is not None and msg.sender not in self.neighbours:
-            return "not_neighbour"
-        if self.radio_range is not None and not math.dist(msg.position, here) <= self.radio_range:
-            return "out_of_range"  # written so that a NaN distance is refused too
         return None
 
 

@@ -123,23 +123,18 @@ def test_going_idle_is_an_option():
 
 # ---------------------------------------------------------------- (1) refresh
 
-@pytest.mark.parametrize("n,refresh", [(3, 3), (4, 5), (5, 7)])
-def test_refresh_lossless_long_period_is_kss(n, refresh):
+# (n, refresh, whether the period is long enough to find the trap's optimum, 5 n)
+@pytest.mark.parametrize("n,refresh,long_period", [
+    (3, 3, True), (4, 5, True), (5, 7, True),
+    (3, 1, False), (3, 2, False), (4, 4, False), (5, 3, False), (5, 6, False)])
+def test_refresh_lossless_converged_is_kss(n, refresh, long_period):
     problem = path_trap(n)
     ks = problem.chain_budgets(1)
     res = run_ks_coal(problem, ks, rounds=400, refresh=refresh)
     assert res.converged and res.consensus
     assert improving_chain(problem, res.assignment, ks) is None
-    assert res.utility == 5.0 * n
-
-
-@pytest.mark.parametrize("n,refresh", [(3, 1), (3, 2), (4, 4), (5, 3), (5, 6)])
-def test_refresh_lossless_converged_is_kss(n, refresh):
-    problem = path_trap(n)
-    ks = problem.chain_budgets(1)
-    res = run_ks_coal(problem, ks, rounds=400, refresh=refresh)
-    assert res.converged and res.consensus
-    assert improving_chain(problem, res.assignment, ks) is None
+    if long_period:
+        assert res.utility == 5.0 * n
 
 
 def test_refresh_heals_after_one_lost_round():
