@@ -79,17 +79,52 @@ def source_digest(root: Path | None = None) -> str:
     return h.hexdigest()[:12]
 
 
-def progress(total: int, desc: str, unit: str = "episode") -> Any:
-    """A tqdm bar on stderr when it is a terminal (as `swarm sim` shows), else None; None too
-    where tqdm is not installed (the core install, without the `bench` extra)."""
+def progress(total: int, desc: str, unit: str = "episode", lines: bool = True) -> Any:
+    """A tqdm bar on stderr when it is a terminal (as `swarm sim` shows). Off a terminal (a
+    run in the background, its stderr a file) a `LineProgress` that writes a line at each
+    tenth of the way, or None with `lines=False` (a caller that writes its own lines); None
+    too on a terminal where tqdm is not installed (the core install, without `bench`)."""
     if not sys.stderr.isatty():
-        return None
+        return LineProgress(total, desc, unit) if lines else None
     try:
         from tqdm import tqdm
     except ImportError:
         return None
 
     return tqdm(total=total, desc=desc, unit=unit, leave=False)
+
+
+class LineProgress:
+    """tqdm's `update` / `set_postfix` / `close` as plain lines on stderr: `desc: n/total
+    unit, elapsed s, postfix`, at each tenth of `total` (every update when it is at most 10)
+    and at the end, so a log file says how far a long run is."""
+
+    def __init__(self, total: int, desc: str, unit: str) -> None:
+        self.total, self.desc, self.unit = max(int(total), 0), desc, unit
+        self.n, self._shown, self._postfix = 0, 0, ""
+        self._start = time.perf_counter()
+
+    def set_postfix(self, **fields: Any) -> None:
+        self._postfix = ", ".join(f"{k}={v}" for k, v in fields.items())
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        step = max(self.total // 10, 1)
+        if self.n >= self.total or self.n - self._shown >= step:
+            self._write()
+
+    def close(self) -> None:
+        if self.n != self._shown:
+            self._write()
+
+    def _write(self) -> None:
+        self._shown = self.n
+        tail = f", {self._postfix}" if self._postfix else ""
+        try:
+            print(f"{self.desc}: {self.n}/{self.total} {self.unit}s, "
+                  f"{time.perf_counter() - self._start:.0f} s{tail}", file=sys.stderr, flush=True)
+        except (OSError, ValueError):  # a closed or broken stderr: progress is not worth a crash
+            pass
 
 
 def cluster_facts(address: str, info: dict[str, Any], code: str) -> dict[str, Any]:

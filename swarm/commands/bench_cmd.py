@@ -171,6 +171,11 @@ def register(sub: Any) -> dict[str, Any]:
     r = kinds.add_parser("report", help="write docs/results.md from the bench files")
     r.add_argument("--dir", default="results", help="the folder of the bench JSON files")
     r.add_argument("-o", "--output", default="docs/results.md", help="the page to write")
+    f = kinds.add_parser("figures", help="check every measured figure of README.md and "
+                                         "docs/*.md against the results file it links to")
+    f.add_argument("--root", default=".", help="the checkout (default: here)")
+    f.add_argument("--fix", action="store_true",
+                   help="write each figure again from its JSON (after a rerun)")
     return {"bench": cmd_bench}
 
 
@@ -183,6 +188,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
             raise SwarmError(f"no results folder {d} (run swarm bench static|dynamic|novel)")
         print(f"wrote {report.build_report(d, Path(args.output))}")
         return 0
+    if args.bench == "figures":
+        return _figures(Path(args.root), args.fix)
     if args.bench == "budget":
         from swarm.bench import budget
 
@@ -248,3 +255,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
     print((out / f"{args.bench}.md").read_text())
     print(f"wrote {js} and its .md/.png beside it")
     return 0
+
+
+def _figures(root: Path, fix: bool) -> int:
+    from swarm.bench import figures
+
+    docs = figures.docs(root)
+    if not docs:
+        raise SwarmError(f"{root} has no README.md or docs/*.md")
+    if fix:
+        print(f"rewrote {figures.fix(docs)} figures from their JSON")
+    found, bad = figures.check(docs)
+    for m in bad:
+        print(m)
+    print(f"{len(found)} linked figures in {len(docs)} docs, {len(bad)} that disagree with "
+          "their JSON")
+    return 1 if bad else 0

@@ -102,7 +102,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     steps = args.steps or cfg.world.steps
     results: list[EpisodeResult] = []
     for seed in args.seeds:
-        bar = progress(steps, f"{cfg.name} seed {seed}", unit="step")
+        bar = progress(steps, f"{cfg.name} seed {seed}", unit="step", lines=False)
         res = run_episode(cfg, args.algo, seed, steps=steps, k=args.k, model=args.model,
                           on_step=None if bar is None else _ticker(bar))
         if bar:

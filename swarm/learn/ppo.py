@@ -142,7 +142,7 @@ def train_policy(cfg: RlConfig, out: Path, command: str = "",
     curve: list[dict[str, Any]] = []
     ret_scale = 0.0
     start = time.perf_counter()
-    bar = progress(cfg.episodes, "episodes")
+    bar = progress(cfg.episodes, "episodes", lines=False)  # its own lines below
     try:
         done = 0
         while done < cfg.episodes:
