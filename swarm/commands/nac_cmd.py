@@ -62,10 +62,15 @@ def register(sub: Any) -> dict[str, Any]:
     t.add_argument("--tune-triggers", type=nonneg, default=TUNE_TRIGGERS,
                    help="triggers per tuning episode (0: no tuning, k rounded; "
                         "default %(default)s)")
-    e = kinds.add_parser("eval", help="K and Init metrics of a model on a data folder")
+    e = kinds.add_parser("eval", help="K and Init metrics of a model on data folders")
     e.add_argument("model", help="a model file (.npz) `swarm nac train` wrote")
-    e.add_argument("data", help="a folder `swarm nac data` wrote")
+    e.add_argument("data", nargs="+", help="folders `swarm nac data` wrote")
+    e.add_argument("--held-out", action="store_true",
+                   help="only the episodes of each folder the model was validated on")
     e.add_argument("--json", action="store_true", help="every metric as one JSON object")
+    e.add_argument("-o", "--output", default=None,
+                   help="write the metrics of every folder, with the command and the "
+                        "machine, to this JSON file")
     return {"nac": cmd_nac}
 
 
@@ -95,9 +100,24 @@ def cmd_nac(args: argparse.Namespace) -> int:
     from swarm.learn.evaluate import evaluate
     from swarm.nac.infer import NacModel
 
+    from swarm.learn.evaluate import held_out
+
     model = NacModel.load(Path(args.model))
-    metrics = evaluate(model, Path(args.data))
-    print(json.dumps(metrics, indent=1) if args.json else _metrics_line(metrics))
+    dirs = [Path(d) for d in args.data]
+    each = [evaluate(model, d, held_out(model, d) if args.held_out else None) for d in dirs]
+    if args.output:
+        from swarm.bench.harness import machine
+
+        doc = {"command": command, "machine": machine(), "model": args.model,
+               "fingerprint": model.meta.get("fingerprint") if isinstance(model.meta, dict)
+               else None, "held_out": args.held_out,
+               "folders": [{"dir": str(d), **m} for d, m in zip(dirs, each, strict=True)]}
+        Path(args.output).write_text(json.dumps(doc, indent=1) + "\n")
+    for d, m in zip(dirs, each, strict=True):
+        if args.json:
+            print(json.dumps(m if len(dirs) == 1 else {"dir": str(d), **m}, indent=1))
+        else:
+            print(("" if len(dirs) == 1 else f"{d}: ") + _metrics_line(m))
     return 0
 
 

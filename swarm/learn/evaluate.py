@@ -2,12 +2,16 @@
 (numpy only: the same forward pass the agents run)."""
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from swarm.coalition.klabel import DEFAULT_LABEL
+from swarm.errors import SwarmError
 from swarm.learn.data import K_LEVELS, STARTS, Sample, load_dir
+from swarm.model.problem import IDLE
 from swarm.nac.infer import NacModel
 
 
@@ -38,17 +42,50 @@ def metrics(model: NacModel, samples: Iterable[Sample]) -> dict[str, Any]:
             "init_top1": init_hit / n}
 
 
-def evaluate(model: NacModel, data_dir: Path) -> dict[str, Any]:
-    """`metrics` over every sample of a data folder, and apart for each start, against the
-    K label the model learned."""
+def label_shares(samples: Sequence[Sample]) -> dict[str, Any]:
+    """What the labels are, over every robot of `samples`: the share of each k* level and
+    the share that nu* leaves idle."""
+    if not samples:
+        return {"robots": 0, "k_shares": {}, "idle": None}
+    k = np.concatenate([s.k for s in samples])
+    task = np.concatenate([s.task[s.graph.robots] for s in samples])
+    return {"robots": int(len(k)),
+            "k_shares": {str(lv): float(np.mean(k == lv)) for lv in K_LEVELS},
+            "idle": float(np.mean(task == IDLE))}
+
+
+def evaluate(model: NacModel, data_dir: Path, seeds: Sequence[int] | None = None,
+             ) -> dict[str, Any]:
+    """`metrics` over every sample of a data folder (of its episodes `seeds`, default all),
+    and apart for each start, against the K label the model learned, with the labels'
+    shares (`label_shares`) per start."""
     data = model.meta.get("data", {}) if isinstance(model.meta, dict) else {}
-    _, by_seed = load_dir(data_dir, data.get("k_label", DEFAULT_LABEL))
+    meta, by_seed = load_dir(data_dir, data.get("k_label", DEFAULT_LABEL))
+    if seeds is not None:
+        missing = sorted(set(seeds) - set(by_seed))
+        if missing:
+            raise SwarmError(f"{data_dir} holds no episode of seed {', '.join(map(str, missing))}")
+        by_seed = {sd: by_seed[sd] for sd in seeds}
     samples = [s for seed in sorted(by_seed) for s in by_seed[seed]]
     out = metrics(model, samples)
-    out["by_start"] = {start: metrics(model, [s for s in samples if s.start == start])
-                       for start in STARTS if any(s.start == start for s in samples)}
+    starts = [st for st in STARTS if any(s.start == st for s in samples)]
+    out["by_start"] = {st: metrics(model, [s for s in samples if s.start == st]) for st in starts}
+    out["labels"] = {st: label_shares([s for s in samples if s.start == st]) for st in starts}
     out["seeds"] = sorted(by_seed)
+    out["scenario"] = meta.get("scenario")
     return out
 
 
-__all__ = ["evaluate", "metrics"]
+def held_out(model: NacModel, data_dir: Path) -> list[int]:
+    """The episodes of `data_dir` the model was validated on (its metadata's split of that
+    folder); SwarmError if the model was not trained on the folder."""
+    folders = (model.meta.get("data", {}) if isinstance(model.meta, dict) else {}).get(
+        "folders", [])
+    for f in folders:
+        if Path(f.get("dir", "")).resolve() == data_dir.resolve():
+            return [int(s) for s in f.get("val_seeds", [])]
+    raise SwarmError(f"the model was not trained on {data_dir}: its folders are "
+                     + (", ".join(str(f.get("dir")) for f in folders) or "not recorded"))
+
+
+__all__ = ["evaluate", "held_out", "label_shares", "metrics"]

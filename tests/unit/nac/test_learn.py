@@ -106,6 +106,22 @@ def test_quick_pipeline_data_train_eval_solve(tmp_path, capsys):
     assert main(["nac", "eval", str(model), str(data), "--json"]) == 0
     metrics = json.loads(capsys.readouterr().out)
     assert metrics["samples"] == len(samples) and 0.0 <= metrics["init_top1"] <= 1.0
+    for start, shares in metrics["labels"].items():  # the labels' shares, per start
+        mine = [s for s in samples if s.start == start]
+        assert shares["robots"] == sum(s.graph.n_robots for s in mine)
+        assert sum(shares["k_shares"].values()) == pytest.approx(1.0)
+        assert shares["idle"] == pytest.approx(
+            np.mean(np.concatenate([s.task for s in mine]) == -1))
+    # held out: the episodes the model was validated on, written with where they come from
+    report = tmp_path / "eval.json"
+    assert main(["nac", "eval", str(model), str(data), "--held-out", "-o", str(report)]) == 0
+    doc = json.loads(report.read_text())
+    (held,) = doc["folders"]
+    assert held["seeds"] == [2] and held["samples"] == len(by_seed[2])
+    assert doc["held_out"] and doc["command"].startswith("swarm nac eval") and doc["machine"]
+    capsys.readouterr()
+    assert main(["nac", "eval", str(model), str(tmp_path), "--held-out"]) != 0
+    assert "was not trained on" in capsys.readouterr().err
     problem_file = tmp_path / "p.json"
     assert main(["snapshot", "--scenario", "default", "--robots", "17", "--seed", "1",
                  "--step", "10", "-o", str(problem_file)]) == 0
