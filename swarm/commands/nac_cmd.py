@@ -97,10 +97,8 @@ def cmd_nac(args: argparse.Namespace) -> int:
         print(f"wrote {args.output} and {report['curve_png']}: "
               + _metrics_line(report["metrics"]["validation"]))
         return 0
-    from swarm.learn.evaluate import evaluate
+    from swarm.learn.evaluate import evaluate, held_out
     from swarm.nac.infer import NacModel
-
-    from swarm.learn.evaluate import held_out
 
     model = NacModel.load(Path(args.model))
     dirs = [Path(d) for d in args.data]

@@ -49,7 +49,7 @@ def label_shares(samples: Sequence[Sample]) -> dict[str, Any]:
         return {"robots": 0, "k_shares": {}, "idle": None}
     k = np.concatenate([s.k for s in samples])
     task = np.concatenate([s.task[s.graph.robots] for s in samples])
-    return {"robots": int(len(k)),
+    return {"robots": len(k),
             "k_shares": {str(lv): float(np.mean(k == lv)) for lv in K_LEVELS},
             "idle": float(np.mean(task == IDLE))}
 
