@@ -85,6 +85,16 @@ def _pct(xs: list[float], q: float) -> float:
     return xs[min(len(xs) - 1, int(q * len(xs)))] if xs else float("nan")
 
 
+def _late_by_team(late: dict[str, int], swat: int, scout: int) -> dict[str, int]:
+    """The world server's late answers (robot id -> deadlines missed) summed by team: ids
+    below `swat` are SWATs, then `scout` SCOUTs, then TARGETs (swarm.world.sim)."""
+    out = {"swat": 0, "scout": 0, "target": 0}
+    for rid, n in late.items():
+        r = int(rid)
+        out["swat" if r < swat else "scout" if r < swat + scout else "target"] += int(n)
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, default=170)
@@ -174,7 +184,8 @@ def main() -> int:
         "agent_cpu_by_phase_s": {k: sum(a[f"cpu_{k}_s"] for a in agents)
                                  for k in ("main", "view", "receive", "coalition", "send")},
         "total_wall_s": wall,
-        "score": ep["score"], "utility": ep["utility"], "run_dir": str(run_dir),
+        "score": ep["score"], "captures": ep["captures"], "utility": ep["utility"],
+        "run_dir": str(run_dir),
         "clock": args.clock, "seed": args.seed,
         "agent_rounds": sum(a["rounds"] for a in agents),
         "agent_triggers": sum(a["triggers"] for a in agents),
@@ -185,6 +196,7 @@ def main() -> int:
     from swarm.episode import run_episode
 
     cfg = load_scenario("default").scaled(args.robots, args.density)
+    result["late_by_team"] = _late_by_team(srv["late"], cfg.swat.count, cfg.scout.count)
     want = run_episode(cfg, args.algo, args.seed, steps=args.steps)  # `swarm sim`'s episode
     if args.clock == "lockstep":
         result["equals_sim"] = all(ep[k] == getattr(want, k) for k in
