@@ -91,9 +91,9 @@ def table(summary: dict[str, Any]) -> str:
         f = (lambda x: f"{100 * x:.0f}%") if pct else (lambda x: f"{x:+.2f}")
         return f"{f(v[0])} [{f(v[1])}, {f(v[2])}]"
 
-    rows = ["| method | utility vs sim | captures vs sim | steps/s (lowest) | late (SWAT / "
-            "SCOUT / TARGET) | late share | agent CPU ms per defender-step (main) | "
-            "rounds a trigger |", "|---|---|---|---|---|---|---|---|"]
+    rows = [("| method | utility vs sim | captures vs sim | steps/s (lowest) | late (SWAT / "
+             "SCOUT / TARGET) | late share | agent CPU ms per defender-step (main) | "
+             "rounds a trigger |"), "|---|---|---|---|---|---|---|---|"]
     for algo, m in summary["methods"].items():
         lt = m["late_by_team"]
         rows.append(f"| {algo} | {ci(m['utility_vs_sim'])} | {ci(m['captures_vs_sim'])} | "
