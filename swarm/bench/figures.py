@@ -9,7 +9,9 @@ A reader follows the link to the data; `swarm bench figures` (and the test suite
 such link, looks the value up and checks that the text is that value as the text writes it:
 
 - the path's segments are separated by ``/``: a key of an object, an index of a list, or
-  ``field=value``, the first object of a list whose ``field`` is ``value`` (as text);
+  ``field=value``, the first object of a list whose ``field`` is ``value`` (as text); a
+  path may end with `` *N``, a factor the value is multiplied by (``median_s *1000``: the
+  JSON holds seconds, the text milliseconds);
 - the text's own form says how the value is written: its decimals, a leading ``+`` (a
   signed figure), thousands separators, and a trailing ``%`` (the JSON holds a fraction,
   written as a percentage). A minus may be ``-`` or ``−``.
@@ -84,6 +86,21 @@ def lookup(data: Any, path: str) -> Any:
     return node
 
 
+def value_of(data: Any, spec: str) -> Any:
+    """`lookup` of a figure's path, times its factor if it names one (`` *N``)."""
+    path, star, factor = spec.partition(" *")
+    value = lookup(data, path.strip())
+    if not star:
+        return value
+    try:
+        scale = float(factor)
+    except ValueError:
+        raise SwarmError(f"{factor!r} is not a factor") from None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SwarmError(f"the JSON holds {value!r}, not a number to scale")
+    return value * scale
+
+
 def render(value: Any, like: str) -> str:
     """`value` written in the form of `like` (module docstring)."""
     m = NUMBER.fullmatch(like.strip())
@@ -121,7 +138,7 @@ def check(docs: Iterable[Path]) -> tuple[list[Figure], list[Mismatch]]:
                 if not f.file.is_file():
                     raise SwarmError(f"no results file {f.file}")
                 cache[f.file] = json.loads(f.file.read_text())
-            want = render(lookup(cache[f.file], f.path), f.text)
+            want = render(value_of(cache[f.file], f.path), f.text)
         except (SwarmError, ValueError) as e:
             bad.append(Mismatch(f, str(e)))
             continue
@@ -140,7 +157,7 @@ def fix(docs: Iterable[Path]) -> int:
         for f in find(doc):
             try:
                 data = json.loads(f.file.read_text())
-                new = render(lookup(data, f.path), f.text)
+                new = render(value_of(data, f.path), f.text)
             except (OSError, SwarmError, ValueError):
                 continue
             if new != f.text:
@@ -157,4 +174,4 @@ def docs(root: Path) -> list[Path]:
     return [p for p in [root / "README.md", *sorted((root / "docs").glob("*.md"))] if p.is_file()]
 
 
-__all__ = ["Figure", "Mismatch", "check", "docs", "find", "fix", "lookup", "render"]
+__all__ = ["Figure", "Mismatch", "check", "docs", "find", "fix", "lookup", "render", "value_of"]

@@ -36,6 +36,9 @@ def test_paths_walk_keys_indices_and_selections():
                       ("jobs", "no key"), ("runs/0/algo/x", "goes past")):
         with pytest.raises(SwarmError, match=why):
             figures.lookup(data, path)
+    assert figures.value_of({"t": {"median_s": 0.0097}}, "t/median_s *1000") == pytest.approx(9.7)
+    with pytest.raises(SwarmError, match="not a factor"):
+        figures.value_of({"t": 1.0}, "t *ms")
     with pytest.raises(SwarmError, match="not a finite number"):
         figures.render("ks2", "1.0")
 
