@@ -2,7 +2,10 @@
 
 The paper's Fig. 5: all methods get the same communication rounds on the same static
 problem, a snapshot of the dynamic scene; here on several snapshots (`SNAPSHOTS`, the rule
-below), reported as mean and std over them.
+below), reported as mean and std over them, and, where NAC ran, as NAC minus each method per
+snapshot (`paired`: the mean difference of utility and of utility over the best method,
+with a 95% bootstrap interval over snapshots, and the snapshots on which NAC is higher,
+level and lower).
 """
 from __future__ import annotations
 
@@ -16,6 +19,8 @@ from typing import Any
 import numpy as np
 
 from swarm.bench.harness import (
+    bootstrap,
+    format_ci,
     machine,
     markdown_table,
     mean_std,
@@ -115,11 +120,20 @@ def write_static(data: dict[str, Any], out_dir: Path) -> dict[str, Any]:
     algos = list(per[0]["runs"]) if per else []
     summary = {algo: _summary(algo, per) for algo in algos}
     data["summary"] = summary
+    data["paired"] = paired = _paired(per, algos)
     rows = [[a, _pm(v["utility"]), _pm(v["relative"], ".3f"), f"{v['converged']}/{len(per)}",
              _pm(v["rounds"], ".1f"), _pm(v["messages"], ".0f"), _pm(v["packets"], ".0f"),
              _pm(v["wall_s"], ".2f")] for a, v in summary.items()]
     table = markdown_table(["algo", "utility", "utility / best", "converged", "rounds",
                             "messages", "packets", "wall s"], rows)
+    if paired:
+        table += (f"\n\n{REFERENCE.upper()} minus each, paired by snapshot ({len(per)} "
+                  "snapshots; 95% bootstrap intervals; higher / level / lower: the snapshots "
+                  f"on which {REFERENCE.upper()}'s utility is above, equal to within "
+                  f"{LEVEL:g}, below the method's):\n\n" + markdown_table(
+                      ["algo", "utility", "utility / best", "higher / level / lower"],
+                      [[a, format_ci(v["utility"], ".4f"), format_ci(v["relative"], ".4f"),
+                        "{} / {} / {}".format(*v["wins"])] for a, v in paired.items()]))
     write_outputs("static", data, table, out_dir, _plot(per, algos))
     return data
 
@@ -156,6 +170,31 @@ def merge_static(runs: Sequence[dict[str, Any]], replace: bool = False) -> dict[
     out["problems"] = problems
     out["runs"] = history
     out["command"] = "; ".join(h.get("command", "") for h in history)
+    return out
+
+
+REFERENCE = "nac"  # the method the paired differences are taken from
+LEVEL = 1e-9  # utilities this close on a snapshot count as level there
+
+
+def _paired(per: list[dict[str, Any]], algos: Sequence[str]) -> dict[str, Any]:
+    """NAC minus each other method, per snapshot (module docstring); {} without NAC."""
+    if REFERENCE not in algos or not per:
+        return {}
+    best = np.array([max(r["utility"] for r in p["runs"].values()) for p in per])
+    ref = np.array([p["runs"][REFERENCE]["utility"] for p in per])
+    out: dict[str, Any] = {}
+    for algo in algos:
+        if algo == REFERENCE:
+            continue
+        other = np.array([p["runs"][algo]["utility"] for p in per])
+        diff = ref - other
+        rel = np.where(best > 0, ref / np.where(best > 0, best, 1.0), 1.0) - np.where(
+            best > 0, other / np.where(best > 0, best, 1.0), 1.0)
+        out[algo] = {"snapshots": len(per), "utility": bootstrap(diff),
+                     "relative": bootstrap(rel),
+                     "wins": [int((diff > LEVEL).sum()), int((np.abs(diff) <= LEVEL).sum()),
+                              int((diff < -LEVEL).sum())]}
     return out
 
 

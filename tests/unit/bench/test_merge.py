@@ -194,3 +194,24 @@ def test_the_round_budget_table_pairs_nac_with_each_method_per_budget(tmp_path, 
     capsys.readouterr()
     assert main(["bench", "budget", runs[0], runs[0], "--out", str(tmp_path / "c")]) != 0
     assert "two runs of one round budget" in capsys.readouterr().err
+
+
+def test_static_pairs_nac_with_each_method_by_snapshot():
+    from swarm.bench.static import _paired
+
+    def snap(nac: float, ks2: float, idle: float) -> dict[str, Any]:
+        return {"runs": {"nac": {"utility": nac}, "ks2": {"utility": ks2},
+                         "idle": {"utility": idle}}}
+
+    per = [snap(1.0, 0.8, 0.0), snap(0.5, 0.5, 0.0), snap(0.9, 1.0, 0.0)]
+    paired = _paired(per, ["nac", "ks2", "idle"])
+    assert set(paired) == {"ks2", "idle"}
+    ks2 = paired["ks2"]
+    assert ks2["wins"] == [1, 1, 1] and ks2["snapshots"] == 3
+    assert ks2["utility"][0] == pytest.approx((0.2 + 0.0 - 0.1) / 3)
+    lo, hi = ks2["utility"][1:]
+    assert lo <= ks2["utility"][0] <= hi
+    # over the best method of each snapshot: 1.0, 0.5, 1.0
+    assert ks2["relative"][0] == pytest.approx((0.2 + 0.0 - 0.1) / 3)
+    assert paired["idle"]["wins"] == [3, 0, 0]
+    assert _paired(per, ["ks2", "idle"]) == {}  # no NAC, nothing to pair
