@@ -122,43 +122,53 @@ def run_kpays(seeds: Sequence[int], steps: Sequence[int], per_snapshot: int, max
                             "seeds": list(seeds), "steps": list(steps),
                             "max_robots": max_robots, "max_assignments": max_assignments,
                             "rounds": rounds, "utilities": {}}
-    rows = []
+    data["summary"] = {}
     for name in UTILITIES:
         cfg = dataclasses.replace(base, tasks=dataclasses.replace(base.tasks,
                                                                   capture_utility=name))
         runs = [study(p, rounds) for p in problems(cfg, seeds, steps, per_snapshot,
                                                    max_robots, max_assignments)]
         data["utilities"][name] = runs
-        rows.append(summary_row(name, runs))
-    header = ["capture utility", "problems", "robots (mean)"] + \
-        [f"KS{k} optimal" for k in KS] + [f"KS{k} gap" for k in KS] + \
-        [f"KS{k} messages" for k in KS] + ["KS1 < KS2", "KS2 < KS3"]
-    table = markdown_table(header, rows)
+        data["summary"][name] = summarise(runs)
+    table = kpays_table(data["summary"])
     write_outputs("kpays", data, table, out_dir)
     print(table)
     return data
 
 
-def summary_row(name: str, runs: list[dict[str, Any]]) -> list[Any]:
-    """One table row: shares reaching the optimum, mean relative gaps, messages, and how
-    often a longer chain strictly improved on a shorter one."""
-    n = len(runs)
+def kpays_table(summary: dict[str, dict[str, Any]]) -> str:
+    """The markdown table of `summarise`'s figures, a row per capture utility."""
+    rows = [summary_row(name, s) for name, s in summary.items()]
+    header = ["capture utility", "problems", "robots (mean)"] + \
+        [f"KS{k} optimal" for k in KS] + [f"KS{k} gap" for k in KS] + \
+        [f"KS{k} messages" for k in KS] + ["KS1 < KS2", "KS2 < KS3"]
+    return markdown_table(header, rows)
 
-    def share(k: int) -> str:
-        return f"{sum(r[f'ks{k}']['optimal'] for r in runs) / max(n, 1):.1%}"
 
-    def gap(k: int) -> str:
-        m, _ = mean_std([(r["optimum"] - r[f"ks{k}"]["utility"]) / r["optimum"]
-                         for r in runs if r["optimum"] > 0])
-        return f"{m:.2%}"
+def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The figures of one capture utility's problems: per k the share reaching the optimum,
+    the mean and largest relative gap to it and the mean messages, and how often a longer
+    chain strictly improved on a shorter one (`ks1_below_ks2`, `ks2_below_ks3`)."""
+    out: dict[str, Any] = {"problems": len(runs),
+                           "robots_mean": mean_std([r["robots"] for r in runs])[0]}
+    for k in KS:
+        gaps = [(r["optimum"] - r[f"ks{k}"]["utility"]) / r["optimum"]
+                for r in runs if r["optimum"] > 0]
+        out[f"ks{k}"] = {
+            "optimal_share": sum(r[f"ks{k}"]["optimal"] for r in runs) / max(len(runs), 1),
+            "gap_mean": mean_std(gaps)[0], "gap_max": max(gaps, default=float("nan")),
+            "messages_mean": mean_std([r[f"ks{k}"]["messages"] for r in runs])[0]}
+    for a, b in zip(KS, KS[1:]):
+        out[f"ks{a}_below_ks{b}"] = sum(
+            r[f"ks{b}"]["utility"] > r[f"ks{a}"]["utility"] + GAP for r in runs)
+    return out
 
-    def msgs(k: int) -> str:
-        m, _ = mean_std([r[f"ks{k}"]["messages"] for r in runs])
-        return f"{m:.0f}"
 
-    def better(a: int, b: int) -> int:
-        return sum(r[f"ks{b}"]["utility"] > r[f"ks{a}"]["utility"] + GAP for r in runs)
-
-    robots, _ = mean_std([r["robots"] for r in runs])
-    return [name, n, f"{robots:.1f}", *(share(k) for k in KS), *(gap(k) for k in KS),
-            *(msgs(k) for k in KS), better(1, 2), better(2, 3)]
+def summary_row(name: str, summary: dict[str, Any]) -> list[Any]:
+    """One table row of `summarise`'s figures."""
+    s = summary
+    return [name, s["problems"], f"{s['robots_mean']:.1f}",
+            *(f"{s[f'ks{k}']['optimal_share']:.1%}" for k in KS),
+            *(f"{s[f'ks{k}']['gap_mean']:.2%}" for k in KS),
+            *(f"{s[f'ks{k}']['messages_mean']:.0f}" for k in KS),
+            s["ks1_below_ks2"], s["ks2_below_ks3"]]
