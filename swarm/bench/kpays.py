@@ -17,6 +17,7 @@ budget, not the radio range.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -158,7 +159,7 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
             "optimal_share": sum(r[f"ks{k}"]["optimal"] for r in runs) / max(len(runs), 1),
             "gap_mean": mean_std(gaps)[0], "gap_max": max(gaps, default=float("nan")),
             "messages_mean": mean_std([r[f"ks{k}"]["messages"] for r in runs])[0]}
-    for a, b in zip(KS, KS[1:]):
+    for a, b in itertools.pairwise(KS):
         out[f"ks{a}_below_ks{b}"] = sum(
             r[f"ks{b}"]["utility"] > r[f"ks{a}"]["utility"] + GAP for r in runs)
     return out
