@@ -1,7 +1,7 @@
 """`swarm up` at 170 robots, several methods x seeds, each against `swarm sim` on its seed.
 
     python benchmarks/bench_up_series.py [--algos ks2,nac,greedy_ne] [--seeds 0-4] \
-        [--steps 60] [--clock realtime] [--runs DIR] [-o results/bench_up_series.json]
+        [--steps 60] [--clock realtime] [--runs DIR] [-o results/up_series.json]
 
 Runs `benchmarks/bench_up.py` once per (method, seed), one after the other, methods
 interleaved within each seed (so a drift of the machine's speed falls on every method
@@ -119,7 +119,7 @@ def main() -> int:
     ap.add_argument("--clock", choices=("lockstep", "realtime"), default="realtime")
     ap.add_argument("--runs", default="results/bench_up_series",
                     help="where each run's bench_up.json goes (and is found again)")
-    ap.add_argument("-o", "--output", default="results/bench_up_series.json")
+    ap.add_argument("-o", "--output", default="results/up_series.json")
     args = ap.parse_args()
     if args.clock != "realtime":
         raise SystemExit("bench_up_series: only --clock realtime compares with swarm sim")

@@ -17,12 +17,15 @@ TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "novel": "Novel scenarios (paper Table I)",
           "kpays": "Where k pays: KS1, KS2, KS3 against the exact optimum",
           "nac": "NAC training: HGAN-K and HGAN-Init (paper Fig. 7)",
+          "nac_eval": "NAC on its held-out episodes, by start, with the labels' shares",
+          "nac_labels": "How determined NAC's Init label is: two KS4 solves of each trigger",
           "rl": "RL training: the shared policy's reward (paper Fig. 7, right)",
           "bench_nac": "NAC at a trigger: what one agent pays",
           "bench_ks_coal": "KS-COAL to convergence on the default snapshot",
           "bench_world": "Cost of a simulated step and of a utility evaluation",
           "determinism": "One answer on every processor (docs/determinism.md)",
           "bench_up": "swarm up at 170 robots",
+          "up_series": "swarm up at 170 robots, realtime: methods x seeds against swarm sim",
           "scaling": "The cost of a swarm up step against the team's size",
           "bench_transport": "The lockstep protocol alone"}
 
@@ -234,11 +237,45 @@ def _scaling_table(data: dict[str, Any]) -> str:
                            "equals swarm sim"], rows) + f"\n\nLeast-squares fits: {fits}."
 
 
+def _nac_eval_table(data: dict[str, Any]) -> str:
+    """`swarm nac eval --held-out -o`: a row per folder and start."""
+    from swarm.bench.harness import markdown_table
+
+    rows = []
+    for f in data["folders"]:
+        for start, m in f["by_start"].items():
+            lab = f["labels"][start]
+            rows.append([f.get("scenario"), seed_span(f["seeds"]), start, m["samples"],
+                         m["robots"], f"{m['init_top1']:.3f}", f"{m['k_accuracy']:.3f}",
+                         " / ".join(f"{100 * v:.1f}%" for v in lab["k_shares"].values()),
+                         f"{100 * lab['idle']:.1f}%"])
+    return f"Model fingerprint {data.get('fingerprint')}.\n\n" + markdown_table(
+        ["scenario", "seeds", "start", "graphs", "robots", "Init top-1", "K accuracy",
+         "k* = 1 / 2 / 3", "idle in nu*"], rows)
+
+
+def _labels_table(data: dict[str, Any]) -> str:
+    """`benchmarks/nac_label_agreement.py`: how often two KS4 solves of a trigger agree."""
+    from swarm.bench.harness import markdown_table
+
+    s = data["summary"]
+
+    def ci(v: list[float] | None) -> str:
+        return "-" if v is None else f"{v[0]:.3f} [{v[1]:.3f}, {v[2]:.3f}]"
+
+    return markdown_table(
+        ["seeds", "triggers", "robots agreeing", f"triggers within {data['level']:.1%}",
+         "robots agreeing there", "real start's solve the best", "robots it keeps"],
+        [[seed_span(data["seeds"]), s["triggers"], ci(s["agree"]), s["level_triggers"],
+          ci(s["agree_when_level"]), f"{100 * s['real_start_best_share']:.1f}%",
+          f"{100 * s['stay']:.1f}%"]])
+
+
 # results file -> its table, for the files without a .md of their own
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "bench_ks_coal": _ks_table, "bench_world": _world_table, "nac": _nac_table,
     "rl": _rl_table, "bench_nac": _nac_cost_table, "determinism": _determinism_table,
-    "scaling": _scaling_table}
+    "scaling": _scaling_table, "nac_eval": _nac_eval_table, "nac_labels": _labels_table}
 FAMILY_TABLES: dict[str, Callable[[Path], str]] = {"bench_up": _up_table,
                                                    "bench_transport": _transport_table}
 
