@@ -24,6 +24,7 @@ from swarm.commands.up_cmd import (
     add_nice_argument,
     agents_leave,
     bridge_argv,
+    defender_niceness,
     plan_run,
     report,
     wait_bridge,
@@ -132,7 +133,8 @@ def lab_up(args: argparse.Namespace) -> int:
                              envs.get("viewer"), prefix=hub)
         swarm.start_robots(plan, lambda r: lab.host_endpoint(placement[r]), envs,
                            netns_of=lambda r: lab.host(placement[r]),
-                           defender_nice=args.defender_nice)
+                           defender_nice=defender_niceness(args.defender_nice, args.clock,
+                                                           "none"))
         print(f"swarm lab up: {n} agents started over {args.hosts} hosts after "
               f"{time.monotonic() - t0:.1f} s", file=sys.stderr)
         _wait_world(world, plan.steps, t0)

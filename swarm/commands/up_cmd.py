@@ -38,16 +38,28 @@ from world_server.options import ServerOptions, add_arguments
 # the defenders' agents run this much nicer (os.nice) than the world's side -- the world
 # server, the routers, the viewer bridge and viewer, the TARGET processes -- so that on a
 # loaded machine the world keeps its clock and the viewer keeps up (docs/runtime.md, "The
-# world keeps time"); --defender-nice 0 runs everything at one priority
+# world keeps time"); --defender-nice 0 runs everything at one priority. A headless
+# lockstep run has neither a clock to keep nor a viewer, and its episode is `swarm sim`'s
+# whatever the priorities: there the default is 0, which finishes it sooner (measured,
+# docs/runtime.md)
 DEFENDER_NICENESS = 10
 
 
 def add_nice_argument(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--defender-nice", type=nonneg, default=DEFENDER_NICENESS,
+    p.add_argument("--defender-nice", type=nonneg, default=None,
                    help="how much lower the defenders' agents' CPU priority is than the "
                         "world's side (world server, routers, viewer, TARGETs), so that the "
-                        "world keeps its clock on a loaded machine; 0: all alike "
-                        "(default %(default)s)")
+                        "world keeps its clock on a loaded machine; 0: all alike (default "
+                        f"{DEFENDER_NICENESS} under the realtime clock or with a viewer, "
+                        "else 0)")
+
+
+def defender_niceness(given: int | None, clock: str, viewer: str) -> int:
+    """--defender-nice as given, else its default for this clock and viewer (above)."""
+    if given is not None:
+        return given
+    return DEFENDER_NICENESS if clock == "realtime" or viewer != "none" else 0
+
 
 DEFAULT_ROBOTS = 170
 AGENTS_LEAVE_S = 30.0  # how long the agents have to leave after the episode's end
@@ -242,7 +254,9 @@ def cmd_up(args: argparse.Namespace) -> int:
                             envs.get("world"))
         bridge = swarm.spawn("viz", bridge_argv(plan, endpoint, viewer, args.web_port),
                              envs.get("viewer"))
-        swarm.start_robots(plan, endpoint, envs, defender_nice=args.defender_nice)
+        swarm.start_robots(plan, endpoint, envs,
+                           defender_nice=defender_niceness(args.defender_nice, args.clock,
+                                                           viewer))
         follow(router, run, {"swat": cfg.swat.count, "scout": cfg.scout.count,
                               "target": cfg.target.count}, plan.steps, world, t0)
         if world.returncode != 0:

@@ -241,7 +241,9 @@ def test_a_secure_run_equals_the_plain_one(up, tmp_path):
 
 @pytest.mark.timeout(300)
 def test_a_killed_target_process_stops_its_robot_and_the_episode_goes_on(up, tmp_path):
-    run = Up(tmp_path, "--steps", "150", "--clock", "lockstep", "--seed", "1")
+    # a headless lockstep run's default is one priority: ask for the realtime default's
+    run = Up(tmp_path, "--steps", "150", "--clock", "lockstep", "--seed", "1",
+             "--defender-nice", "10")
     up.append(run)
     run.wait_live()
     victim = run.dir / "stats" / f"target-{AGENTS}.pid"  # the first TARGET robot
@@ -249,8 +251,8 @@ def test_a_killed_target_process_stops_its_robot_and_the_episode_goes_on(up, tmp
     while not victim.exists() and time.monotonic() < end:
         time.sleep(0.1)
     assert victim.exists(), "TARGET robot never started"
-    # the defenders run --defender-nice (default 10) nicer than the world's side, of which
-    # the TARGET processes are part (docs/runtime.md, "The world keeps time")
+    # the defenders run --defender-nice nicer than the world's side, of which the TARGET
+    # processes are part (docs/runtime.md, "The world keeps time")
     defender = int((run.dir / "stats" / "agent-0.pid").read_text())
     here = os.getpriority(os.PRIO_PROCESS, 0)
     assert os.getpriority(os.PRIO_PROCESS, defender) == min(here + 10, 19)

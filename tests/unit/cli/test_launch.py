@@ -5,6 +5,8 @@ from __future__ import annotations
 import multiprocessing
 import os
 
+import pytest
+
 from swarm.launch import call, call_niced
 
 
@@ -28,3 +30,14 @@ def test_a_niced_child_runs_at_lower_priority():
 
 def _report(out) -> None:
     out.put(os.nice(0))
+
+
+@pytest.mark.parametrize(("given", "clock", "viewer", "want"), [
+    (None, "realtime", "none", 10), (None, "lockstep", "spawn", 10),
+    (None, "lockstep", "web", 10), (None, "lockstep", "none", 0),
+    (0, "realtime", "spawn", 0), (3, "lockstep", "none", 3)])
+def test_defenders_yield_to_the_world_where_a_clock_or_a_viewer_needs_it(given, clock, viewer,
+                                                                         want):
+    from swarm.commands.up_cmd import defender_niceness
+
+    assert defender_niceness(given, clock, viewer) == want
