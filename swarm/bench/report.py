@@ -11,6 +11,7 @@ from swarm.bench.processors import reference_episode, stale_methods
 
 TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "accel": "Acceleration on held-out triggers (paper Fig. 5, from the real start)",
+          "accel_ablations": "NAC's chain budget and start: ablations on held-out triggers",
           "accel_labels": "Which K label: the labels as a perfect K head on held-out triggers",
           "dynamic": "Long-term performance over dynamic scenes (paper Fig. 6)",
           "budget": "The round budget: NAC against each method as the rounds per trigger shrink",
