@@ -71,8 +71,11 @@ def plot(points: list[dict], fits: dict, path: Path) -> None:
         sizes = sorted({p["robots"] for p in points})
         ax.set_xticks(sizes, [str(n) for n in sizes])
         ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
-        for fmt in (ax.yaxis.set_major_formatter, ax.yaxis.set_minor_formatter):
-            fmt(matplotlib.ticker.FormatStrFormatter("%g"))
+        ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        # label the minor ticks at 2 and 5 of each decade only: all of them overlap
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.FuncFormatter(
+            lambda v, _: f"{v:g}" if v > 0 and round(v / 10 ** math.floor(math.log10(v)))
+            in (2, 5) else ""))
         ax.set_xlabel("robots N")
         ax.set_title(title)
         ax.grid(True, which="both", alpha=0.3)
