@@ -354,7 +354,8 @@ def _plot(data: dict[str, Any]) -> Any:
     ax[2].set_xscale("symlog", linthresh=0.005)
     ax[2].set(xlabel=f"{REFERENCE} minus each: executed utility / best known (symlog)",
               title="paired differences, 95% bootstrap intervals")
-    ax[2].legend(fontsize=8, loc="lower right")
+    # below the panel: inside it, it hides the intervals of the last methods
+    ax[2].legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=len(at))
     fig.legend(*ax[0].get_legend_handles_labels(), loc="center left",
                bbox_to_anchor=(1.0, 0.5), fontsize=8)
     fig.tight_layout()
