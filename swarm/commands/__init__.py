@@ -56,6 +56,7 @@ EXAMPLES: dict[str, tuple[str, ...]] = {
     "bench budget": ("swarm bench budget results/r*/dynamic.json --out results",),
     "bench merge": ("swarm bench merge a/dynamic.json b/dynamic.json --out results",),
     "bench report": ("swarm bench report --dir docs/results -o docs/results.md",),
+    "bench figures": ("swarm bench figures", "swarm bench figures --fix"),
     "nac": ("swarm nac data --seeds 100-109 --out results/nac-data",),
     "nac data": ("swarm nac data --scenario default --seeds 100-109 --jobs 2 --out results/nac-data",),
     "nac train": ("swarm nac train results/nac-data -o results/nac/nac.npz --threads 2",),
