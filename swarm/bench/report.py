@@ -27,6 +27,7 @@ TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "determinism": "One answer on every processor (docs/determinism.md)",
           "bench_up": "swarm up at 170 robots",
           "up_series": "swarm up at 170 robots, realtime: methods x seeds against swarm sim",
+          "up_series_2": "swarm up at 170 robots, realtime: the series again, ks2 and nac",
           "scaling": "The cost of a swarm up step against the team's size",
           "bench_transport": "The lockstep protocol alone"}
 

@@ -189,8 +189,8 @@ def _paired(per: list[dict[str, Any]], algos: Sequence[str]) -> dict[str, Any]:
             continue
         other = np.array([p["runs"][algo]["utility"] for p in per])
         diff = ref - other
-        rel = np.where(best > 0, ref / np.where(best > 0, best, 1.0), 1.0) - np.where(
-            best > 0, other / np.where(best > 0, best, 1.0), 1.0)
+        # over the best method's utility on each snapshot (a snapshot nobody scores on: 0)
+        rel = np.where(best > 0, diff / np.where(best > 0, best, 1.0), 0.0)
         out[algo] = {"snapshots": len(per), "utility": bootstrap(diff),
                      "relative": bootstrap(rel),
                      "wins": [int((diff > LEVEL).sum()), int((np.abs(diff) <= LEVEL).sum()),

@@ -111,11 +111,13 @@ def cmd_nac(args: argparse.Namespace) -> int:
                else None, "held_out": args.held_out,
                "folders": [{"dir": str(d), **m} for d, m in zip(dirs, each, strict=True)]}
         Path(args.output).write_text(json.dumps(doc, indent=1) + "\n")
+    if args.json:  # one folder's object, or a list of them, each naming its folder
+        print(json.dumps(each[0] if len(dirs) == 1 else
+                         [{"dir": str(d), **m} for d, m in zip(dirs, each, strict=True)],
+                         indent=1))
+        return 0
     for d, m in zip(dirs, each, strict=True):
-        if args.json:
-            print(json.dumps(m if len(dirs) == 1 else {"dir": str(d), **m}, indent=1))
-        else:
-            print(("" if len(dirs) == 1 else f"{d}: ") + _metrics_line(m))
+        print(("" if len(dirs) == 1 else f"{d}: ") + _metrics_line(m))
     return 0
 
 

@@ -112,6 +112,9 @@ def test_quick_pipeline_data_train_eval_solve(tmp_path, capsys):
         assert sum(shares["k_shares"].values()) == pytest.approx(1.0)
         assert shares["idle"] == pytest.approx(
             np.mean(np.concatenate([s.task for s in mine]) == -1))
+    capsys.readouterr()  # several folders: one JSON list, each entry naming its folder
+    assert main(["nac", "eval", str(model), str(data), str(data), "--json"]) == 0
+    assert [m["dir"] for m in json.loads(capsys.readouterr().out)] == [str(data)] * 2
     # held out: the episodes the model was validated on, written with where they come from
     report = tmp_path / "eval.json"
     assert main(["nac", "eval", str(model), str(data), "--held-out", "-o", str(report)]) == 0
