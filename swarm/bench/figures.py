@@ -151,13 +151,15 @@ def fix(docs: Iterable[Path]) -> int:
     """Write every linked figure again from its JSON; the number of figures changed. A
     figure whose path does not resolve is left as it is (`check` names it)."""
     changed = 0
+    cache: dict[Path, Any] = {}
     for doc in docs:
         text = doc.read_text()
         parts, last = [], 0
         for f in find(doc):
             try:
-                data = json.loads(f.file.read_text())
-                new = render(value_of(data, f.path), f.text)
+                if f.file not in cache:
+                    cache[f.file] = json.loads(f.file.read_text())
+                new = render(value_of(cache[f.file], f.path), f.text)
             except (OSError, SwarmError, ValueError):
                 continue
             if new != f.text:
