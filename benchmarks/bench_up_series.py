@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm.bench.harness import bootstrap, machine
+from swarm.bench.harness import bootstrap, machine, write_outputs
 from swarm.commands.sim_cmd import parse_seeds
 
 HERE = Path(__file__).resolve().parent
@@ -155,12 +155,10 @@ def main() -> int:
                      "Agent CPU: the defender agents' CPU seconds (all threads; main thread in "
                      "brackets) over defenders x steps.")}
     out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=1) + "\n")
     md = table(summary)
-    out.with_suffix(".md").write_text(md + "\n")
+    js, md_path = write_outputs(out.stem, doc, md, out.parent)
     print(md)
-    print(f"wrote {out} and {out.with_suffix('.md')}")
+    print(f"wrote {js} and {md_path}")
     return 0
 
 

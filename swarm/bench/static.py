@@ -118,9 +118,10 @@ def write_static(data: dict[str, Any], out_dir: Path) -> dict[str, Any]:
     the plot of a static run's problems; writes them beside the JSON. Returns `data`."""
     per = data["problems"]
     algos = list(per[0]["runs"]) if per else []
-    summary = {algo: _summary(algo, per) for algo in algos}
+    best = [max(r["utility"] for r in p["runs"].values()) for p in per]  # per snapshot
+    summary = {algo: _summary(algo, per, best) for algo in algos}
     data["summary"] = summary
-    data["paired"] = paired = _paired(per, algos)
+    data["paired"] = paired = _paired(per, algos, np.array(best))
     rows = [[a, _pm(v["utility"]), _pm(v["relative"], ".3f"), f"{v['converged']}/{len(per)}",
              _pm(v["rounds"], ".1f"), _pm(v["messages"], ".0f"), _pm(v["packets"], ".0f"),
              _pm(v["wall_s"], ".2f")] for a, v in summary.items()]
@@ -177,11 +178,12 @@ REFERENCE = "nac"  # the method the paired differences are taken from
 LEVEL = 1e-9  # utilities this close on a snapshot count as level there
 
 
-def _paired(per: list[dict[str, Any]], algos: Sequence[str]) -> dict[str, Any]:
-    """NAC minus each other method, per snapshot (module docstring); {} without NAC."""
+def _paired(per: list[dict[str, Any]], algos: Sequence[str], best: np.ndarray,
+            ) -> dict[str, Any]:
+    """NAC minus each other method, per snapshot (module docstring; `best`: the best
+    method's utility on each); {} without NAC."""
     if REFERENCE not in algos or not per:
         return {}
-    best = np.array([max(r["utility"] for r in p["runs"].values()) for p in per])
     ref = np.array([p["runs"][REFERENCE]["utility"] for p in per])
     out: dict[str, Any] = {}
     for algo in algos:
@@ -202,9 +204,8 @@ def _pm(ms: tuple[float, float], fmt: str = ".4g") -> str:
     return f"{ms[0]:{fmt}} ± {ms[1]:{fmt}}"
 
 
-def _summary(algo: str, per: list[dict[str, Any]]) -> dict[str, Any]:
+def _summary(algo: str, per: list[dict[str, Any]], best: list[float]) -> dict[str, Any]:
     runs = [p["runs"][algo] for p in per]
-    best = [max(r["utility"] for r in p["runs"].values()) for p in per]
     return {key: mean_std([r[key] for r in runs])
             for key in ("utility", "messages", "packets", "rounds", "wall_s")} | {
         "relative": mean_std([r["utility"] / b if b > 0 else 1.0 for r, b in zip(runs, best)]),

@@ -103,18 +103,16 @@ def cmd_nac(args: argparse.Namespace) -> int:
     model = NacModel.load(Path(args.model))
     dirs = [Path(d) for d in args.data]
     each = [evaluate(model, d, held_out(model, d) if args.held_out else None) for d in dirs]
+    folders = [{"dir": str(d), **m} for d, m in zip(dirs, each, strict=True)]
     if args.output:
         from swarm.bench.harness import machine
 
         doc = {"command": command, "machine": machine(), "model": args.model,
                "fingerprint": model.meta.get("fingerprint") if isinstance(model.meta, dict)
-               else None, "held_out": args.held_out,
-               "folders": [{"dir": str(d), **m} for d, m in zip(dirs, each, strict=True)]}
+               else None, "held_out": args.held_out, "folders": folders}
         Path(args.output).write_text(json.dumps(doc, indent=1) + "\n")
     if args.json:  # one folder's object, or a list of them, each naming its folder
-        print(json.dumps(each[0] if len(dirs) == 1 else
-                         [{"dir": str(d), **m} for d, m in zip(dirs, each, strict=True)],
-                         indent=1))
+        print(json.dumps(each[0] if len(dirs) == 1 else folders, indent=1))
         return 0
     for d, m in zip(dirs, each, strict=True):
         print(("" if len(dirs) == 1 else f"{d}: ") + _metrics_line(m))

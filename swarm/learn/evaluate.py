@@ -19,24 +19,38 @@ def metrics(model: NacModel, samples: Iterable[Sample]) -> dict[str, Any]:
     """K accuracy (the prediction at the model's thresholds = k*), K MSE (raw output against k*), K accuracy per
     level, and Init top-1 accuracy (the highest-scored option = nu*'s task, idle included),
     over every robot of every sample."""
-    k_hit = init_hit = robots = graphs = 0
+    return _rates([_tally(model, s) for s in samples])
+
+
+# one sample's counts: K hits, K squared error, Init hits, robots, per level (hits, robots)
+Tally = tuple[int, float, int, int, dict[int, tuple[int, int]]]
+
+
+def _tally(model: NacModel, s: Sample) -> Tally:
+    """The forward pass on one sample and what `metrics` counts of it."""
+    outputs = model.forward(s.graph)
+    k_int, choice = model.predict(s.graph, outputs)
+    levels = {k: (int((k_int[s.k == k] == k).sum()), int((s.k == k).sum())) for k in K_LEVELS}
+    return (int((k_int == s.k).sum()), float(((outputs[0] - s.k) ** 2).sum()),
+            int((choice == s.task).sum()), s.graph.n_robots, levels)
+
+
+def _rates(tallies: Sequence[Tally]) -> dict[str, Any]:
+    """`metrics` of samples from their tallies, summed in their order."""
+    k_hit = init_hit = robots = 0
     k_se = 0.0
     per_level = {k: [0, 0] for k in K_LEVELS}
-    for s in samples:
-        outputs = model.forward(s.graph)
-        k_raw = outputs[0]
-        k_int, choice = model.predict(s.graph, outputs)
-        k_hit += int((k_int == s.k).sum())
-        k_se += float(((k_raw - s.k) ** 2).sum())
-        init_hit += int((choice == s.task).sum())
-        for k in K_LEVELS:
-            mask = s.k == k
-            per_level[k][0] += int((k_int[mask] == k).sum())
-            per_level[k][1] += int(mask.sum())
-        robots += s.graph.n_robots
-        graphs += 1
+    for hit, se, init, n_robots, levels in tallies:
+        k_hit += hit
+        k_se += se
+        init_hit += init
+        robots += n_robots
+        for k, (h, c) in levels.items():
+            per_level[k][0] += h
+            per_level[k][1] += c
     n = max(robots, 1)
-    return {"samples": graphs, "robots": robots, "k_accuracy": k_hit / n, "k_mse": k_se / n,
+    return {"samples": len(tallies), "robots": robots, "k_accuracy": k_hit / n,
+            "k_mse": k_se / n,
             "k_accuracy_by_level": {str(k): (h / c if c else None)
                                     for k, (h, c) in per_level.items()},
             "init_top1": init_hit / n}
@@ -67,9 +81,11 @@ def evaluate(model: NacModel, data_dir: Path, seeds: Sequence[int] | None = None
             raise SwarmError(f"{data_dir} holds no episode of seed {', '.join(map(str, missing))}")
         by_seed = {sd: by_seed[sd] for sd in seeds}
     samples = [s for seed in sorted(by_seed) for s in by_seed[seed]]
-    out = metrics(model, samples)
+    tallies = [_tally(model, s) for s in samples]  # one forward pass a sample
+    out = _rates(tallies)
     starts = [st for st in STARTS if any(s.start == st for s in samples)]
-    out["by_start"] = {st: metrics(model, [s for s in samples if s.start == st]) for st in starts}
+    out["by_start"] = {st: _rates([t for s, t in zip(samples, tallies, strict=True)
+                                   if s.start == st]) for st in starts}
     out["labels"] = {st: label_shares([s for s in samples if s.start == st]) for st in starts}
     out["seeds"] = sorted(by_seed)
     out["scenario"] = meta.get("scenario")

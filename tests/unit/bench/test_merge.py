@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from swarm.bench import dynamic
@@ -204,7 +205,8 @@ def test_static_pairs_nac_with_each_method_by_snapshot():
                          "idle": {"utility": idle}}}
 
     per = [snap(1.0, 0.8, 0.0), snap(0.5, 0.5, 0.0), snap(0.9, 1.0, 0.0)]
-    paired = _paired(per, ["nac", "ks2", "idle"])
+    best = np.array([1.0, 0.5, 1.0])  # the best method's utility on each snapshot
+    paired = _paired(per, ["nac", "ks2", "idle"], best)
     assert set(paired) == {"ks2", "idle"}
     ks2 = paired["ks2"]
     assert ks2["wins"] == [1, 1, 1] and ks2["snapshots"] == 3
@@ -214,4 +216,4 @@ def test_static_pairs_nac_with_each_method_by_snapshot():
     # over the best method of each snapshot: 1.0, 0.5, 1.0
     assert ks2["relative"][0] == pytest.approx((0.2 + 0.0 - 0.1) / 3)
     assert paired["idle"]["wins"] == [3, 0, 0]
-    assert _paired(per, ["ks2", "idle"]) == {}  # no NAC, nothing to pair
+    assert _paired(per, ["ks2", "idle"], best) == {}  # no NAC, nothing to pair
