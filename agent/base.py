@@ -194,6 +194,7 @@ class Agent:
 
     def _start_trigger(self) -> None:
         assert self.msg is not None and self.problem is not None
+        c0 = time.thread_time()
         p = self.problem
         by_id = {r.id: i for i, r in enumerate(p.robots)}
         index = by_id[self.robot]
@@ -207,6 +208,7 @@ class Agent:
         self.trigger = self.TRIGGER(self.msg, p, index, rb, neighbours, by_id, ids)
         self.radio.reach(ids)
         self.stats.triggers += 1
+        self.stats.cpu_trigger_s += time.thread_time() - c0
 
     def _packets(self) -> list[RadioPacket]:
         """The coalition packets the radio accepted (it drops, by the problem's radio
@@ -256,6 +258,7 @@ class Agent:
     def _command(self, assign: np.ndarray) -> None:
         view, p, msg = self.view, self.problem, self.msg
         assert view is not None and p is not None and msg is not None
+        c0 = time.thread_time()
         d = msg.ids.index(self.robot)
         goal = motion_goal(view, p, assign, self.cfg, self.robot)
         cmd = goto(view.pose[d:d + 1], goal[None], view.speed[d:d + 1],
@@ -264,6 +267,7 @@ class Agent:
         task = IDLE if assign[i] == IDLE else p.tasks[int(assign[i])].id
         self._cmd.put(encode(VelocityCommand(step=msg.step, robot=self.robot, v=float(cmd[0]),
                                              omega=float(cmd[1]), task=int(task))))
+        self.stats.cpu_motion_s += time.thread_time() - c0
 
     # ------------------------------------------------------------------ end
     def close(self) -> None:

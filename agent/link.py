@@ -41,10 +41,12 @@ def log_to(log_file: str | None) -> None:
 
 
 def messages(inbox: queue.Queue[bytes | None], timeout: float, drops: DropCounter, robot: int,
-             log: logging.Logger) -> Iterator[Message | None]:
+             log: logging.Logger, spent: Callable[[float], None] | None = None
+             ) -> Iterator[Message | None]:
     """The messages the world server sends this robot, decoded (None: one the codec
     dropped), until none came for `timeout` seconds (then it says so and stops). A None on
-    the queue is a wake-up mark, not a message: skipped."""
+    the queue is a wake-up mark, not a message: skipped. `spent`, if given, is told the
+    thread CPU seconds of each decode."""
     while True:
         try:
             data = inbox.get(timeout=timeout)
@@ -52,8 +54,13 @@ def messages(inbox: queue.Queue[bytes | None], timeout: float, drops: DropCounte
             log.warning("robot %d: nothing from the world server for %.0f s; leaving",
                         robot, timeout)
             return
-        if data is not None:
-            yield decode(data, drops)
+        if data is None:
+            continue
+        c0 = time.thread_time()
+        msg = decode(data, drops)
+        if spent is not None:
+            spent(time.thread_time() - c0)
+        yield msg
 
 
 def robot_process(kind: str, robot: int, open_robot: Callable[[], Any],

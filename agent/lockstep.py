@@ -34,7 +34,8 @@ class LockstepAgent(Agent):
 
     def run_forever(self) -> str:
         """Follow the episode until the world server ends it; the reason it ended."""
-        for msg in messages(self._q, self.timeout, self.drops, self.robot, log):
+        self.stats.cpu_setup_s = time.thread_time()
+        for msg in messages(self._q, self.timeout, self.drops, self.robot, log, self._decoded):
             if msg is None:
                 self.stats.control_drops += 1
                 continue
@@ -53,6 +54,9 @@ class LockstepAgent(Agent):
                 log.warning("robot %d: dropped a %s it cannot act on: %s", self.robot,
                             type(msg).__name__, e)
         return "timeout"
+
+    def _decoded(self, seconds: float) -> None:
+        self.stats.cpu_decode_s += seconds
 
     def _on_view(self, msg: TeamView) -> None:
         super()._on_view(msg)

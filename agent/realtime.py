@@ -72,6 +72,7 @@ class RealtimeAgent(Agent):
         (a few times the measured packet latency) runs out; a robot whose neighbourhood has
         settled stops until a neighbour has news. A view overtaken by a newer one waiting
         behind it is skipped, so a slow robot catches up instead of falling behind."""
+        self.stats.cpu_setup_s = time.thread_time()
         last = time.monotonic()
         while True:
             items = self._wait_items()
@@ -113,7 +114,9 @@ class RealtimeAgent(Agent):
         for data in items:
             if data is RADIO_MARK:
                 continue
+            c0 = time.thread_time()
             msg = decode(data, self.drops)
+            self.stats.cpu_decode_s += time.thread_time() - c0
             if msg is None:
                 self.stats.control_drops += 1
             elif isinstance(msg, EpisodeEnd):

@@ -46,6 +46,13 @@ class AgentStats:
     cpu_receive_s: float = 0.0
     cpu_coalition_s: float = 0.0
     cpu_send_s: float = 0.0
+    # and the rest of it: start-up (session, run, declarations) until the first message,
+    # decoding the world server's messages, starting a trigger (its problem's robot),
+    # the motion command
+    cpu_setup_s: float = 0.0
+    cpu_decode_s: float = 0.0
+    cpu_trigger_s: float = 0.0
+    cpu_motion_s: float = 0.0
     # heavy libraries this process had imported at its end: an agent must not pay for
     # torch (NAC runs in numpy, swarm.nac.infer)
     heavy_modules: list[str] = field(default_factory=list)

@@ -182,7 +182,8 @@ def main() -> int:
         "agent_cpu_s": sum(a["cpu_s"] for a in agents),
         "target_decide_cpu_s": sum(t["decide_s"] for t in targets),
         "agent_cpu_by_phase_s": {k: sum(a[f"cpu_{k}_s"] for a in agents)
-                                 for k in ("main", "view", "receive", "coalition", "send")},
+                                 for k in ("main", "setup", "decode", "view", "trigger",
+                                           "receive", "coalition", "send", "motion")},
         "total_wall_s": wall,
         "score": ep["score"], "captures": ep["captures"], "utility": ep["utility"],
         "run_dir": str(run_dir),

@@ -140,6 +140,7 @@ def test_lockstep_run_equals_swarm_sim_with_one_process_per_robot(up, tmp_path):
         s = json.loads(stats.read_text())
         assert s["steps"] == 20 and s["missing_packets"] == 0 and s["control_drops"] == 0
         quiet += s["quiet_rounds"]
+        _assert_phases(s)
     # the same episode while robots with nothing to do kept quiet (no answer to the clock)
     assert quiet > 0
 
@@ -302,8 +303,19 @@ def test_realtime_clock_runs_on_the_wall_clock(up, tmp_path):
     assert triggers >= 2 * AGENTS  # steps 0 and 5
     assert sum(a["rounds"] for a in stats) > triggers
     assert sum(a["packets_heard"] for a in stats) > 0
+    for s in stats:
+        _assert_phases(s)
     # every defender's command came within its step
     assert not set(got["server"]["late"]) & {str(r) for r in range(AGENTS)}
+
+
+def _assert_phases(s):
+    """An agent's main-thread CPU by phase: each phase ran, and they are parts of the
+    main thread's time, which is part of the process's."""
+    phases = [s[f"cpu_{k}_s"] for k in ("setup", "decode", "view", "trigger", "receive",
+                                        "coalition", "send", "motion")]
+    assert all(p > 0 for p in phases), phases
+    assert sum(phases) <= s["cpu_main_s"] + 1e-6 and s["cpu_main_s"] <= s["cpu_s"] + 0.02
 
 
 @pytest.mark.timeout(300)
