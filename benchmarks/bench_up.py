@@ -179,6 +179,7 @@ def main() -> int:
         "subscriptions_mean": (sum(a.get("subscriptions_mean", 0.0) for a in agents)
                                / max(len(agents), 1)),
         "late_answers": sum(srv["late"].values()), "lost_agents": srv["lost"],
+        "overruns": srv.get("overruns", 0),
         "agent_cpu_s": sum(a["cpu_s"] for a in agents),
         "target_decide_cpu_s": sum(t["decide_s"] for t in targets),
         "agent_cpu_by_phase_s": {k: sum(a[f"cpu_{k}_s"] for a in agents)

@@ -8,7 +8,11 @@
   for every live agent's `VelocityCommand`. Reproducible: one seed gives the episode of
   `swarm sim` with that seed (tests/integration/test_swarm_up.py).
 - `RealtimeClock`: the agents pace their rounds on their own wall clocks; the server takes
-  the commands that arrived within the step's period and the tasks they report.
+  the commands that arrived within the step's period and the tasks they report. Steps
+  start on a fixed schedule, one every `dt` from the first, so the server's own work
+  (physics, the view, the state) shortens the agents' window instead of lengthening the
+  period; a defender without a command when the period ends stands still that step and is
+  counted late.
 
 Both publish the step's `TeamView` to the agents and the `WorldState` to the viewer. A clock
 reaches its server only through `ClockHost`, what `world_server.server.WorldServer` offers
@@ -29,6 +33,7 @@ from swarm.model.problem import IDLE, CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.protocol.messages import RoundDone, RoundGo, VelocityCommand
 from swarm.world.view import DefenderView
+from world_server.liveness import ServerStats
 
 
 class ClockHost(Protocol):
@@ -36,6 +41,7 @@ class ClockHost(Protocol):
 
     cfg: ScenarioCfg
     ids: np.ndarray  # the defenders' world ids, in order
+    stats: ServerStats
     pace: float  # lockstep: steps per wall second at most (0: no limit)
     # lockstep: whether a quiet robot's round is skipped (`swarm.coalition.rounds.quiet`)
     quiet_rounds: bool
@@ -160,6 +166,26 @@ class LockstepClock(_Clock):
 
 
 class RealtimeClock(_Clock):
+    """Step k is due at t0 + k dt (t0: the first step's start); its commands are taken
+    until step k + 1 is due. A step that starts a whole period or more behind its time (the
+    server itself stalled) starts the schedule again from now, counted in
+    `ServerStats.overruns`."""
+
+    def __init__(self, server: ClockHost) -> None:
+        super().__init__(server)
+        self._due: float | None = None  # when the next step is due (monotonic)
+
+    def live(self, step: int) -> np.ndarray | None:
+        mask = super().live(step)  # tick: now
+        dt = self.server.cfg.world.dt
+        if self._due is None or self.tick >= self._due + dt:
+            if self._due is not None:
+                self.server.stats.overruns += 1
+            self._due = self.tick
+        self.tick = self._due  # the step's scheduled start (now, or a little before)
+        self._due += dt
+        return mask
+
     def begin(self, step: int, view: DefenderView, problem: CoalitionProblem, trigger: int,
               previous: dict[int, int]) -> None:
         super().begin(step, view, problem, trigger, previous)
@@ -172,8 +198,9 @@ class RealtimeClock(_Clock):
 
     def act(self, step: int, view: DefenderView, problem: CoalitionProblem,
             assign: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        cmds = self.server.commands_until(step, {int(i) for i in view.ids},
-                                          self.tick + self.server.cfg.world.dt)
+        members = {int(i) for i in view.ids}
+        cmds = self.server.commands_until(step, members, self.tick + self.server.cfg.world.dt)
+        self.server.stats.count_late(sorted((members & self.server.live) - set(cmds)))
         return self._command_array(cmds), reported(problem, cmds, assign)
 
 

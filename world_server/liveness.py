@@ -29,6 +29,7 @@ class ServerStats:
     joined_s: float = 0.0  # start until every expected agent was live
     live_at_start: int = 0
     steps_per_s: float = 0.0
+    overruns: int = 0  # realtime: steps that started a period or more late (schedule restarted)
     control_drops: dict[str, int] = field(default_factory=dict)
 
     def count_late(self, robots: Iterable[int]) -> None:
