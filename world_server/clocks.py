@@ -11,8 +11,9 @@
   the commands that arrived within the step's period and the tasks they report. Steps
   start on a fixed schedule, one every `dt` from the first, so the server's own work
   (physics, the view, the state) shortens the agents' window instead of lengthening the
-  period; a defender without a command when the period ends stands still that step and is
-  counted late.
+  period. A live defender without a command of the step when the period ends is counted
+  late and keeps its last command, if that was of the step before (a robot executes its
+  newest command, one period at most), else stands still.
 
 Both publish the step's `TeamView` to the agents and the `WorldState` to the viewer. A clock
 reaches its server only through `ClockHost`, what `world_server.server.WorldServer` offers
@@ -66,8 +67,8 @@ class ClockHost(Protocol):
     def commands_lockstep(self, step: int,
                           members: set[int]) -> dict[int, VelocityCommand]: ...
 
-    def commands_until(self, step: int, members: set[int],
-                       end: float) -> dict[int, VelocityCommand]: ...
+    def commands_until(self, step: int, members: set[int], end: float,
+                       stale: int = 0) -> dict[int, VelocityCommand]: ...
 
 
 class _Clock:
@@ -174,6 +175,7 @@ class RealtimeClock(_Clock):
     def __init__(self, server: ClockHost) -> None:
         super().__init__(server)
         self._due: float | None = None  # when the next step is due (monotonic)
+        self._last: dict[int, VelocityCommand] = {}  # robot -> its newest command
 
     def live(self, step: int) -> np.ndarray | None:
         mask = super().live(step)  # tick: now
@@ -199,8 +201,16 @@ class RealtimeClock(_Clock):
     def act(self, step: int, view: DefenderView, problem: CoalitionProblem,
             assign: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         members = {int(i) for i in view.ids}
-        cmds = self.server.commands_until(step, members, self.tick + self.server.cfg.world.dt)
-        self.server.stats.count_late(sorted((members & self.server.live) - set(cmds)))
+        got = self.server.commands_until(step, members, self.tick + self.server.cfg.world.dt,
+                                         stale=1)
+        for r, c in got.items():
+            if r not in self._last or self._last[r].step <= c.step:
+                self._last[r] = c
+        self.server.stats.count_late(sorted(r for r in members & self.server.live
+                                            if r not in got or got[r].step < step))
+        # a robot with no command of this step keeps its last one for one more period
+        cmds = {r: self._last[r] for r in members
+                if r in self._last and self._last[r].step >= step - 1}
         return self._command_array(cmds), reported(problem, cmds, assign)
 
 

@@ -296,15 +296,20 @@ class WorldServer:
         """Every live member's command of `step` (or those in by the deadline)."""
         return self.wait_for(members, lambda m: _command_of(m, step), "command")
 
-    def commands_until(self, step: int, members: set[int],
-                       end: float) -> dict[int, VelocityCommand]:
-        """The members' commands of `step` that arrive before monotonic time `end`."""
+    def commands_until(self, step: int, members: set[int], end: float,
+                       stale: int = 0) -> dict[int, VelocityCommand]:
+        """The members' newest commands of steps `step - stale` .. `step` that arrive
+        before monotonic time `end` (a later step's over an earlier one's, else the later
+        arrival)."""
         got: dict[int, VelocityCommand] = {}
         while (left := end - time.monotonic()) > 0:
             m = self._pump(left)
-            r = _command_of(m, step)
-            if r is not None and r in members:
-                got[r] = m
+            for s in range(step, step - stale - 1, -1):
+                r = _command_of(m, s)
+                if r is not None:
+                    if r in members and (r not in got or got[r].step <= s):
+                        got[r] = m
+                    break
         return got
 
     def senses_early(self) -> None:

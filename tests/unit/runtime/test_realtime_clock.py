@@ -1,6 +1,7 @@
 """The realtime clock keeps the world's time: steps are due one period apart whatever the
 server's own work between them, a server that stalled a whole period starts the schedule
-again (counted), and a defender without a command when the period ends is counted late."""
+again (counted), and a defender without a command of the step when the period ends is
+counted late and keeps its last command for one period."""
 from __future__ import annotations
 
 from types import SimpleNamespace
@@ -26,11 +27,15 @@ class Host:
         self.live = {0, 1, 2}
         self.stats = ServerStats()
         self.answering = answering
+        self.behind: set[int] = set()  # robots whose command is of the step before
         self.until: list[float] = []  # the end of each step's window
 
-    def commands_until(self, step: int, members: set[int], end: float) -> dict[int, Any]:
+    def commands_until(self, step: int, members: set[int], end: float,
+                       stale: int = 0) -> dict[int, Any]:
         self.until.append(end)
-        return {r: SimpleNamespace(v=1.0, omega=0.0, task=-1) for r in members & self.answering}
+        of = {r: step - (r in self.behind) for r in members & self.answering}
+        return {r: SimpleNamespace(step=s, robot=r, v=1.0 + s, omega=0.0, task=-1)
+                for r, s in of.items() if s >= step - stale}
 
 
 class Clock:
@@ -44,10 +49,11 @@ def problem(n: int = 3) -> Any:
                            executable=lambda i, task: task)
 
 
-def step(clock: RealtimeClock, k: int) -> None:
+def step(clock: RealtimeClock, k: int) -> np.ndarray:
+    """The step's command array (robot -> v, omega)."""
     clock.live(k)
     view = SimpleNamespace(ids=np.array([0, 1, 2]))
-    clock.act(k, view, problem(), np.full(3, -1))
+    return clock.act(k, view, problem(), np.full(3, -1))[0]
 
 
 @pytest.mark.parametrize("work", [0.0, 0.05, 0.3, 0.9])
@@ -85,3 +91,18 @@ def test_a_defender_without_a_command_in_its_period_is_late(monkeypatch):
     host.live = {0, 2}  # robot 1 lost: not late, gone
     step(clock, 1)
     assert host.stats.late == {1: 1}
+
+
+def test_a_late_robot_moves_by_its_last_command_for_one_period_then_stands(monkeypatch):
+    Clock(monkeypatch)
+    host = Host({0, 1, 2})
+    clock = RealtimeClock(host)
+    assert step(clock, 0)[:, 0].tolist() == [1.0, 1.0, 1.0]
+    host.behind = {1}  # robot 1's command of step 0 comes in step 1's window
+    assert step(clock, 1)[:, 0].tolist() == [2.0, 1.0, 2.0]
+    host.behind, host.answering = set(), {0, 2}  # then nothing from robot 1
+    # its newest is step 0's, two periods old: it stands
+    assert step(clock, 2)[:, 0].tolist() == [3.0, 0.0, 3.0]
+    host.answering = {0, 1, 2}
+    assert step(clock, 3)[:, 0].tolist() == [4.0, 4.0, 4.0]
+    assert host.stats.late == {1: 2}

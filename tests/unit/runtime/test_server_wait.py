@@ -8,6 +8,7 @@ import time
 from types import SimpleNamespace
 from typing import Any
 
+from swarm.protocol.messages import VelocityCommand
 from world_server.liveness import ServerStats
 from world_server.server import WorldServer
 
@@ -60,3 +61,22 @@ def test_a_flood_of_junk_does_not_hold_the_step_past_its_deadline():
     got = WorldServer.wait_for(host, {0, 1, 2}, answer, "command")  # type: ignore[arg-type]
     assert got == {} and host.stats.late == {0: 1, 1: 1, 2: 1}
     assert time.monotonic() - t0 < 5.0
+
+
+def test_realtime_commands_take_the_newest_of_the_step_or_the_one_before():
+    """`commands_until` with `stale=1` (the realtime clock): a robot's command of this step
+    wins over its command of the step before, whatever came first; a command of the step
+    before counts for a robot with none of this step; older ones and other robots' do not."""
+    def cmd(step: int, robot: int) -> VelocityCommand:
+        return VelocityCommand(step=step, robot=robot, v=float(step), omega=0.0, task=-1)
+
+    queued = [cmd(5, 0), cmd(4, 0), cmd(4, 1), cmd(3, 2), cmd(5, 9), "junk", cmd(4, 3),
+              cmd(5, 3)]
+    host = Host(queued, deadline=0.0)
+    got = WorldServer.commands_until(host, 5, {0, 1, 2, 3},  # type: ignore[arg-type]
+                                     time.monotonic() + 0.3, stale=1)
+    assert {r: c.step for r, c in got.items()} == {0: 5, 1: 4, 3: 5}
+    host = Host(queued, deadline=0.0)
+    got = WorldServer.commands_until(host, 5, {0, 1, 2, 3},  # type: ignore[arg-type]
+                                     time.monotonic() + 0.3)
+    assert {r: c.step for r, c in got.items()} == {0: 5, 3: 5}
