@@ -6,7 +6,10 @@ received) and, at the end, the list as JSON. The client's `/score/score` rows ar
 static row plus one a step.
 
     swarm up --robots 170 --steps 40 --viewer web --run lag --port 7622 &
-    python benchmarks/viewer_lag.py lag 7622 140
+    python benchmarks/viewer_lag.py lag 7622 140 [OUT.json]
+
+With OUT.json it also writes the samples there, with the most steps the client was behind
+the run (`behind_max`), the rerun-sdk version and the commit.
 
 (docs/runtime.md, "The live viewer").
 """
@@ -27,9 +30,10 @@ from swarm.protocol import keys
 from swarm.protocol.codec import decode
 from swarm.protocol.messages import WorldState
 from swarm.transport.zenoh import client_session
+from swarm.viz.address import GRPC_PORT, GRPC_URL
 
 RERUN = str(Path(sys.executable).parent / "rerun")
-GRPC = ("127.0.0.1", 9876)  # the bridge's gRPC server (swarm.viz.bridge.GRPC_PORT)
+GRPC = ("127.0.0.1", GRPC_PORT)  # the bridge's Rerun Relay (swarm.viz.address)
 
 
 def _until(test: Any) -> Any:
@@ -42,6 +46,7 @@ def _until(test: Any) -> Any:
 
 def main() -> int:
     run, port, duration = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
+    output = sys.argv[4] if len(sys.argv) > 4 else None
     state = {"step": -1}
 
     def on_state(sample: Any) -> None:
@@ -57,7 +62,7 @@ def main() -> int:
     try:
         sub = session.declare_subscriber(keys.world_state(run), on_state)
         _until(lambda: socket.create_connection(GRPC, timeout=1).close())
-        client = subprocess.Popen([RERUN, f"rerun+http://{GRPC[0]}:{GRPC[1]}/proxy", "--port",
+        client = subprocess.Popen([RERUN, GRPC_URL, "--port",
                                    "9899", "--save", str(live)],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         t0 = time.monotonic()
@@ -81,7 +86,25 @@ def main() -> int:
         session.close()
         shutil.rmtree(tmp, ignore_errors=True)
     print(json.dumps(out))
+    if output is not None:
+        Path(output).write_text(json.dumps(_record(out, run, port, duration), indent=1) + "\n")
     return 0
+
+
+def _record(out: list[tuple[float, int, int]], run: str, port: int,
+            duration: float) -> dict[str, Any]:
+    """The samples as a results file: (seconds, run step, steps received) each."""
+    from importlib.metadata import version
+
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True, check=False).stdout.strip()
+    return {"command": f"python benchmarks/viewer_lag.py {run} {port} {duration:g}",
+            "rerun_sdk": version("rerun-sdk"), "commit": commit,
+            "samples": [list(x) for x in out],
+            # the run's step s has s + 1 score rows (steps 0..s) once the client holds them
+            "behind_max": max((step + 1 - got for _, step, got in out if step >= 0), default=0),
+            "notes": "seconds since the client connected, the step the run's world state "
+                     "was at, the steps of /score/score the headless client had received"}
 
 
 if __name__ == "__main__":

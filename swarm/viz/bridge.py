@@ -33,7 +33,7 @@ from swarm.protocol import keys
 from swarm.protocol.codec import DropCounter, decode
 from swarm.protocol.messages import EpisodeEnd, TeamView, WorldInfo, WorldState
 from swarm.transport.zenoh import client_session, declare_token, fetch, sync
-from swarm.viz.address import GRPC_PORT, web_url
+from swarm.viz.address import GRPC_PORT, GRPC_URL, web_url
 from swarm.viz.scene import Scene, headings, outlines, region_lines, scene, task_colour
 
 log = logging.getLogger("viz")
@@ -69,15 +69,15 @@ def open_sinks(viewer: str, rrd: str | None, web_port: int,
     """Point the recording at its sinks and send the blueprint; the web viewer's server
     process, if one started.
 
-    `web` starts `rerun --serve-web --bind 127.0.0.1` (the Python serve calls bind every
-    interface; the CLI binds loopback only) with a bounded buffer (`SERVER_MEMORY`), and
-    streams to it over gRPC."""
+    `web` starts `rerun --serve-web --bind 127.0.0.1` (loopback only) as a process of its
+    own (`DIE_WITH_PARENT` ends it with the bridge) with a bounded buffer (`SERVER_MEMORY`),
+    and streams to its Rerun Relay over gRPC (`GRPC_URL`)."""
     rr.init("swarm", spawn=False)
     sinks: list[Any] = []
     server = None
     if viewer == "spawn":
         rr.spawn(connect=False, port=GRPC_PORT)
-        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{GRPC_PORT}/proxy"))
+        sinks.append(rr.GrpcSink(GRPC_URL))
     elif viewer == "web":
         server = subprocess.Popen([sys.executable, "-c", DIE_WITH_PARENT, rerun_binary(),
                                    "--serve-web", "--bind", "127.0.0.1", "--port",
@@ -85,7 +85,7 @@ def open_sinks(viewer: str, rrd: str | None, web_port: int,
                                    "--server-memory-limit", SERVER_MEMORY],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                   start_new_session=True)
-        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{GRPC_PORT}/proxy"))
+        sinks.append(rr.GrpcSink(GRPC_URL))
         print(f"web viewer: {web_url(web_port)}", file=sys.stderr)
     if rrd:
         sinks.append(rr.FileSink(rrd))
