@@ -9,7 +9,7 @@ static row plus one a step.
     python benchmarks/viewer_lag.py lag 7622 140 [OUT.json]
 
 With OUT.json it also writes the samples there, with the most steps the client was behind
-the run (`behind_max`), the rerun-sdk version and the commit.
+the run (`behind_max`), the rerun-sdk version and the machine (with the commit).
 
 (docs/runtime.md, "The live viewer").
 """
@@ -96,10 +96,11 @@ def _record(out: list[tuple[float, int, int]], run: str, port: int,
     """The samples as a results file: (seconds, run step, steps received) each."""
     from importlib.metadata import version
 
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True, check=False).stdout.strip()
-    return {"command": f"python benchmarks/viewer_lag.py {run} {port} {duration:g}",
-            "rerun_sdk": version("rerun-sdk"), "commit": commit,
+    from swarm.bench.harness import machine
+
+    return {"machine": machine(),
+            "command": f"python benchmarks/viewer_lag.py {run} {port} {duration:g}",
+            "rerun_sdk": version("rerun-sdk"),
             "samples": [list(x) for x in out],
             # the run's step s has s + 1 score rows (steps 0..s) once the client holds them
             "behind_max": max((step + 1 - got for _, step, got in out if step >= 0), default=0),

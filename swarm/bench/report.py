@@ -12,6 +12,7 @@ from swarm.bench.processors import reference_episode, stale_methods
 TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "accel": "Acceleration on held-out triggers (paper Fig. 5, from the real start)",
           "accel_ablations": "NAC's chain budget and start: ablations on held-out triggers",
+          "accel_khead": "The K head with the shipped model: NAC with and without it on held-out triggers",
           "accel_labels": "Which K label: the labels as a perfect K head on held-out triggers",
           "dynamic": "Long-term performance over dynamic scenes (paper Fig. 6)",
           "budget": "The round budget: NAC against each method as the rounds per trigger shrink",
@@ -27,7 +28,8 @@ TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "determinism": "One answer on every processor (docs/determinism.md)",
           "bench_up": "swarm up at 170 robots",
           "up_series": "swarm up at 170 robots, realtime: methods x seeds against swarm sim",
-          "up_series_2": "swarm up at 170 robots, realtime: the series again, ks2 and nac",
+          "up_series_2": "swarm up at 170 robots, realtime: KS2 with a late robot keeping its last command",
+          "viewer_lag": "The live viewer's lag at 170 robots (gRPC client)",
           "scaling": "The cost of a swarm up step against the team's size",
           "bench_transport": "The lockstep protocol alone"}
 
