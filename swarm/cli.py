@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable
 
@@ -53,6 +54,20 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"swarm {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (`swarm solve FILE | head -3`): what it did not read is not
+        # needed; stdout goes to /dev/null so that the flush at exit does not fail again
+        _quiet_stdout()
+        return 0
+
+
+def _quiet_stdout() -> None:
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
+    except (OSError, ValueError):  # no stdout to redirect (closed, or not a file)
+        pass
 
 
 if __name__ == "__main__":

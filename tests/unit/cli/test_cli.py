@@ -175,3 +175,17 @@ def test_swarm_help_lists_every_command_without_importing_one():
 
     assert out.splitlines()[-1] == "[] False"
     assert all(f"    {name}" in out for name in COMMANDS)
+
+
+@pytest.mark.parametrize("args", [["solve", "{file}"], ["solve", "{file}", "--json"]])
+def test_a_reader_that_goes_away_ends_the_command_quietly(example, args):
+    """`swarm solve FILE | head -3`: the pipe's reader is gone before the command writes
+    (its end is closed at once), so every write fails; the command ends with 0 and prints
+    no traceback."""
+    proc = subprocess.Popen([sys.executable, "-m", "swarm", *[a.format(file=example) for a in args]],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 0, err
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
