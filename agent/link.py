@@ -56,10 +56,12 @@ def messages(inbox: queue.Queue[bytes | None], timeout: float, drops: DropCounte
             return
         if data is None:
             continue
+        if spent is None:
+            yield decode(data, drops)
+            continue
         c0 = time.thread_time()
         msg = decode(data, drops)
-        if spent is not None:
-            spent(time.thread_time() - c0)
+        spent(time.thread_time() - c0)
         yield msg
 
 

@@ -203,9 +203,7 @@ class RealtimeClock(_Clock):
         members = {int(i) for i in view.ids}
         got = self.server.commands_until(step, members, self.tick + self.server.cfg.world.dt,
                                          stale=1)
-        for r, c in got.items():
-            if r not in self._last or self._last[r].step <= c.step:
-                self._last[r] = c
+        self._last.update(got)  # of this step or the one before: newer than any kept
         self.server.stats.count_late(sorted(r for r in members & self.server.live
                                             if r not in got or got[r].step < step))
         # a robot with no command of this step keeps its last one for one more period

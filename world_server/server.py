@@ -304,12 +304,9 @@ class WorldServer:
         got: dict[int, VelocityCommand] = {}
         while (left := end - time.monotonic()) > 0:
             m = self._pump(left)
-            for s in range(step, step - stale - 1, -1):
-                r = _command_of(m, s)
-                if r is not None:
-                    if r in members and (r not in got or got[r].step <= s):
-                        got[r] = m
-                    break
+            r = _command_of(m, step, stale)
+            if r is not None and r in members and (r not in got or got[r].step <= m.step):
+                got[r] = m
         return got
 
     def senses_early(self) -> None:
@@ -360,8 +357,10 @@ def start(opts: ServerOptions) -> WorldServer:
     return WorldServer(opts)
 
 
-def _command_of(m: Any, step: int) -> int | None:
-    return m.robot if isinstance(m, VelocityCommand) and m.step == step else None
+def _command_of(m: Any, step: int, stale: int = 0) -> int | None:
+    """The robot whose command of steps `step - stale` .. `step` `m` is, else None."""
+    return m.robot if isinstance(m, VelocityCommand) and step - stale <= m.step <= step \
+        else None
 
 
 def _ids(ids: list[int]) -> str:
