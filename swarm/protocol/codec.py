@@ -88,11 +88,16 @@ def _checker(tp: Any) -> Check:
             return _check_ints
         if args[0] is float:
             return _float_rows(None)
+        if args[0] is bool:
+            return _check_bools
         row = get_args(args[0])
         if get_origin(args[0]) is tuple and row and all(a is float for a in row):
             return _float_rows(len(row))
         if get_origin(args[0]) is tuple and get_args(args[0]) == (int, int):
             return _check_int_pairs
+        if get_origin(args[0]) in (Union, types.UnionType) \
+                and set(get_args(args[0])) == {float, type(None)}:
+            return _check_optional_floats
         item = _checker(args[0])
         return lambda v: tuple([item(x) for x in _seq(v)])
     if origin is tuple:
@@ -158,6 +163,32 @@ def _check_int_pairs(v: Any) -> tuple[tuple[int, int], ...]:
             raise _Bad
         out.append(pair if type(pair) is tuple else (a, b))
     return tuple(out)
+
+
+def _check_bools(v: Any) -> tuple[bool, ...]:
+    v = _seq(v)
+    if not set(map(type, v)) <= {bool}:
+        raise _Bad
+    return v if type(v) is tuple else tuple(v)
+
+
+_OPTIONAL_FLOAT = frozenset({float, int, type(None)})
+
+
+def _check_optional_floats(v: Any) -> tuple[float | None, ...]:
+    """Checker of a tuple of optional floats (a view's cell ages: None, never seen), in
+    one pass over the item types and one over the values: numbers (no bools) or None,
+    every number finite; ints become floats."""
+    v = _seq(v)
+    kinds = set(map(type, v))
+    if not kinds <= _OPTIONAL_FLOAT:
+        raise _Bad
+    if not all(map(math.isfinite, [x for x in v if x is not None] if type(None) in kinds
+                   else v)):
+        raise _Bad
+    if int in kinds:
+        return tuple(None if x is None else float(x) for x in v)
+    return v if type(v) is tuple else tuple(v)
 
 
 def _float_rows(width: int | None) -> Check:

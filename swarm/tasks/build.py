@@ -36,11 +36,16 @@ def _capable(view: DefenderView, cfg: ScenarioCfg,
     """Capable sets as task indices, each kind's tasks after the previous kind's."""
     offsets = np.cumsum([0] + [len(r) for r in refs])[:-1].tolist()
     per_kind = [kind.capable(view, cfg) for kind in KINDS]
+    by_team = {team: [(off, cap) for kind, off, cap in zip(KINDS, offsets, per_kind)
+                      if kind.team == team] for team in ("scout", "swat")}
     out = []
     for i, scout in enumerate(view.is_scout.tolist()):
-        team = "scout" if scout else "swat"
-        out.append(tuple(sorted(off + j for kind, off, cap in zip(KINDS, offsets, per_kind)
-                                if kind.team == team for j in cap[i])))
+        sets = by_team["scout" if scout else "swat"]
+        if len(sets) == 1:  # one kind: shift its positions, no merge
+            off, cap = sets[0]
+            out.append(tuple(sorted([off + j for j in cap[i]])))
+        else:
+            out.append(tuple(sorted([off + j for off, cap in sets for j in cap[i]])))
     return out
 
 
@@ -123,4 +128,21 @@ def problem_from_view(view: DefenderView, cfg: ScenarioCfg,
     edges = [] if skeleton else (team_edges(view.is_scout, xy, cfg.scout.comm_range)
                                  + team_edges(~view.is_scout, xy, cfg.swat.comm_range))
     meta = {"step": int(view.step), "time": float(view.time)}
-    return build_problem(robots, tasks, table, edges, _initial(robots, tasks, previous), meta)
+    problem = build_problem(robots, tasks, table, edges, _initial(robots, tasks, previous), meta)
+    if not skeleton:
+        _expect(problem)
+    return problem
+
+
+def _expect(problem: CoalitionProblem) -> None:
+    """Tell each utility that takes the hint (`expect`) which robots can join its task:
+    the robots it will ever be asked about, whose per-robot terms it may then compute
+    together (a speed-up only; the values are the same)."""
+    hints = [(m, expect) for m, task in enumerate(problem.tasks)
+             if (expect := getattr(task.utility, "expect", None)) is not None]
+    if not hints:
+        return
+    tasks, robots = np.nonzero(problem.capable[:, :-1].T)  # by task, robots in order
+    cuts = np.searchsorted(tasks, np.arange(problem.n_tasks + 1))
+    for m, expect in hints:
+        expect(robots[cuts[m]:cuts[m + 1]])

@@ -58,6 +58,7 @@ class CaptureUtility:
     speed: np.ndarray = field(repr=False)  # (N,) robot speeds
     _rows: np.ndarray = field(init=False, repr=False)  # (N, n) over the live rays
     _known: np.ndarray = field(init=False, repr=False)
+    _expected: np.ndarray = field(init=False, repr=False)  # robots `expect` named
     _dirs: np.ndarray = field(init=False, repr=False)
     _t_ws: np.ndarray = field(init=False, repr=False)
 
@@ -67,12 +68,23 @@ class CaptureUtility:
         object.__setattr__(self, "_t_ws", t_ws)
         object.__setattr__(self, "_rows", np.full((len(self.pos), len(dirs)), self.UNKNOWN))
         object.__setattr__(self, "_known", np.zeros(len(self.pos), dtype=bool))
+        object.__setattr__(self, "_expected", np.zeros(0, dtype=np.int64))
+
+    def expect(self, robots: np.ndarray) -> None:
+        """Say which robots may be evaluated (a problem's capable set of the task): the
+        first miss computes all their rows in one vectorised call, instead of one call a
+        robot. A hint only: a robot's row does not depend on the others', so the numbers
+        are the same, and a robot not named still gets its row when it is evaluated."""
+        object.__setattr__(self, "_expected", np.asarray(robots, dtype=np.int64))
 
     def rows(self, members: np.ndarray) -> np.ndarray:
-        """(len(members), n): the members' rows, those not yet known computed now."""
+        """(len(members), n): the members' rows, those not yet known computed now (with
+        the expected robots' rows: `expect`)."""
         m = np.asarray(members, dtype=np.int64)
         todo = m[~self._known[m]]
         if len(todo):  # (a robot listed twice gets its row twice: rows are elementwise)
+            if len(self._expected):
+                todo = np.union1d(todo, self._expected[~self._known[self._expected]])
             self._rows[todo] = self._row_values(todo)
             self._known[todo] = True
         return self._rows[m]

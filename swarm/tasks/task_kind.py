@@ -69,8 +69,10 @@ def nearest_ranked(src: np.ndarray, dst: np.ndarray, reach: float, most: int) ->
         return [[] for _ in range(len(src))]
     d = nm.norm2(src[:, None, :] - dst[None, :, :])
     order = np.argsort(d, axis=1, kind="stable")[:, :most]
-    near = np.take_along_axis(d, order, axis=1) <= reach
-    return [row[ok].tolist() for row, ok in zip(order, near)]
+    # nearest first, so those within reach are a prefix of each row (a NaN distance sorts
+    # last and is never within reach): one count per row instead of a mask per row
+    within = (np.take_along_axis(d, order, axis=1) <= reach).sum(axis=1)
+    return [row[:n] for row, n in zip(order.tolist(), within.tolist())]
 
 
 def in_list(ref: int, points: Sequence[Sequence[float]]) -> Point | None:

@@ -331,6 +331,30 @@ def test_wrong_field_types(index, value):
     dropped(_payload(SCHEMA, "coal", fields), "types")
 
 
+@pytest.mark.parametrize(("index", "value"), [
+    (16, [1.5, math.nan, None, 2.0]),  # a cell age that is not finite
+    (16, [None, math.inf, None, None]),
+    (16, [1.5, True, None, 2.0]),  # a bool for a float
+    (16, [1.5, "x", None, 2.0]),
+    (16, 7),
+    (5, [True, 1, False]),  # a flag that is an int
+    (5, [True, None, False]),
+])
+def test_cell_ages_and_flags_are_checked_item_by_item(index, value):
+    fields = _fields(sample("view"))
+    fields[index] = value
+    dropped(_payload(SCHEMA, "view", fields), "types")
+
+
+def test_cell_ages_keep_their_unseen_cells_and_become_floats():
+    fields = _fields(sample("view"))
+    fields[16] = [None, 3, 1.5, None]
+    msg = decode(_payload(SCHEMA, "view", fields))
+    assert msg.cell_age == (None, 3.0, 1.5, None) and type(msg.cell_age[1]) is float
+    fields[16] = [0.5, 3.0, 1.5, 2.0]
+    assert decode(_payload(SCHEMA, "view", fields)).cell_age == (0.5, 3.0, 1.5, 2.0)
+
+
 def test_a_chain_msgpack_cannot_carry_is_refused_at_the_sender():
     pkt = dataclasses.replace(sample("coal"), chains=(((), 2**64, 0.5),))
     with pytest.raises(ValueError, match="msgpack cannot carry"):

@@ -111,6 +111,25 @@ def test_capture_time_is_nonnegative_zero_empty_monotone(ui, data):
     assert fbi <= u.v + TOL  # at most the value of a capture now
 
 
+@settings(max_examples=200, deadline=None)
+@given(robots(), points, st.booleans(), st.data())
+def test_a_capture_utility_told_its_robots_gives_the_same_bits(tab, e, timed, data):
+    """`expect` (the problem's capable set) only batches the per-robot rows: every value,
+    of expected robots and of others, is the one computed robot by robot."""
+    def make():
+        if timed:
+            return make_capture_time(1.5, e, 0.9, SIZE, 3.0, 20.0, tab)
+        return make_capture(1.5, e, 0.9, SIZE, tab, 32)
+    n = len(tab.ids)
+    plain, told = make(), make()
+    told.expect(np.array(sorted(data.draw(st.sets(st.integers(0, n - 1)))), dtype=np.int64))
+    for _ in range(4):
+        members = np.array(sorted(data.draw(st.sets(st.integers(0, n - 1), max_size=4))),
+                           dtype=np.int64)
+        assert told.value(members) == plain.value(members)
+        assert np.array_equal(told.rows(members), plain.rows(members))
+
+
 def test_capture_time_rewards_enclosure_more_than_the_sum_of_its_parts():
     """Two pursuers on opposite sides enclose the target: together they are worth more
     than the two alone added up (complementarity; the safe-region utility is submodular and
