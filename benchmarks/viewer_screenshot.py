@@ -45,6 +45,20 @@ def _stop(proc: subprocess.Popen[bytes] | None) -> None:
         proc.wait()
 
 
+def xvfb_argv(w: int, h: int) -> list[str]:
+    """Xvfb on DISPLAY, one screen of w x h pixels."""
+    return ["Xvfb", DISPLAY, "-screen", "0", f"{w}x{h}x24"]
+
+
+def browser_argv(url: str, w: int, h: int, profile: Path) -> list[str]:
+    """Chromium as one app window on `url`, rendering WebGL2 in software (no GPU)."""
+    return ["env", f"DISPLAY={DISPLAY}", "chromium", "--no-sandbox", "--use-angle=swiftshader",
+            "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist",  # WebGL2, no GPU
+            "--no-first-run", "--test-type",  # no banner about --no-sandbox
+            f"--window-size={w},{h}", "--window-position=0,0",
+            f"--user-data-dir={profile}", f"--app={url}"]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robots", type=int, default=40)
@@ -61,10 +75,9 @@ def main() -> int:
     work = Path(tempfile.mkdtemp(prefix="viewer-shot-"))
     xvfb = browser = up = None
     try:
-        w, h = args.size.split(",")
-        xvfb = subprocess.Popen(["Xvfb", DISPLAY, "-screen", "0", f"{w}x{h}x24"],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                start_new_session=True)
+        w, h = (int(v) for v in args.size.split(","))
+        xvfb = subprocess.Popen(xvfb_argv(w, h), stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, start_new_session=True)
         err = open(work / "up.err", "w+b")  # noqa: SIM115 (read while it runs)
         up = subprocess.Popen([sys.executable, "-m", "swarm.cli", "up", "--robots",
                                str(args.robots), "--steps", str(args.steps), "--viewer",
@@ -77,14 +90,9 @@ def main() -> int:
             text = (work / "up.err").read_text(errors="replace")
             if url is None and (m := re.search(r"opens at (\S+)", text)):
                 url = m.group(1)
-                browser = subprocess.Popen(
-                    ["chromium", "--no-sandbox", "--use-angle=swiftshader",
-                     "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist",  # WebGL2, no GPU
-                     "--no-first-run", "--test-type",  # no banner about --no-sandbox
-                     f"--window-size={w},{h}", "--window-position=0,0",
-                     f"--user-data-dir={work / 'chromium'}", f"--app={url}"],
-                    env={**os.environ, "DISPLAY": DISPLAY}, stdout=subprocess.DEVNULL,
-                    stderr=subprocess.DEVNULL, start_new_session=True)
+                browser = subprocess.Popen(browser_argv(url, w, h, work / "chromium"),
+                                           stdout=subprocess.DEVNULL,
+                                           stderr=subprocess.DEVNULL, start_new_session=True)
             steps = STEP.findall(text)
             if steps:
                 step = int(steps[-1][0])
