@@ -30,6 +30,7 @@ TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "up_series": "swarm up at 170 robots, realtime: methods x seeds against swarm sim",
           "up_series_2": "swarm up at 170 robots, realtime: KS2 with a late robot keeping its last command",
           "viewer_lag": "The live viewer's lag at 170 robots (gRPC client)",
+          "viewer_lag_browser": "The live viewer's lag at 170 robots in Chromium (software GL)",
           "scaling": "The cost of a swarm up step against the team's size",
           "bench_transport": "The lockstep protocol alone"}
 
@@ -275,11 +276,23 @@ def _labels_table(data: dict[str, Any]) -> str:
           f"{100 * s['stay']:.1f}%"]])
 
 
+def _browser_lag_table(data: dict[str, Any]) -> str:
+    """`benchmarks/viewer_lag_browser.py`: how far the browser's viewer was behind."""
+    from swarm.bench.harness import markdown_table
+
+    mean = data.get("behind_mean")
+    return markdown_table(
+        ["robots", "steps", "clock", "grabs", "read", "steps behind, most", "steps behind, mean"],
+        [[data.get("robots"), data.get("steps"), data.get("clock"), data.get("grabs"),
+          data.get("read"), data.get("behind_max"), "-" if mean is None else f"{mean:.2f}"]])
+
+
 # results file -> its table, for the files without a .md of their own
 TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "bench_ks_coal": _ks_table, "bench_world": _world_table, "nac": _nac_table,
     "rl": _rl_table, "bench_nac": _nac_cost_table, "determinism": _determinism_table,
-    "scaling": _scaling_table, "nac_eval": _nac_eval_table, "nac_labels": _labels_table}
+    "scaling": _scaling_table, "nac_eval": _nac_eval_table, "nac_labels": _labels_table,
+    "viewer_lag_browser": _browser_lag_table}
 FAMILY_TABLES: dict[str, Callable[[Path], str]] = {"bench_up": _up_table,
                                                    "bench_transport": _transport_table}
 

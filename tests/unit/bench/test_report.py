@@ -68,3 +68,14 @@ def test_a_scaling_run_is_one_row_per_density_and_size_with_its_fits(tmp_path):
     assert "| constant | 80 | 2.00 | 0.50 | 0.80 | 1234 | 2.00 | yes |" in text
     assert "fixed: wall per step ~ N^2.00, agent CPU per step ~ N^1.90" in text
     assert "constant: wall per step ~ N^1.25" in text
+
+
+def test_a_browser_lag_run_is_one_row_with_the_most_and_the_mean_behind(tmp_path):
+    (tmp_path / "viewer_lag_browser.json").write_text(json.dumps({
+        "machine": {"cpu": "x", "reference": {"digest": "d"}}, "command": "lag",
+        "robots": 170, "steps": 60, "clock": "lockstep", "grabs": 44, "read": 42,
+        "behind_max": 4, "behind_mean": 0.619, "samples": [], "notes": "how it was read"}))
+    text = build_report(tmp_path, tmp_path / "results.md").read_text()
+    assert "## The live viewer's lag at 170 robots in Chromium (software GL)" in text
+    assert "| 170 | 60 | lockstep | 44 | 42 | 4 | 0.62 |" in text
+    assert "how it was read" in text
