@@ -196,7 +196,7 @@ class Agent:
         assert self.msg is not None and self.problem is not None
         c0 = time.thread_time()
         p = self.problem
-        by_id = {r.id: i for i, r in enumerate(p.robots)}
+        by_id = p.robot_by_id
         index = by_id[self.robot]
         team = TeamUtility(p)
         assert self.algorithm.robot is not None  # the world server runs agent algorithms only
@@ -263,7 +263,7 @@ class Agent:
         goal = motion_goal(view, p, assign, self.cfg, self.robot)
         cmd = goto(view.pose[d:d + 1], goal[None], view.speed[d:d + 1],
                    np.array([self.turn]), dt=self.cfg.world.dt)[0]
-        i = [r.id for r in p.robots].index(self.robot)
+        i = p.robot_by_id[self.robot]
         task = IDLE if assign[i] == IDLE else p.tasks[int(assign[i])].id
         self._cmd.put(encode(VelocityCommand(step=msg.step, robot=self.robot, v=float(cmd[0]),
                                              omega=float(cmd[1]), task=int(task))))

@@ -46,48 +46,55 @@ def linear_sum_assignment(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _assign(c: np.ndarray) -> np.ndarray:
-    """The column of each row of a wide (rows <= columns) cost matrix."""
+    """The column of each row of a wide (rows <= columns) cost matrix.
+
+    Over Python floats rather than numpy arrays: the matrices are a few dozen wide, where
+    a numpy call costs more than the arithmetic, and the doubles and every comparison are
+    the same (each reduced cost is `((reach + c) - u_i) - v_j`, as before)."""
     n_rows, n_cols = c.shape
-    u, v = np.zeros(n_rows), np.zeros(n_cols)
-    col_of = np.full(n_rows, -1, np.int64)
-    row_of = np.full(n_cols, -1, np.int64)
-    via = np.full(n_cols, -1, np.int64)  # the row each column's shortest path came from
+    cost: list[list[float]] = c.tolist()
+    inf = float("inf")
+    u, v = [0.0] * n_rows, [0.0] * n_cols
+    col_of, row_of = [-1] * n_rows, [-1] * n_cols
+    via = [-1] * n_cols  # the row each column's shortest path came from
     for start in range(n_rows):
-        dist = np.full(n_cols, np.inf)
-        rows_seen = np.zeros(n_rows, bool)
-        cols_seen = np.zeros(n_cols, bool)
+        dist = [inf] * n_cols
+        rows_seen = [False] * n_rows
+        cols_seen = [False] * n_cols
         left = list(range(n_cols - 1, -1, -1))  # the columns not yet on a path, scan order
         i, reach = start, 0.0
         while True:
             rows_seen[i] = True
-            cols = np.array(left)
-            reduced = reach + c[i, cols] - u[i] - v[cols]
-            shorter = reduced < dist[cols]
-            nearer = cols[shorter]
-            dist[nearer] = reduced[shorter]
-            via[nearer] = i
-            d = dist[cols]
-            reach = float(d.min())
-            ties = np.flatnonzero(d == reach)
-            free = ties[row_of[cols[ties]] == -1]
-            pos = int(free[-1] if len(free) else ties[0])
-            j = int(cols[pos])
+            row, ui = cost[i], u[i]
+            for j in left:
+                reduced = reach + row[j] - ui - v[j]
+                if reduced < dist[j]:
+                    dist[j] = reduced
+                    via[j] = i
+            d = [dist[j] for j in left]
+            reach = min(d)
+            ties = [p for p, x in enumerate(d) if x == reach]
+            free = [p for p in ties if row_of[left[p]] == -1]
+            pos = free[-1] if free else ties[0]
+            j = left[pos]
             cols_seen[j] = True
             left[pos] = left[-1]
             left.pop()
             if row_of[j] == -1:
                 break
-            i = int(row_of[j])
+            i = row_of[j]
         # the dual variables, then the path's assignments flipped
         u[start] += reach
-        others = rows_seen.copy()
-        others[start] = False
-        u[others] += reach - dist[col_of[others]]
-        v[cols_seen] -= reach - dist[cols_seen]
+        for r in range(n_rows):
+            if rows_seen[r] and r != start:
+                u[r] += reach - dist[col_of[r]]
+        for k in range(n_cols):
+            if cols_seen[k]:
+                v[k] -= reach - dist[k]
         while True:
-            i = int(via[j])
+            i = via[j]
             row_of[j] = i
-            col_of[i], j = j, int(col_of[i])
+            col_of[i], j = j, col_of[i]
             if i == start:
                 break
-    return col_of
+    return np.array(col_of, dtype=np.int64)

@@ -112,6 +112,11 @@ class CoalitionProblem:
         return bool(self.capable[np.arange(self.n_robots), a].all())
 
     @cached_property
+    def robot_by_id(self) -> dict[int, int]:
+        """Robot id -> its index in this problem."""
+        return {r.id: i for i, r in enumerate(self.robots)}
+
+    @cached_property
     def task_by_id(self) -> dict[int, int]:
         """Task id -> its index in this problem."""
         return {t.id: j for j, t in enumerate(self.tasks)}

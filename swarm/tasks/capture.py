@@ -84,7 +84,11 @@ class CaptureUtility:
         todo = m[~self._known[m]]
         if len(todo):  # (a robot listed twice gets its row twice: rows are elementwise)
             if len(self._expected):
-                todo = np.union1d(todo, self._expected[~self._known[self._expected]])
+                need = np.zeros(len(self._known), dtype=bool)
+                need[todo] = True
+                need[self._expected] = True
+                need &= ~self._known
+                todo = np.flatnonzero(need)  # increasing, each robot once
             self._rows[todo] = self._row_values(todo)
             self._known[todo] = True
         return self._rows[m]

@@ -60,13 +60,19 @@ def motion_goal(view: DefenderView, problem: CoalitionProblem, assignment: np.nd
 
     Only the robot's own coalition is evaluated, with the same members in the same order
     as `motion_goals`, so the goal equals that row of `motion_goals` bit for bit."""
-    hit = np.flatnonzero(view.ids == robot)
-    if len(hit) == 0:
+    where = problem.robot_by_id
+    ids = view.ids.tolist()
+    i = where.get(int(robot))
+    if i is None or int(robot) not in ids:
         return np.full(2, np.nan)
-    d = int(hit[0])
-    for task_id, members in _groups(view, problem, np.asarray(assignment)).items():
-        if d in members:
-            idx = np.asarray(members, dtype=np.int64)
-            g = _task_goals(view, problem, task_id, idx, cfg)
-            return np.full(2, np.nan) if g is None else g[members.index(d)]
-    return np.full(2, np.nan)
+    assign = np.asarray(assignment).tolist()
+    task = assign[i]
+    if task == IDLE:
+        return np.full(2, np.nan)
+    # the coalition's members as `_groups` lists them: view order, those in the problem
+    members = [d for d, rid in enumerate(ids)
+               if (k := where.get(int(rid))) is not None and assign[k] == task]
+    kind = kind_of(problem.tasks[task].id)
+    g = kind.goals(view, problem.tasks[task].id - kind.id_base,
+                   np.asarray(members, dtype=np.int64), cfg, problem.tasks[task].utility)
+    return np.full(2, np.nan) if g is None else g[members.index(ids.index(int(robot)))]
