@@ -45,7 +45,9 @@ class CaptureUtility:
     """What both capture utilities hold: the evader, the workspace, the sampled escape rays
     that leave it alive (`live_rays`), the robot table's positions and speeds, and one row
     per robot over those rays, computed (`_row_values`) when the robot is first evaluated:
-    a utility is built for every robot of the table, but only a few can capture."""
+    a utility is built for every robot of the table, but only a few can capture. A problem
+    built from a view names those few (`expect`: the task's capable set), and the first
+    miss computes all their rows in one call."""
 
     kind: ClassVar[str]
     UNKNOWN: ClassVar[float]  # a row's entries before it is computed
