@@ -177,12 +177,13 @@ _OPTIONAL_FLOAT = frozenset({float, int, type(None)})
 
 def _check_optional_floats(v: Any) -> tuple[float | None, ...]:
     """Checker of a tuple of optional floats (a view's cell ages: None, never seen), in
-    one pass over the item types and one over the values: numbers (no bools) or None,
-    every number finite; ints become floats."""
+    one pass over the item types and one over the values where they are plain floats,
+    ints and None (what msgpack gives); the same rules as `_check_float` on every number
+    (no bools, finite; ints become floats)."""
     v = _seq(v)
     kinds = set(map(type, v))
-    if not kinds <= _OPTIONAL_FLOAT:
-        raise _Bad
+    if not kinds <= _OPTIONAL_FLOAT:  # a float subclass, or something to refuse: item by item
+        return tuple([None if x is None else _check_float(x) for x in v])
     if not all(map(math.isfinite, [x for x in v if x is not None] if type(None) in kinds
                    else v)):
         raise _Bad

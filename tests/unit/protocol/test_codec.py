@@ -353,6 +353,9 @@ def test_cell_ages_keep_their_unseen_cells_and_become_floats():
     assert msg.cell_age == (None, 3.0, 1.5, None) and type(msg.cell_age[1]) is float
     fields[16] = [0.5, 3.0, 1.5, 2.0]
     assert decode(_payload(SCHEMA, "view", fields)).cell_age == (0.5, 3.0, 1.5, 2.0)
+    # a sender's float subclass (numpy's) is a float, as in every other float field
+    view = dataclasses.replace(sample("view"), cell_age=(np.float64(2.5), None, None, 1.0))
+    assert decode(encode(view)).cell_age == (2.5, None, None, 1.0)
 
 
 def test_a_chain_msgpack_cannot_carry_is_refused_at_the_sender():
