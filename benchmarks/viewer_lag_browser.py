@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -116,7 +117,7 @@ def main() -> int:
             samples.append({"s": round(time.monotonic() - t0, 1), "run_step": step,
                             "shown": shown, "box_text": box, "latency_text": note})
             print(samples[-1], flush=True)
-            shot.replace(out.with_suffix(".png"))
+            shutil.copyfile(shot, out.with_suffix(".png"))  # (work may be another disk)
         if url is None:
             print((work / "up.err").read_text(errors="replace"), file=sys.stderr)
             sys.exit("viewer_lag_browser: the run ended before the viewer opened")
@@ -125,6 +126,7 @@ def main() -> int:
             session.close()
         for proc in (browser, up, xvfb):
             _stop(proc)
+        shutil.rmtree(work, ignore_errors=True)
     read = [s for s in samples if s["shown"] is not None]
     record = {"machine": _machine(),
               "command": "python benchmarks/viewer_lag_browser.py " + " ".join(sys.argv[1:]),
