@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from viewer_lag import _until
-from viewer_screenshot import DISPLAY, _need, _stop, browser_argv, xvfb_argv
+from viewer_screenshot import DISPLAY, _need, _stop, open_browser, xvfb_argv
 
 from swarm.protocol import keys
 from swarm.protocol.codec import decode
@@ -97,11 +97,8 @@ def main() -> int:
         while up.poll() is None:
             time.sleep(0.5 if t0 is None else args.every)
             text = (work / "up.err").read_text(errors="replace")
-            if url is None and (m := re.search(r"opens at (\S+)", text)):
-                url = m.group(1)
-                browser = subprocess.Popen(browser_argv(url, w, h, work / "chromium"),
-                                           stdout=subprocess.DEVNULL,
-                                           stderr=subprocess.DEVNULL, start_new_session=True)
+            if url is None and (opened := open_browser(text, w, h, work)) is not None:
+                url, browser = opened
             if browser is None:
                 continue
             if session is None:

@@ -59,6 +59,18 @@ def browser_argv(url: str, w: int, h: int, profile: Path) -> list[str]:
             f"--user-data-dir={profile}", f"--app={url}"]
 
 
+def open_browser(text: str, w: int, h: int, work: Path) -> tuple[str, subprocess.Popen[bytes]] | None:
+    """Once `swarm up`'s log `text` prints the viewer's address: (it, Chromium opened on it
+    with its profile in `work`); None before."""
+    m = re.search(r"opens at (\S+)", text)
+    if m is None:
+        return None
+    browser = subprocess.Popen(browser_argv(m.group(1), w, h, work / "chromium"),
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)
+    return m.group(1), browser
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robots", type=int, default=40)
@@ -88,11 +100,8 @@ def main() -> int:
         while up.poll() is None and step < args.at:
             time.sleep(0.5)
             text = (work / "up.err").read_text(errors="replace")
-            if url is None and (m := re.search(r"opens at (\S+)", text)):
-                url = m.group(1)
-                browser = subprocess.Popen(browser_argv(url, w, h, work / "chromium"),
-                                           stdout=subprocess.DEVNULL,
-                                           stderr=subprocess.DEVNULL, start_new_session=True)
+            if url is None and (opened := open_browser(text, w, h, work)) is not None:
+                url, browser = opened
             steps = STEP.findall(text)
             if steps:
                 step = int(steps[-1][0])

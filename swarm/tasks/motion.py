@@ -72,7 +72,6 @@ def motion_goal(view: DefenderView, problem: CoalitionProblem, assignment: np.nd
     # the coalition's members as `_groups` lists them: view order, those in the problem
     members = [d for d, rid in enumerate(ids)
                if (k := where.get(int(rid))) is not None and assign[k] == task]
-    kind = kind_of(problem.tasks[task].id)
-    g = kind.goals(view, problem.tasks[task].id - kind.id_base,
-                   np.asarray(members, dtype=np.int64), cfg, problem.tasks[task].utility)
+    g = _task_goals(view, problem, problem.tasks[task].id,
+                    np.asarray(members, dtype=np.int64), cfg)
     return np.full(2, np.nan) if g is None else g[members.index(ids.index(int(robot)))]
