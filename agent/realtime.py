@@ -10,6 +10,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from agent.base import Agent, Trigger
 from swarm.errors import SwarmError
 from swarm.model.problem import CoalitionProblem
@@ -52,6 +54,8 @@ class RealtimeAgent(Agent):
         super().__init__(*args, **kw)
         self._ahead: list[RadioPacket] = []  # of a trigger not seen yet
         self._wait = ROUND_WAIT_MIN  # how long the next round waits at most
+        # "hold": execute what was executed until the trigger's rounds settle (config.BETWEEN)
+        self._hold = self.cfg.coordination.between == "hold"
 
     def _radio_notify(self) -> Callable[[], None] | None:
         return lambda: self._q.put(RADIO_MARK)
@@ -60,6 +64,14 @@ class RealtimeAgent(Agent):
         if msg.trigger >= 0:
             self._start_trigger()
         self._command(self._executed())
+
+    def _executed(self) -> np.ndarray:
+        """The trigger's best so far (anytime); with `coordination.between = "hold"`, while
+        the rounds run, what the robot executed (the view's previous tasks)."""
+        if self._hold and self.trigger is not None and self.trigger.active \
+                and self.problem is not None:
+            return self.problem.initial
+        return super()._executed()
 
     def run_forever(self) -> str:
         """The realtime loop: views and radio packets as they come; a trigger's rounds run
@@ -166,7 +178,16 @@ class RealtimeAgent(Agent):
                    for n in tr.neighbour_ids)
 
     def _tick(self, tr: RealtimeTrigger) -> None:
-        """Take the radio's packets for this trigger; run the next round if it is due."""
+        """`_round_if_due`; a robot that holds (`_executed`) commands its best when its
+        rounds settle."""
+        active = tr.active
+        self._round_if_due(tr)
+        if self._hold and active and not tr.active:
+            self._command(self._executed())
+
+    def _round_if_due(self, tr: RealtimeTrigger) -> None:
+        """Take the radio's packets for this trigger; run the next round if it is due (or
+        wake a settled robot whose neighbour has news)."""
         c0 = time.thread_time()
         got = tr.early + self._ahead + self._packets()
         tr.early, self._ahead = [], []
@@ -221,5 +242,5 @@ class RealtimeAgent(Agent):
         tr.quiet_rounds = tr.quiet_rounds + 1 if tr.robot.idle and not news else 0
         if tr.quiet_rounds >= SETTLED_ROUNDS or not self.algorithm.exchanges:
             tr.active = False
-        if tr.robot.own_task != before:
+        if tr.robot.own_task != before and not self._hold:
             self._command(self._executed())  # within the step: the world takes the newest

@@ -10,7 +10,7 @@ second, dropped and late packets, and the agents' CPU time. The run is its own p
 group, killed at the end.
 
     python benchmarks/bench_up.py [--robots 170] [--steps 50] [--seed 0]
-        [--clock lockstep|realtime] [--defender-nice N] [-o FILE]
+        [--clock lockstep|realtime] [--between anytime|hold] [--defender-nice N] [-o FILE]
 
 With `--clock realtime` it also reports the agents' rounds per trigger, the rounds started on
 their wait's timeout, the views skipped as overtaken, and the accumulated utility against
@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 from swarm.bench.harness import machine
-from swarm.config import DENSITIES
+from swarm.config import BETWEEN, DENSITIES
 
 # Reading /proc/<pid>/smaps_rollup walks every page table of 175 processes: sampled once a
 # second, that walk was 6% of the machine's CPU during the run it measures (perf record -a)
@@ -104,6 +104,8 @@ def main() -> int:
     ap.add_argument("--algo", default="ks2")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    ap.add_argument("--between", choices=BETWEEN, default=None,
+                    help="swarm up's --between (default: the scenario's)")
     ap.add_argument("--defender-nice", type=int, default=None,
                     help="swarm up's --defender-nice (default: its own)")
     ap.add_argument("-o", "--output", default=None)
@@ -117,7 +119,8 @@ def main() -> int:
             str(args.steps), "--clock", args.clock, "--seed", str(args.seed), "--viewer",
             "none", "--algo", args.algo,
             "--port", str(_free_port()), "--run-dir", str(run_dir), "--json",
-            *(() if args.defender_nice is None else ("--defender-nice", str(args.defender_nice)))]
+            *(() if args.defender_nice is None else ("--defender-nice", str(args.defender_nice))),
+            *(() if args.between is None else ("--between", args.between))]
     t0 = time.monotonic()
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
@@ -188,7 +191,7 @@ def main() -> int:
         "total_wall_s": wall,
         "score": ep["score"], "captures": ep["captures"], "utility": ep["utility"],
         "run_dir": str(run_dir),
-        "clock": args.clock, "seed": args.seed,
+        "clock": args.clock, "seed": args.seed, "between": args.between or "scenario",
         "agent_rounds": sum(a["rounds"] for a in agents),
         "agent_triggers": sum(a["triggers"] for a in agents),
         "round_timeouts": sum(a.get("round_timeouts", 0) for a in agents),

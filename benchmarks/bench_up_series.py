@@ -3,6 +3,10 @@
     python benchmarks/bench_up_series.py [--algos ks2,nac,greedy_ne] [--seeds 0-4] \
         [--steps 60] [--clock realtime] [--runs DIR] [-o results/up_series.json]
 
+A method is an algorithm, or ALGO:BETWEEN for one whose robots execute BETWEEN while a
+trigger's rounds run (`swarm up --between`: anytime, the default, or hold), e.g.
+`--algos ks2,ks2:hold`.
+
 Runs `benchmarks/bench_up.py` once per (method, seed), one after the other, methods
 interleaved within each seed (so a drift of the machine's speed falls on every method
 alike), each run's file kept in `--runs` (a run already there is read, not run again: an
@@ -33,6 +37,7 @@ import numpy as np
 
 from swarm.bench.harness import bootstrap, machine, write_outputs
 from swarm.commands.sim_cmd import parse_seeds
+from swarm.config import BETWEEN
 
 HERE = Path(__file__).resolve().parent
 
@@ -124,16 +129,21 @@ def main() -> int:
     if args.clock != "realtime":
         raise SystemExit("bench_up_series: only --clock realtime compares with swarm sim")
     algos = [a for a in args.algos.split(",") if a]
+    for a in algos:
+        if a.partition(":")[2] not in ("", *BETWEEN):
+            raise SystemExit(f"bench_up_series: {a}: after the colon one of {', '.join(BETWEEN)}")
     runs_dir = Path(args.runs)
     runs_dir.mkdir(parents=True, exist_ok=True)
     by_algo: dict[str, list[dict[str, Any]]] = {a: [] for a in algos}
     for seed in args.seeds:
         for algo in algos:
-            path = runs_dir / f"{algo}-seed{seed}.json"
+            name, _, between = algo.partition(":")
+            path = runs_dir / f"{algo.replace(':', '-')}-seed{seed}.json"
             if not path.is_file():
                 cmd = [sys.executable, str(HERE / "bench_up.py"), "--robots", str(args.robots),
-                       "--steps", str(args.steps), "--seed", str(seed), "--algo", algo,
-                       "--clock", args.clock, "-o", str(path)]
+                       "--steps", str(args.steps), "--seed", str(seed), "--algo", name,
+                       "--clock", args.clock, "-o", str(path),
+                       *(("--between", between) if between else ())]
                 print(f"{algo} seed {seed}: {' '.join(cmd[1:])}", file=sys.stderr, flush=True)
                 if subprocess.run(cmd, check=False).returncode != 0:
                     print(f"{algo} seed {seed} failed; going on", file=sys.stderr, flush=True)

@@ -52,11 +52,17 @@ class ResourcesCfg:
     margin: float = 15.0  # cluster means lie this far from the border, metres
 
 
+BETWEEN = ("anytime", "hold")  # `CoordinationCfg.between`
+
+
 @dataclass(frozen=True)
 class CoordinationCfg:
     period: int = 5  # steps between two coordination triggers (also on each capture)
     rounds: int = 20  # communication rounds per trigger
     chains_per_round: int = 0  # KS-COAL chains a robot extends per round (0 = all); see ks_coal
+    # realtime clock: what a robot executes while a trigger's rounds run: "anytime" (its best
+    # so far, after every round) or "hold" (what it executed, until its rounds settle)
+    between: str = "anytime"
 
 
 @dataclass(frozen=True)
@@ -139,7 +145,8 @@ def _coerce(value: Any, typ: Any, key: str) -> Any:
 
 
 # keys that take one of a few words
-CHOICES = {"tasks.capture_utility": ("time", "safe_region")}
+CHOICES = {"tasks.capture_utility": ("time", "safe_region"),
+           "coordination.between": BETWEEN}
 # keys of older scenario files, and their names now
 RENAMED = {"coordination.chain_budget": "coordination.chains_per_round"}
 

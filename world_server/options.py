@@ -15,7 +15,7 @@ from typing import Any
 
 from swarm.argtypes import nonneg, nonneg_float, positive
 from swarm.coalition.algorithms import DEFAULT, names
-from swarm.config import DENSITIES, DENSITY_HELP
+from swarm.config import BETWEEN, DENSITIES, DENSITY_HELP
 from swarm.protocol import keys
 from swarm.protocol.messages import CLOCKS, PLANTS, RADIOS
 
@@ -51,6 +51,7 @@ class ServerOptions:
     radio: str = "sim"
     algo: str = DEFAULT
     k: int | None = None
+    between: str | None = None
     deadline: float = 10.0
     join_timeout: float = 60.0
     viewers: int = 0
@@ -103,6 +104,10 @@ def flags() -> dict[str, dict[str, Any]]:
         "algo": _flag(f"the agents' coalition algorithm: {', '.join(algos)}",
                       choices=algos, metavar="ALGO"),
         "k": _flag("every robot's chain budget (KS and NAC families)", type=positive),
+        "between": _flag("realtime clock: what a robot executes while a trigger's rounds run: "
+                         "anytime (its best so far, after every round) or hold (what it "
+                         "executed, until its rounds settle) (default: the scenario's "
+                         "coordination.between, anytime)", choices=BETWEEN),
         "deadline": _flag("seconds to wait for an agent's answer before going on without it",
                           type=nonneg_float),
         "join_timeout": _flag("seconds to wait for every agent before the first step",

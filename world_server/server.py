@@ -25,6 +25,7 @@ gives the same episode as `swarm sim` with that seed (tests/integration/test_swa
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import queue
 import time
@@ -88,6 +89,9 @@ def check_options(opts: ServerOptions) -> None:
 
 def scenario_of(opts: ServerOptions) -> ScenarioCfg:
     cfg = load_scenario(opts.scenario)
+    if opts.between is not None:
+        cfg = dataclasses.replace(cfg, coordination=dataclasses.replace(
+            cfg.coordination, between=opts.between))
     return cfg if opts.robots is None else cfg.scaled(opts.robots, opts.density)
 
 

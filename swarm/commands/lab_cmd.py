@@ -34,8 +34,8 @@ from swarm.errors import SwarmError
 from world_server.options import add_arguments
 
 # the world server's options that `swarm lab up` offers (world_server.options)
-LAB_OPTIONS = ("scenario", "robots", "density", "steps", "seed", "clock", "radio", "algo", "k", "run",
-               "deadline", "pace")
+LAB_OPTIONS = ("scenario", "robots", "density", "steps", "seed", "clock", "radio", "algo", "k",
+               "between", "run", "deadline", "pace")
 ROUTER_WAIT_S = 60.0  # a loaded 2-core machine starts 4 routers in 10-20 s
 ROUTER = ["-m", "swarm.transport.router"]  # imports only the transport
 

@@ -64,8 +64,8 @@ def defender_niceness(given: int | None, clock: str, viewer: str) -> int:
 DEFAULT_ROBOTS = 170
 AGENTS_LEAVE_S = 30.0  # how long the agents have to leave after the episode's end
 # the world server's options that `swarm up` offers (world_server.options); it sets the rest
-UP_OPTIONS = ("scenario", "robots", "density", "steps", "seed", "clock", "radio", "algo", "k", "run",
-              "deadline", "pace", "plant", "inventory", "mcap")
+UP_OPTIONS = ("scenario", "robots", "density", "steps", "seed", "clock", "radio", "algo", "k",
+              "between", "run", "deadline", "pace", "plant", "inventory", "mcap")
 
 
 def register(sub: Any) -> dict[str, Any]:

@@ -29,11 +29,21 @@ def test_scenario_by_path(tmp_path):
     assert load_scenario(str(path)).swat.count == 7
 
 
+def test_what_a_realtime_robot_executes_between_rounds_is_a_scenario_key(tmp_path):
+    assert load_scenario("default").coordination.between == "anytime"
+    text = (load_scenario.__globals__["SCENARIO_DIR"] / "default.toml").read_text()
+    path = tmp_path / "hold.toml"
+    path.write_text(text.replace("[coordination]\n", '[coordination]\nbetween = "hold"\n'))
+    assert load_scenario(str(path)).coordination.between == "hold"
+
+
 @pytest.mark.parametrize("edit,key", [
     (lambda t: t.replace("[swat]\n", "[swat]\nspeeed = 2.0\n"), "swat.speeed"),
     (lambda t: t.replace("count = 100", 'count = "many"'), "swat.count"),
     (lambda t: t.replace("std = 0.75", "std = -1.0"), "resources.std"),
     (lambda t: t + "\n[bogus]\nx = 1\n", "bogus"),
+    (lambda t: t.replace("[coordination]\n", '[coordination]\nbetween = "later"\n'),
+     "coordination.between"),
 ])
 def test_bad_keys_refused_by_name(tmp_path, edit, key):
     text = (load_scenario.__globals__["SCENARIO_DIR"] / "default.toml").read_text()

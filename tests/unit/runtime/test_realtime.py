@@ -66,3 +66,39 @@ def test_a_round_waits_for_every_neighbour_still_working():
     assert not RealtimeAgent._ready(None, tr)
     tr.heard[13] = 3  # ahead of us
     assert RealtimeAgent._ready(None, tr)
+
+
+def _holding(p, tr, hold: bool) -> RealtimeAgent:
+    agent = RealtimeAgent.__new__(RealtimeAgent)  # only what _executed and _tick read
+    agent._hold, agent.problem, agent.trigger = hold, p, tr
+    return agent
+
+
+def test_a_holding_robot_executes_what_it_executed_until_its_rounds_settle():
+    (p5, a5), _ = _problems(5, 8)
+    assert not np.array_equal(a5, p5.initial)  # the trigger's best moves someone
+    tr = SimpleNamespace(problem=p5, robot=SimpleNamespace(best=a5), active=True,
+                         by_id={r.id: i for i, r in enumerate(p5.robots)})
+    hold, anytime = _holding(p5, tr, True), _holding(p5, tr, False)
+    assert np.array_equal(hold._executed(), p5.initial)  # rounds running: the previous
+    assert np.array_equal(anytime._executed(), a5)  # anytime: the best so far
+    tr.active = False  # settled
+    assert np.array_equal(hold._executed(), a5)
+
+
+def test_a_holding_robot_commands_its_best_when_its_rounds_settle():
+    (p5, a5), _ = _problems(5, 8)
+    for hold in (True, False):
+        tr = SimpleNamespace(problem=p5, robot=SimpleNamespace(best=a5), active=True,
+                             by_id={r.id: i for i, r in enumerate(p5.robots)})
+        agent, sent = _holding(p5, tr, hold), []
+        agent._command = lambda assign, sent=sent: sent.append(assign.copy())
+        agent._round_if_due = lambda t: None  # a round that does not settle
+        agent._tick(tr)
+        assert sent == []
+        agent._round_if_due = lambda t: setattr(t, "active", False)  # this one settles
+        agent._tick(tr)
+        if hold:
+            assert len(sent) == 1 and np.array_equal(sent[0], a5)
+        else:  # an anytime robot commanded each new task in its round, not at the end
+            assert sent == []

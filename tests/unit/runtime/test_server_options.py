@@ -18,7 +18,7 @@ from world_server.options import ServerOptions
     ServerOptions(),
     ServerOptions(connect="tcp/10.0.0.2:7447", run="lab-1", scenario="case2", robots=40,
                   seed=3, steps=50, clock="realtime", radio="real", algo="greedy_ne", k=3,
-                  deadline=2.5, join_timeout=5.0, viewers=1, targets="agents", pace=1.5,
+                  between="hold", deadline=2.5, join_timeout=5.0, viewers=1, targets="agents", pace=1.5,
                   plant="ros2", inventory="inv.toml", summary="s.json", trajectory="t.npz",
                   mcap="run.mcap"),
 ])
@@ -30,14 +30,16 @@ def test_swarm_up_gives_the_server_its_own_options_and_the_runs(tmp_path):
     p = argparse.ArgumentParser()
     up_cmd.register(p.add_subparsers())
     args = p.parse_args(["up", "--robots", "12", "--seed", "4", "--clock", "realtime", "--k",
-                         "2", "--pace", "2", "--algo", "nac", "--deadline", "3"])
+                         "2", "--pace", "2", "--algo", "nac", "--deadline", "3",
+                         "--between", "hold"])
     plan = RunPlan(cfg=None, robots=12, defenders=[], targets=[], run="up-1", run_dir=tmp_path,
                    rrd=tmp_path / "r.rrd", steps=30, summary=tmp_path / "summary.json")
     argv = up_cmd.world_argv(args, plan, "tcp/127.0.0.1:7500")
     assert argv[:2] == ["-m", "world_server"]
     got = ServerOptions.of(parser().parse_args(argv[2:]))
     assert got == ServerOptions(connect="tcp/127.0.0.1:7500", run="up-1", robots=12, seed=4,
-                                steps=30, clock="realtime", algo="nac", k=2, deadline=3.0,
+                                steps=30, clock="realtime", algo="nac", k=2, between="hold",
+                                deadline=3.0,
                                 pace=2.0, viewers=1, targets="agents",
                                 summary=str(tmp_path / "summary.json"),
                                 trajectory=str(Path(tmp_path) / "trajectory.npz"))
