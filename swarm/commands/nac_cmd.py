@@ -14,6 +14,7 @@ from swarm.coalition.klabel import DEFAULT_LABEL, LABELS
 from swarm.commands import add_parser
 from swarm.commands.sim_cmd import parse_seeds
 from swarm.errors import SwarmError
+from swarm.learn.data import DEFAULT_INIT, INIT_LABELS
 from swarm.learn.tune import SEEDS as TUNE_SEEDS
 from swarm.learn.tune import TRIGGERS as TUNE_TRIGGERS
 
@@ -56,6 +57,10 @@ def register(sub: Any) -> dict[str, Any]:
     t.add_argument("--threads", type=positive, default=None, help="torch threads")
     t.add_argument("--label", choices=LABELS, default=DEFAULT_LABEL,
                    help="the K label HGAN-K learns (docs/nac.md; default %(default)s)")
+    t.add_argument("--init-label", choices=INIT_LABELS, default=DEFAULT_INIT,
+                   help="the Init label HGAN-Init learns: best, the best known of a trigger's "
+                        "two KS4 solves; level, a graph's own start's solve where it is "
+                        "within 0.5%% of the best known (docs/nac.md; default %(default)s)")
     t.add_argument("--tune-seeds", type=parse_seeds, default=list(TUNE_SEEDS),
                    help="held-out episodes whose triggers pick the K thresholds "
                         f"(default {','.join(map(str, TUNE_SEEDS))})")
@@ -89,7 +94,7 @@ def cmd_nac(args: argparse.Namespace) -> int:
                                    hidden=args.hidden, heads=args.heads, batch=args.batch,
                                    lr=args.lr, lr_patience=args.lr_patience, val_share=args.val,
                                    seed=args.seed,
-                                   threads=args.threads, label=args.label,
+                                   threads=args.threads, label=args.label, init=args.init_label,
                                    tune_seeds=args.tune_seeds, tune_triggers=args.tune_triggers,
                                    command=command)
         dirs = [Path(d) for d in args.data]

@@ -15,6 +15,9 @@ which `swarm bench accel`'s oracles read too):
 - the task it has in the best assignment known for the trigger (nu*), or -1 for idle: of
   the two k = 4 solves, the one with the higher team utility (`best_known`). KS4 is the
   deepest search the family has, and the two starts are where NAC is asked to begin.
+  Each graph also keeps its own start's solve and both utilities, for the other Init
+  label training may read (`INIT_LABELS`, `init_label`): `level`, the graph's own solve
+  wherever the team values it level with the best known (within `LEVEL`), else the best.
 
 One `.npz` per episode (`episode_SEED.npz`) holds its samples; `data.json` says how they
 were made, with the fingerprint of the code that defines the features (`fingerprint`).
@@ -44,6 +47,12 @@ from swarm.nac.graph import NacGraph, team_graph
 ALGO = f"ks{CHAIN_K}"  # the episodes' driver: the labelling solve from the real start
 FORMAT = "nac-data/3"  # 3: both K labels per start, the Init label the best of both solves
 STARTS = ("previous", "idle")
+# the Init labels training may read: "best", the best known of the trigger's two solves, for
+# both of its graphs; "level", the graph's own start's solve where its utility is within
+# LEVEL (relative) of the best known, else the best known (`init_label`)
+INIT_LABELS = ("best", "level")
+DEFAULT_INIT = "best"
+LEVEL = 0.005
 FIELDS = ("robots", "tasks", "robot_type", "task_kind", "edge_robot", "edge_task", "edge_attr",
           "robot_init", "task_init", "robot_k")
 
@@ -72,6 +81,9 @@ class Sample:
     step: int
     start: str = "previous"  # the assignment the graph is built on: "previous" or "idle"
     label: str = DEFAULT_LABEL  # the K label `k` is
+    # the solve from the graph's own start: its assignment and (own, best known) utilities
+    own_task: np.ndarray | None = None
+    utilities: tuple[float, float] | None = None
 
     @property
     def k(self) -> np.ndarray:
@@ -97,19 +109,27 @@ class Labelling(InProcess):
             graphs.append((start, team_graph(problem, assign, team),
                            {"chain": lab.chain, "counterfactual": lab.counterfactual}))
             solves.append(lab.solve)
-        best = best_known(solves)
-        for start, graph, labels in graphs:
-            self.samples.append(Sample(graph, labels, best.copy(), self.seed, step, start))
+        top = best_solve(solves)
+        best = top.assignment
+        for (start, graph, labels), own in zip(graphs, solves, strict=True):
+            self.samples.append(Sample(graph, labels, best.copy(), self.seed, step, start,
+                                       own_task=own.assignment.copy(),
+                                       utilities=(own.utility, top.utility)))
         real = solves[0]  # the episode goes on as `swarm sim --algo ks4` does
         return Coordination(real.assignment, real.messages, real.packets, real.rounds,
                             real.converged, real.wall_s)
 
 
+def best_solve(solves: Sequence[SolveResult]) -> SolveResult:
+    """The KS4 solve of a trigger with the highest team utility among its starts (the
+    first on a tie, the real start)."""
+    return max(solves, key=lambda r: r.utility)
+
+
 def best_known(solves: Sequence[SolveResult]) -> np.ndarray:
-    """The Init label of a trigger: the assignment of the KS4 solve with the highest team
-    utility among its starts (the first on a tie, the real start), so both graphs of a
+    """The Init label of a trigger: the assignment of `best_solve`, so both graphs of a
     trigger learn the best assignment known for it, whichever start they are built on."""
-    return max(solves, key=lambda r: r.utility).assignment
+    return best_solve(solves).assignment
 
 
 def episode_samples(cfg: ScenarioCfg, seed: int, steps: int | None = None) -> list[Sample]:
@@ -128,32 +148,59 @@ def save_samples(path: Path, samples: Sequence[Sample]) -> None:
             arrays[f"{j}.k_{name}"] = k
         arrays[f"{j}.task"] = s.task
         arrays[f"{j}.where"] = np.array([s.seed, s.step, STARTS.index(s.start)])
+        if s.own_task is not None and s.utilities is not None:
+            arrays[f"{j}.own_task"] = s.own_task
+            arrays[f"{j}.utilities"] = np.array(s.utilities, dtype=np.float64)
     np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
 
 
-def load_samples(path: Path, label: str = DEFAULT_LABEL) -> list[Sample]:
-    """The samples of one episode file, reading K label `label` as their `k`."""
+def init_label(best: np.ndarray, own: np.ndarray, own_u: float, best_u: float,
+               init: str) -> np.ndarray:
+    """A graph's Init label (`INIT_LABELS`): the best known, or with "level" its own
+    start's solve where the team values it level with the best known (within LEVEL)."""
+    if init == "level" and own_u >= best_u - LEVEL * abs(best_u):
+        return own
+    return best
+
+
+def load_samples(path: Path, label: str = DEFAULT_LABEL, init: str = DEFAULT_INIT,
+                 ) -> list[Sample]:
+    """The samples of one episode file, reading K label `label` as their `k` and Init
+    label `init` (`INIT_LABELS`) as their `task`."""
     if label not in LABELS:
         raise SwarmError(f"unknown K label {label!r} (one of {', '.join(LABELS)})")
+    if init not in INIT_LABELS:
+        raise SwarmError(f"unknown Init label {init!r} (one of {', '.join(INIT_LABELS)})")
     with np.load(path) as z:
         out = []
         for j in range(int(z["count"])):
             g = NacGraph(*(z[f"{j}.{name}"] for name in FIELDS))
             seed, step, start = (int(x) for x in z[f"{j}.where"])
             labels = {name: z[f"{j}.k_{name}"] for name in LABELS}
-            out.append(Sample(g, labels, z[f"{j}.task"], seed, step, STARTS[start], label))
+            task = best = z[f"{j}.task"]
+            own, utilities = None, None
+            if f"{j}.own_task" in z.files:
+                own = z[f"{j}.own_task"]
+                own_u, best_u = (float(u) for u in z[f"{j}.utilities"])
+                utilities = (own_u, best_u)
+                task = init_label(best, own, own_u, best_u, init)
+            elif init != DEFAULT_INIT:
+                raise SwarmError(f"{path} keeps no per-start solves (made before they were "
+                                 f"kept): run swarm nac data again for Init label {init!r}")
+            out.append(Sample(g, labels, task, seed, step, STARTS[start], label,
+                              own_task=own, utilities=utilities))
     return out
 
 
-def load_dir(data_dir: Path, label: str = DEFAULT_LABEL,
+def load_dir(data_dir: Path, label: str = DEFAULT_LABEL, init: str = DEFAULT_INIT,
              ) -> tuple[dict[str, Any], dict[int, list[Sample]]]:
     """(data.json, {episode seed: samples}) of a folder `swarm nac data` wrote, each
-    sample's `k` its K label `label`."""
+    sample's `k` its K label `label` and its `task` its Init label `init`."""
     meta = _meta(data_dir)
     if meta.get("format") != FORMAT:
         raise SwarmError(f"{data_dir} holds NAC data of format {meta.get('format')!r}, not "
                          f"{FORMAT}: run swarm nac data again")
-    by_seed = {int(s): load_samples(data_dir / f"episode_{int(s):03d}.npz", label)
+    by_seed = {int(s): load_samples(data_dir / f"episode_{int(s):03d}.npz", label, init)
                for s in meta["seeds"]}
     return meta, by_seed
 
@@ -212,6 +259,26 @@ def _meta(data_dir: Path) -> dict[str, Any]:
     return meta
 
 
-__all__ = ["ALGO", "FIELDS", "FORMAT", "K_LEVELS", "LABELS", "STARTS", "Labelling", "Sample",
-           "best_known", "data_scenario", "episode_samples", "fingerprint", "load_dir", "load_samples", "make_data",
-           "save_samples", "scenario"]
+__all__ = [
+    "ALGO",
+    "DEFAULT_INIT",
+    "FIELDS",
+    "FORMAT",
+    "INIT_LABELS",
+    "K_LEVELS",
+    "LABELS",
+    "LEVEL",
+    "STARTS",
+    "Labelling",
+    "Sample",
+    "best_known",
+    "data_scenario",
+    "episode_samples",
+    "fingerprint",
+    "init_label",
+    "load_dir",
+    "load_samples",
+    "make_data",
+    "save_samples",
+    "scenario",
+]

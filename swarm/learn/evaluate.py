@@ -10,7 +10,7 @@ import numpy as np
 
 from swarm.coalition.klabel import DEFAULT_LABEL
 from swarm.errors import SwarmError
-from swarm.learn.data import K_LEVELS, STARTS, Sample, load_dir
+from swarm.learn.data import DEFAULT_INIT, K_LEVELS, STARTS, Sample, load_dir
 from swarm.model.problem import IDLE
 from swarm.nac.infer import NacModel
 
@@ -71,10 +71,11 @@ def label_shares(samples: Sequence[Sample]) -> dict[str, Any]:
 def evaluate(model: NacModel, data_dir: Path, seeds: Sequence[int] | None = None,
              ) -> dict[str, Any]:
     """`metrics` over every sample of a data folder (of its episodes `seeds`, default all),
-    and apart for each start, against the K label the model learned, with the labels'
-    shares (`label_shares`) per start."""
+    and apart for each start, against the K and Init labels the model learned, with the
+    labels' shares (`label_shares`) per start."""
     data = model.meta.get("data", {}) if isinstance(model.meta, dict) else {}
-    meta, by_seed = load_dir(data_dir, data.get("k_label", DEFAULT_LABEL))
+    meta, by_seed = load_dir(data_dir, data.get("k_label", DEFAULT_LABEL),
+                             data.get("init_label", DEFAULT_INIT))
     if seeds is not None:
         missing = sorted(set(seeds) - set(by_seed))
         if missing:

@@ -39,7 +39,7 @@ from swarm.bench.harness import machine, progress, pyplot
 from swarm.coalition.klabel import DEFAULT_LABEL
 from swarm.config import ScenarioCfg
 from swarm.errors import SwarmError
-from swarm.learn.data import K_LEVELS, Sample, fingerprint, load_dir
+from swarm.learn.data import DEFAULT_INIT, K_LEVELS, Sample, fingerprint, load_dir
 from swarm.learn.evaluate import metrics
 from swarm.learn.tune import SEEDS as TUNE_SEEDS
 from swarm.learn.tune import TRIGGERS as TUNE_TRIGGERS
@@ -141,6 +141,7 @@ class TrainConfig:
     seed: int = 0  # the initial weights and the batch order
     threads: int | None = None  # torch threads (None: torch's own)
     label: str = DEFAULT_LABEL  # the K label HGAN-K learns
+    init: str = DEFAULT_INIT  # the Init label HGAN-Init learns (swarm.learn.data.INIT_LABELS)
     tune_seeds: Sequence[int] = TUNE_SEEDS  # held-out episodes that pick the K thresholds
     tune_triggers: int = TUNE_TRIGGERS  # triggers per tuning episode (0: no tuning)
     command: str = ""  # the command line, for the model's metadata
@@ -167,7 +168,7 @@ def train_model(data_dirs: Path | Sequence[Path], out: Path, config: TrainConfig
     folders, train_s, val_s = [], [], []
     val_by_scene: dict[str, list[Sample]] = {}  # each validation episode is of one scenario
     for d in dirs:
-        meta, by_seed = load_dir(d, label)
+        meta, by_seed = load_dir(d, label, c.init)
         if meta.get("fingerprint") != fingerprint():
             raise SwarmError(f"{d} was made by other feature code (fingerprint "
                              f"{meta.get('fingerprint')}, now {fingerprint()}): run swarm nac "
@@ -184,7 +185,8 @@ def train_model(data_dirs: Path | Sequence[Path], out: Path, config: TrainConfig
         folders.append({"dir": str(d), "scenario": meta["scenario"], "steps": meta.get("steps"),
                         "train_seeds": train_seeds, "val_seeds": val_seeds,
                         "train_graphs": len(tr_d), "val_graphs": len(va_d),
-                        "data_command": meta.get("command", ""), "k_label": label})
+                        "data_command": meta.get("command", ""), "k_label": label,
+                        "init_label": c.init})
     if not train_s or not val_s:
         raise SwarmError(f"{', '.join(map(str, dirs))}: no samples in the training or "
                          f"validation episodes")

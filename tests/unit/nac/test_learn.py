@@ -3,6 +3,7 @@ end to end, the guarantee kept with the network's k_i and nu_0, and the shipped 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,16 @@ from swarm.coalition.algorithms import names, solve
 from swarm.coalition.klabel import quantise_k
 from swarm.coalition.kss import is_kss
 from swarm.coalition.result import SolveResult
-from swarm.learn.data import best_known, fingerprint, load_dir
+from swarm.errors import SwarmError
+from swarm.learn.data import (
+    LEVEL,
+    best_known,
+    fingerprint,
+    init_label,
+    load_dir,
+    load_samples,
+    save_samples,
+)
 from swarm.model.problem import CoalitionProblem
 from swarm.model.team import TeamUtility
 from swarm.nac.algorithms import NAC_K
@@ -89,6 +99,22 @@ def test_quick_pipeline_data_train_eval_solve(tmp_path, capsys):
         by_trigger.setdefault((s.seed, s.step), []).append(s)
     assert all(sorted(x.start for x in v) == ["idle", "previous"] for v in by_trigger.values())
     assert all(np.array_equal(v[0].task, v[1].task) for v in by_trigger.values())
+    # each graph keeps its own start's solve: the "level" label is it where level with the
+    # best known, else the best known
+    _, level = load_dir(data, init="level")
+    own_kept = 0
+    for s, lv in zip(samples, (x for v in level.values() for x in v), strict=True):
+        own_u, best_u = s.utilities
+        assert own_u <= best_u and (s.seed, s.step, s.start) == (lv.seed, lv.step, lv.start)
+        want = s.own_task if own_u >= best_u - LEVEL * abs(best_u) else s.task
+        assert np.array_equal(lv.task, want)
+        own_kept += not np.array_equal(lv.task, s.task)
+    assert own_kept > 0  # somewhere a graph's own solve is level and is not the best
+    old = tmp_path / "old.npz"  # a file of the time before the own solves were kept
+    save_samples(old, [replace(s, own_task=None, utilities=None) for s in samples[:2]])
+    assert [x.task.tolist() for x in load_samples(old)] == [s.task.tolist() for s in samples[:2]]
+    with pytest.raises(SwarmError, match="run swarm nac data again"):
+        load_samples(old, init="level")
     model = tmp_path / "m.npz"
     assert main(["nac", "train", str(data), "-o", str(model), "--epochs", "3", "--hidden", "8",
                  "--threads", "1", "--tune-triggers", "4"]) == 0
@@ -145,6 +171,14 @@ def test_the_init_label_is_the_solve_with_the_higher_utility_the_real_start_on_a
     assert best_known([res(1.0, 0), res(2.0, 1)]).tolist() == [1]
     assert best_known([res(2.0, 0), res(1.0, 1)]).tolist() == [0]
     assert best_known([res(2.0, 0), res(2.0, 1)]).tolist() == [0]
+
+
+def test_the_level_init_label_is_a_graphs_own_solve_only_where_it_is_level_with_the_best():
+    best, own = np.array([3, -1]), np.array([2, 0])
+    for own_u, want in ((100.0, own), (99.6, own), (99.4, best)):
+        assert np.array_equal(init_label(best, own, own_u, 100.0, "level"), want)
+        assert np.array_equal(init_label(best, own, own_u, 100.0, "best"), best)
+    assert np.array_equal(init_label(best, own, -10.04, -10.0, "level"), own)  # 0.4% below
 
 
 def test_training_on_several_folders_holds_out_episodes_of_each(tmp_path):
