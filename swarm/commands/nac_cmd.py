@@ -14,7 +14,7 @@ from swarm.coalition.klabel import DEFAULT_LABEL, LABELS
 from swarm.commands import add_parser
 from swarm.commands.sim_cmd import parse_seeds
 from swarm.errors import SwarmError
-from swarm.learn.data import DEFAULT_INIT, INIT_LABELS
+from swarm.learn.data import DEFAULT_INIT, INIT_LABELS, LEVEL
 from swarm.learn.tune import SEEDS as TUNE_SEEDS
 from swarm.learn.tune import TRIGGERS as TUNE_TRIGGERS
 
@@ -59,8 +59,9 @@ def register(sub: Any) -> dict[str, Any]:
                    help="the K label HGAN-K learns (docs/nac.md; default %(default)s)")
     t.add_argument("--init-label", choices=INIT_LABELS, default=DEFAULT_INIT,
                    help="the Init label HGAN-Init learns: best, the best known of a trigger's "
-                        "two KS4 solves; level, a graph's own start's solve where it is "
-                        "within 0.5%% of the best known (docs/nac.md; default %(default)s)")
+                        f"two KS4 solves; level, a graph's own start's solve where it is "
+                        f"within {100 * LEVEL:g}%% of the best known (docs/nac.md; default "
+                        "%(default)s)")
     t.add_argument("--tune-seeds", type=parse_seeds, default=list(TUNE_SEEDS),
                    help="held-out episodes whose triggers pick the K thresholds "
                         f"(default {','.join(map(str, TUNE_SEEDS))})")
