@@ -20,6 +20,9 @@ TITLES = {"static": "Convergence on a fixed problem (paper Fig. 5)",
           "kpays": "Where k pays: KS1, KS2, KS3 against the exact optimum",
           "nac": "NAC training: HGAN-K and HGAN-Init (paper Fig. 7)",
           "nac_eval": "NAC on its held-out episodes, by start, with the labels' shares",
+          "nac_level": "NAC trained on the level Init label (not shipped)",
+          "nac_level_eval": "NAC's Init top-1 against the best and the level Init labels",
+          "accel_level": "Acceleration: NAC with the level-label model against the shipped one",
           "nac_labels": "How determined NAC's Init label is: two KS4 solves of each trigger",
           "rl": "RL training: the shared policy's reward (paper Fig. 7, right)",
           "bench_nac": "NAC at a trigger: what one agent pays",
@@ -279,6 +282,16 @@ def _labels_table(data: dict[str, Any]) -> str:
           f"{100 * s['stay']:.1f}%"]])
 
 
+def _init_labels_table(data: dict[str, Any]) -> str:
+    """Init top-1 of each model against each Init label, by start."""
+    from swarm.bench.harness import markdown_table
+
+    rows = [[key.replace("_model_vs_", " model, ").replace("_label", " label"),
+             f"{v['previous']:.3f}", f"{v['idle']:.3f}", f"{v['all']:.3f}"]
+            for key, v in data["init_top1"].items()]
+    return markdown_table(["model, label", "real start", "all idle", "both"], rows)
+
+
 def _browser_lag_table(data: dict[str, Any]) -> str:
     """`benchmarks/viewer_lag_browser.py`: how far the browser's viewer was behind."""
     from swarm.bench.harness import markdown_table
@@ -295,7 +308,8 @@ TABLES: dict[str, Callable[[dict[str, Any]], str]] = {
     "bench_ks_coal": _ks_table, "bench_world": _world_table, "nac": _nac_table,
     "rl": _rl_table, "bench_nac": _nac_cost_table, "determinism": _determinism_table,
     "scaling": _scaling_table, "nac_eval": _nac_eval_table, "nac_labels": _labels_table,
-    "viewer_lag_browser": _browser_lag_table}
+    "viewer_lag_browser": _browser_lag_table, "nac_level": _nac_table,
+    "nac_level_eval": _init_labels_table}
 FAMILY_TABLES: dict[str, Callable[[Path], str]] = {"bench_up": _up_table,
                                                    "bench_transport": _transport_table}
 
