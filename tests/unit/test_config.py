@@ -33,7 +33,7 @@ def test_what_a_realtime_robot_executes_between_rounds_is_a_scenario_key(tmp_pat
     assert load_scenario("default").coordination.between == "anytime"
     text = (load_scenario.__globals__["SCENARIO_DIR"] / "default.toml").read_text()
     path = tmp_path / "hold.toml"
-    path.write_text(text.replace("[coordination]\n", '[coordination]\nbetween = "hold"\n'))
+    path.write_text(text.replace('between = "anytime"', 'between = "hold"'))
     assert load_scenario(str(path)).coordination.between == "hold"
 
 
@@ -42,8 +42,7 @@ def test_what_a_realtime_robot_executes_between_rounds_is_a_scenario_key(tmp_pat
     (lambda t: t.replace("count = 100", 'count = "many"'), "swat.count"),
     (lambda t: t.replace("std = 0.75", "std = -1.0"), "resources.std"),
     (lambda t: t + "\n[bogus]\nx = 1\n", "bogus"),
-    (lambda t: t.replace("[coordination]\n", '[coordination]\nbetween = "later"\n'),
-     "coordination.between"),
+    (lambda t: t.replace('between = "anytime"', 'between = "later"'), "coordination.between"),
 ])
 def test_bad_keys_refused_by_name(tmp_path, edit, key):
     text = (load_scenario.__globals__["SCENARIO_DIR"] / "default.toml").read_text()
