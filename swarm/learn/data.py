@@ -13,7 +13,7 @@ which `swarm bench accel`'s oracles read too):
   improving chain it took part in) and `counterfactual` (those capped where a shorter
   budget loses no utility); training picks one (`--label`);
 - the task it has in the best assignment known for the trigger (nu*), or -1 for idle: of
-  the two k = 4 solves, the one with the higher team utility (`best_known`). KS4 is the
+  the two k = 4 solves, the one with the higher team utility (`best_solve`). KS4 is the
   deepest search the family has, and the two starts are where NAC is asked to begin.
   Each graph also keeps its own start's solve and both utilities, for the other Init
   label training may read (`INIT_LABELS`, `init_label`): `level`, the graph's own solve
@@ -122,14 +122,10 @@ class Labelling(InProcess):
 
 def best_solve(solves: Sequence[SolveResult]) -> SolveResult:
     """The KS4 solve of a trigger with the highest team utility among its starts (the
-    first on a tie, the real start)."""
+    first on a tie, the real start): its assignment is the trigger's Init label, so both
+    graphs of a trigger learn the best assignment known for it, whichever start they are
+    built on."""
     return max(solves, key=lambda r: r.utility)
-
-
-def best_known(solves: Sequence[SolveResult]) -> np.ndarray:
-    """The Init label of a trigger: the assignment of `best_solve`, so both graphs of a
-    trigger learn the best assignment known for it, whichever start they are built on."""
-    return best_solve(solves).assignment
 
 
 def episode_samples(cfg: ScenarioCfg, seed: int, steps: int | None = None) -> list[Sample]:
@@ -271,7 +267,7 @@ __all__ = [
     "STARTS",
     "Labelling",
     "Sample",
-    "best_known",
+    "best_solve",
     "data_scenario",
     "episode_samples",
     "fingerprint",

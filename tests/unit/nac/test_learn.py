@@ -18,7 +18,7 @@ from swarm.coalition.result import SolveResult
 from swarm.errors import SwarmError
 from swarm.learn.data import (
     LEVEL,
-    best_known,
+    best_solve,
     fingerprint,
     init_label,
     load_dir,
@@ -168,9 +168,9 @@ def test_quick_pipeline_data_train_eval_solve(tmp_path, capsys):
 def test_the_init_label_is_the_solve_with_the_higher_utility_the_real_start_on_a_tie():
     def res(u: float, task: int) -> SolveResult:
         return SolveResult("ks4", np.array([task]), u, 0, 0, 1, True, True, 0.0)
-    assert best_known([res(1.0, 0), res(2.0, 1)]).tolist() == [1]
-    assert best_known([res(2.0, 0), res(1.0, 1)]).tolist() == [0]
-    assert best_known([res(2.0, 0), res(2.0, 1)]).tolist() == [0]
+    assert best_solve([res(1.0, 0), res(2.0, 1)]).assignment.tolist() == [1]
+    assert best_solve([res(2.0, 0), res(1.0, 1)]).assignment.tolist() == [0]
+    assert best_solve([res(2.0, 0), res(2.0, 1)]).assignment.tolist() == [0]
 
 
 def test_the_level_init_label_is_a_graphs_own_solve_only_where_it_is_level_with_the_best():
