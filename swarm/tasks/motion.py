@@ -14,6 +14,8 @@ The agent turns goals into (v, omega) with `swarm.world.kinematics.goto`. Metres
 """
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 
 from swarm.config import ScenarioCfg
@@ -22,15 +24,22 @@ from swarm.tasks.kinds import kind_of
 from swarm.world.view import DefenderView
 
 
+def _defender_tasks(ids: list[int], where: dict[int, int],
+                    assign: list[int]) -> Iterator[tuple[int, int]]:
+    """(view index, task index) of each defender in the problem with a task, view order."""
+    for d, rid in enumerate(ids):
+        i = where.get(int(rid))
+        if i is not None and assign[i] != IDLE:
+            yield d, assign[i]
+
+
 def _groups(view: DefenderView, problem: CoalitionProblem,
             assignment: np.ndarray) -> dict[int, list[int]]:
     """Task id -> view indices of its members (view order), for defenders in the problem."""
-    where = {int(r.id): i for i, r in enumerate(problem.robots)}
     out: dict[int, list[int]] = {}
-    for d, rid in enumerate(view.ids.tolist()):
-        i = where.get(int(rid))
-        if i is not None and int(assignment[i]) != IDLE:
-            out.setdefault(problem.tasks[int(assignment[i])].id, []).append(d)
+    for d, j in _defender_tasks(view.ids.tolist(), problem.robot_by_id,
+                                np.asarray(assignment).tolist()):
+        out.setdefault(problem.tasks[j].id, []).append(d)
     return out
 
 
@@ -69,9 +78,7 @@ def motion_goal(view: DefenderView, problem: CoalitionProblem, assignment: np.nd
     task = assign[i]
     if task == IDLE:
         return np.full(2, np.nan)
-    # the coalition's members as `_groups` lists them: view order, those in the problem
-    members = [d for d, rid in enumerate(ids)
-               if (k := where.get(int(rid))) is not None and assign[k] == task]
+    members = [d for d, j in _defender_tasks(ids, where, assign) if j == task]  # as `_groups`
     g = _task_goals(view, problem, problem.tasks[task].id,
                     np.asarray(members, dtype=np.int64), cfg)
     return np.full(2, np.nan) if g is None else g[members.index(ids.index(int(robot)))]
